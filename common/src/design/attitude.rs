@@ -1,0 +1,368 @@
+//! The attitude models and designs of document 000, per axis and coupled.
+//!
+//! Per axis (eqs. 3.43-3.46) the state is `[angle, rate]` and the input the
+//! axis's control input of [`crate::mixer`]: `B = [0; l/Ixx]` for roll,
+//! `[0; l/Iyy]` for pitch and `[0; 1/Izz]` for yaw (U_yaw is a torque;
+//! model.md correction 10). The time-varying LQR uses the coupled 6-state
+//! model `x = [roll, p, pitch, q, yaw, r]`, `u = [U_roll, U_pitch, U_yaw]`,
+//! whose `A(x)` carries the gyroscopic coefficients of the measured rates.
+//!
+//! ```
+//! use common::{airframe::Airframe, design::attitude::*};
+//! let params = AttitudeParams::<f64>::from_airframe(&Airframe::quad_plus());
+//! let d = pole_placement(&params, THESIS_POLES).unwrap();
+//! assert!((d[0].k_continuous[(0, 0)] - 6.0267).abs() < 1e-4);
+//! ```
+
+use super::bryson::{THESIS_SPANS, bryson};
+use super::riccati::{Lqr, dlqr, lqr, riccati_step};
+use super::sylvester::{SecondOrder, place_second_order};
+use super::zoh::{exp_and_integral, zoh};
+use super::{Complex, DesignError, eig2};
+use crate::airframe::Airframe;
+use crate::matrix::Mat;
+use crate::real::Real;
+
+/// A body axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Axis {
+    Roll,
+    Pitch,
+    Yaw,
+}
+
+impl Axis {
+    pub const ALL: [Axis; 3] = [Axis::Roll, Axis::Pitch, Axis::Yaw];
+
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Axis::Roll => "roll",
+            Axis::Pitch => "pitch",
+            Axis::Yaw => "yaw",
+        }
+    }
+}
+
+/// What the attitude designs need of an airframe.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AttitudeParams<T> {
+    pub arm_length_m: T,
+    pub inertia_kg_m2: [T; 3],
+    pub rotor_inertia_kg_m2: T,
+    pub sample_time_s: T,
+}
+
+impl<T: Real> AttitudeParams<T> {
+    pub fn from_airframe(af: &Airframe) -> Self {
+        Self {
+            arm_length_m: T::from_f64(af.arm_length_m),
+            inertia_kg_m2: af.inertia_kg_m2.map(T::from_f64),
+            rotor_inertia_kg_m2: T::from_f64(af.rotor_inertia_kg_m2),
+            sample_time_s: T::from_f64(af.sample_time_s),
+        }
+    }
+
+    /// Angular acceleration per unit control input on `axis`.
+    pub fn input_gain(&self, axis: Axis) -> T {
+        let i = self.inertia_kg_m2[axis.index()];
+        match axis {
+            Axis::Roll | Axis::Pitch => self.arm_length_m / i,
+            Axis::Yaw => T::ONE / i,
+        }
+    }
+
+    /// The per-axis double integrator `(A, B)`.
+    pub fn axis_model(&self, axis: Axis) -> (Mat<T, 2, 2>, Mat<T, 2, 1>) {
+        (Mat::from_rows([[T::ZERO, T::ONE], [T::ZERO, T::ZERO]]), Mat::from_rows([[T::ZERO], [self.input_gain(axis)]]))
+    }
+
+    /// The coupled model at body rates `rate_frd_rad_s` and rotor angular
+    /// momentum `rotor_momentum_z` (N m s about +z_frd). Each gyroscopic
+    /// product is split half on each rate, so `A(x) x` equals the nonlinear
+    /// term exactly (document 000, sec. 3.2.4).
+    pub fn coupled_model(&self, rate_frd_rad_s: [T; 3], rotor_momentum_z: T) -> (Mat<T, 6, 6>, Mat<T, 6, 3>) {
+        let [ixx, iyy, izz] = self.inertia_kg_m2;
+        let [p, q, r] = rate_frd_rad_s;
+        let half = T::from_f64(0.5);
+        let h = rotor_momentum_z;
+        let mut a = Mat::<T, 6, 6>::zeros();
+        a[(0, 1)] = T::ONE;
+        a[(2, 3)] = T::ONE;
+        a[(4, 5)] = T::ONE;
+        let (cx, cy, cz) = ((iyy - izz) / ixx * half, (izz - ixx) / iyy * half, (ixx - iyy) / izz * half);
+        a[(1, 3)] = cx * r - h / ixx;
+        a[(1, 5)] = cx * q;
+        a[(3, 1)] = cy * r + h / iyy;
+        a[(3, 5)] = cy * p;
+        a[(5, 1)] = cz * q;
+        a[(5, 3)] = cz * p;
+        let mut b = Mat::<T, 6, 3>::zeros();
+        for axis in Axis::ALL {
+            b[(2 * axis.index() + 1, axis.index())] = self.input_gain(axis);
+        }
+        (a, b)
+    }
+}
+
+/// The thesis's pole pair: omega_n = 10 rad/s, zeta = 0.8 (poles -8 +- 6i).
+pub const THESIS_POLES: SecondOrder<f64> = SecondOrder { omega_n_rad_s: 10.0, zeta: 0.8 };
+
+/// One axis's design: gains for `u = -K [angle_error, rate_error]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AxisDesign<T> {
+    pub axis: Axis,
+    pub k_continuous: Mat<T, 1, 2>,
+    pub k_discrete: Mat<T, 1, 2>,
+    pub poles_continuous: [Complex<T>; 2],
+    /// Closed-loop eigenvalues of the discrete loop (z plane).
+    pub poles_discrete: [Complex<T>; 2],
+    /// Riccati solutions (continuous, discrete) of an LQR design.
+    pub riccati: Option<(Mat<T, 2, 2>, Mat<T, 2, 2>)>,
+}
+
+/// The thesis's pole placement on every axis, continuous and on the ZOH pair.
+pub fn pole_placement<T: Real>(
+    params: &AttitudeParams<T>,
+    poles: SecondOrder<f64>,
+) -> Result<[AxisDesign<T>; 3], DesignError> {
+    poles.validate()?;
+    let poles = SecondOrder { omega_n_rad_s: T::from_f64(poles.omega_n_rad_s), zeta: T::from_f64(poles.zeta) };
+    let ts = params.sample_time_s;
+    let design = |axis: Axis| -> Result<AxisDesign<T>, DesignError> {
+        let (a, b) = params.axis_model(axis);
+        let k_continuous = place_second_order(&a, &b, poles.poles())?;
+        let (ad, bd) = zoh(&a, &b, ts)?;
+        let k_discrete = place_second_order(&ad, &bd, poles.discrete_poles(ts))?;
+        Ok(AxisDesign {
+            axis,
+            k_continuous,
+            k_discrete,
+            poles_continuous: eig2(&(a - b * k_continuous)),
+            poles_discrete: eig2(&(ad - bd * k_discrete)),
+            riccati: None,
+        })
+    };
+    Ok([design(Axis::Roll)?, design(Axis::Pitch)?, design(Axis::Yaw)?])
+}
+
+/// LQR weights per axis: `Q = diag(q_angle, q_rate)`, `R = r`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LqrWeights<T> {
+    pub q_angle: T,
+    pub q_rate: T,
+    pub r: T,
+}
+
+impl<T: Real> LqrWeights<T> {
+    /// Bryson's rule with the document's spans (eqs. 3.60-3.66).
+    pub fn thesis() -> Self {
+        let q = bryson([THESIS_SPANS.angle_rad, THESIS_SPANS.rate_rad_s]).expect("constant spans");
+        let r = bryson([THESIS_SPANS.input]).expect("constant span");
+        Self { q_angle: T::from_f64(q[(0, 0)]), q_rate: T::from_f64(q[(1, 1)]), r: T::from_f64(r[(0, 0)]) }
+    }
+
+    pub fn q2(&self) -> Mat<T, 2, 2> {
+        Mat::diag([self.q_angle, self.q_rate])
+    }
+
+    pub fn q6(&self) -> Mat<T, 6, 6> {
+        Mat::diag([self.q_angle, self.q_rate, self.q_angle, self.q_rate, self.q_angle, self.q_rate])
+    }
+
+    pub fn r3(&self) -> Mat<T, 3, 3> {
+        Mat::diag([self.r; 3])
+    }
+}
+
+/// Steady-state LQR on every axis: continuous (CARE) and discrete (DARE on
+/// the ZOH pair).
+pub fn lqr_design<T: Real>(params: &AttitudeParams<T>, w: LqrWeights<T>) -> Result<[AxisDesign<T>; 3], DesignError> {
+    let r = Mat::from_rows([[w.r]]);
+    let design = |axis: Axis| -> Result<AxisDesign<T>, DesignError> {
+        let (a, b) = params.axis_model(axis);
+        let cont: Lqr<T, 2, 1> = lqr::<T, 2, 1, 4>(&a, &b, &w.q2(), &r)?;
+        let (ad, bd) = zoh(&a, &b, params.sample_time_s)?;
+        let disc = dlqr(&ad, &bd, &w.q2(), &r)?;
+        Ok(AxisDesign {
+            axis,
+            k_continuous: cont.k,
+            k_discrete: disc.k,
+            poles_continuous: eig2(&(a - b * cont.k)),
+            poles_discrete: eig2(&(ad - bd * disc.k)),
+            riccati: Some((cont.p, disc.p)),
+        })
+    };
+    Ok([design(Axis::Roll)?, design(Axis::Pitch)?, design(Axis::Yaw)?])
+}
+
+/// The time-varying LQR of document 000 done right (model.md correction 12):
+/// every sample, build `A(x_k)` from the measured rates, discretise it by
+/// ZOH, and take one Riccati step from the previous `P`. At hover it
+/// converges to the steady-state DLQR of the coupled model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TvLqr<T> {
+    params: AttitudeParams<T>,
+    q: Mat<T, 6, 6>,
+    r: Mat<T, 3, 3>,
+    p: Mat<T, 6, 6>,
+    k: Mat<T, 3, 6>,
+    /// Taylor terms of the per-sample ZOH (`|A Ts|` is ~0.01, so few suffice).
+    series_terms: u32,
+}
+
+impl<T: Real> TvLqr<T> {
+    /// Start from the steady-state solution at hover.
+    pub fn new(params: AttitudeParams<T>, w: LqrWeights<T>) -> Result<Self, DesignError> {
+        let (a, b) = params.coupled_model([T::ZERO; 3], T::ZERO);
+        let (ad, bd) = zoh(&a, &b, params.sample_time_s)?;
+        let sol = dlqr(&ad, &bd, &w.q6(), &w.r3())?;
+        Ok(Self { params, q: w.q6(), r: w.r3(), p: sol.p, k: sol.k, series_terms: 6 })
+    }
+
+    /// Start from `P = Q` (the first step of the recursion), to watch it converge.
+    pub fn from_weights(params: AttitudeParams<T>, w: LqrWeights<T>) -> Result<Self, DesignError> {
+        let mut s = Self::new(params, w)?;
+        s.p = s.q;
+        Ok(s)
+    }
+
+    pub fn p(&self) -> &Mat<T, 6, 6> {
+        &self.p
+    }
+
+    /// The gain in force: `u = -K x`.
+    pub fn k(&self) -> &Mat<T, 3, 6> {
+        &self.k
+    }
+
+    /// One sample's update at the measured rates. On failure (which a
+    /// bounded rate cannot cause) the previous gain stays in force.
+    pub fn update(&mut self, rate_frd_rad_s: [T; 3], rotor_momentum_z: T) -> Result<&Mat<T, 3, 6>, DesignError> {
+        let (a, b) = self.params.coupled_model(rate_frd_rad_s, rotor_momentum_z);
+        if !a.is_finite() {
+            return Err(DesignError::InvalidInput("rates must be finite"));
+        }
+        let (ad, s) = exp_and_integral(&a, self.params.sample_time_s, self.series_terms);
+        let bd = s * b;
+        let (p_next, k) = riccati_step(&ad, &bd, &self.q, &self.r, &self.p)?;
+        self.p = p_next;
+        self.k = k;
+        Ok(&self.k)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::design::riccati::dare_residual;
+
+    fn params() -> AttitudeParams<f64> {
+        AttitudeParams::from_airframe(&Airframe::quad_plus())
+    }
+
+    #[test]
+    fn reproduces_the_documents_roll_gain() {
+        // Eq. 3.56: K = [6.0267 0.9643] (with omega_n = 10, not the printed 6.75).
+        let d = pole_placement(&params(), THESIS_POLES).unwrap();
+        let k = d[0].k_continuous;
+        assert!((k[(0, 0)] - 6.0267).abs() < 5e-5 && (k[(0, 1)] - 0.9643).abs() < 5e-5, "{k:?}");
+        // The printed omega_n = 6.75 gives a different gain: the text is wrong, not the design.
+        let wrong = pole_placement(&params(), SecondOrder { omega_n_rad_s: 6.75, zeta: 0.8 }).unwrap();
+        assert!((wrong[0].k_continuous[(0, 0)] - 6.0267).abs() > 1.0);
+    }
+
+    #[test]
+    fn placed_poles_are_the_closed_loop_eigenvalues_on_every_axis() {
+        let d = pole_placement(&params(), THESIS_POLES).unwrap();
+        let ts = params().sample_time_s;
+        let want_s = THESIS_POLES.poles();
+        let want_z = THESIS_POLES.discrete_poles(ts);
+        for axis in &d {
+            for i in 0..2 {
+                assert!((axis.poles_continuous[i].re - want_s[i].re).abs() < 1e-9, "{:?}", axis.axis);
+                assert!((axis.poles_continuous[i].im - want_s[i].im).abs() < 1e-9);
+                assert!((axis.poles_discrete[i].re - want_z[i].re).abs() < 1e-9);
+                assert!((axis.poles_discrete[i].im - want_z[i].im).abs() < 1e-9);
+            }
+        }
+        assert!((want_s[0].re + 8.0).abs() < 1e-12 && (want_s[0].im - 6.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn discrete_pole_placement_is_close_to_continuous_at_100_hz() {
+        let d = pole_placement(&params(), THESIS_POLES).unwrap();
+        let (kc, kd) = (d[0].k_continuous, d[0].k_discrete);
+        assert!((kd[(0, 0)] / kc[(0, 0)] - 1.0).abs() < 0.15, "{kc:?} {kd:?}");
+        assert!(kd != kc);
+    }
+
+    #[test]
+    fn lqr_gains_satisfy_their_riccati_equations() {
+        let w = LqrWeights::thesis();
+        let d = lqr_design(&params(), w).unwrap();
+        for axis in &d {
+            let (a, b) = params().axis_model(axis.axis);
+            let (ad, bd) = zoh(&a, &b, 0.01).unwrap();
+            let (_, pd) = axis.riccati.unwrap();
+            assert!(dare_residual(&ad, &bd, &w.q2(), &Mat::from_rows([[w.r]]), &pd) <= 1e-9);
+            for p in axis.poles_discrete {
+                assert!(p.abs() < 1.0);
+            }
+        }
+    }
+
+    #[test]
+    fn coupled_model_reproduces_the_gyroscopic_terms() {
+        let p = params();
+        let rates = [0.3, -0.5, 0.8];
+        let h = 0.02;
+        let (a, _) = p.coupled_model(rates, h);
+        let x = Mat::<f64, 6, 1>::from_rows([[0.0], [rates[0]], [0.0], [rates[1]], [0.0], [rates[2]]]);
+        let xdot = a * x;
+        let [ixx, iyy, izz] = p.inertia_kg_m2;
+        let [pr, qr, rr] = rates;
+        assert!((xdot[(1, 0)] - ((iyy - izz) * qr * rr - qr * h) / ixx).abs() < 1e-12);
+        assert!((xdot[(3, 0)] - ((izz - ixx) * pr * rr + pr * h) / iyy).abs() < 1e-12);
+        assert!((xdot[(5, 0)] - (ixx - iyy) * pr * qr / izz).abs() < 1e-12);
+    }
+
+    #[test]
+    fn time_varying_lqr_converges_to_the_steady_state_dlqr_at_hover() {
+        let p = params();
+        let w = LqrWeights::thesis();
+        let steady = TvLqr::new(p, w).unwrap();
+        let mut tv = TvLqr::from_weights(p, w).unwrap();
+        for _ in 0..3000 {
+            tv.update([0.0; 3], 0.0).unwrap();
+        }
+        assert!((*tv.k() - *steady.k()).max_abs() < 1e-9 * steady.k().max_abs());
+        // Decoupled at hover: the roll row of K equals the per-axis DLQR.
+        let per_axis = lqr_design(&p, w).unwrap();
+        assert!((steady.k()[(0, 0)] - per_axis[0].k_discrete[(0, 0)]).abs() < 1e-9);
+        assert!((steady.k()[(0, 1)] - per_axis[0].k_discrete[(0, 1)]).abs() < 1e-9);
+        assert!(steady.k()[(0, 2)].abs() < 1e-12);
+    }
+
+    #[test]
+    fn time_varying_lqr_couples_the_axes_when_rotating() {
+        let mut tv = TvLqr::new(params(), LqrWeights::thesis()).unwrap();
+        for _ in 0..50 {
+            tv.update([0.0, 2.0, 3.0], 0.0).unwrap();
+        }
+        // Roll input now reacts to pitch rate (through the r q coupling).
+        assert!(tv.k()[(0, 3)].abs() > 1e-4, "{:?}", tv.k());
+        assert!(tv.update([f64::NAN, 0.0, 0.0], 0.0).is_err());
+        assert!(tv.k().is_finite());
+    }
+
+    #[test]
+    fn yaw_uses_the_torque_input_gain() {
+        let p = params();
+        assert_eq!(p.input_gain(Axis::Yaw), 1.0 / p.inertia_kg_m2[2]);
+        assert_eq!(p.input_gain(Axis::Pitch), 0.29 / p.inertia_kg_m2[1]);
+    }
+}

@@ -1,0 +1,23 @@
+//! Physics, airframes and control design shared by the Vetor flight
+//! controller (`fc`) and ground station (`gcs`).
+//!
+//! Data flows through it as it does on the vehicle:
+//! [`plant`] (rigid body, rotors, ESCs, IMU, disturbances) produces sensor
+//! readings; the controllers designed with [`design`] produce control inputs;
+//! [`mixer`] turns them into rotor thrusts and the ESC curve of
+//! [`airframe`] into commands. [`frame`] fixes the frames (FRD body, NED
+//! world) and holds the one conversion from the documents' z-up frame.
+//!
+//! `no_std` (with `libm`) by default on embedded targets; the `std` feature
+//! adds file loading.
+
+#![cfg_attr(not(feature = "std"), no_std)]
+
+pub mod airframe;
+pub mod design;
+pub mod frame;
+pub mod matrix;
+pub mod mixer;
+pub mod plant;
+pub mod real;
+pub mod rng;

@@ -1,0 +1,205 @@
+//! `fc-sitl design`: print the gains of the thesis's controllers.
+
+use common::airframe::Airframe;
+use common::design::attitude::{AttitudeParams, AxisDesign, LqrWeights, TvLqr, lqr_design, pole_placement};
+use common::design::sylvester::SecondOrder;
+use common::design::{Complex, eig2};
+use common::matrix::Mat;
+use serde_json::{Value, json};
+
+/// The controller whose design is printed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum DesignKind {
+    PolePlacement,
+    Lqr,
+    Tvlqr,
+}
+
+/// Options of `fc-sitl design`.
+#[derive(Clone, Debug, clap::Args)]
+pub struct DesignArgs {
+    /// Built-in airframe name or TOML file.
+    #[arg(long, default_value = "quad-plus")]
+    pub airframe: String,
+    #[arg(long, value_enum)]
+    pub controller: DesignKind,
+    /// Natural frequency of the placed poles [rad/s] (pole placement).
+    #[arg(long, default_value_t = 10.0, allow_hyphen_values = true)]
+    pub omega_n: f64,
+    /// Damping ratio of the placed poles (pole placement).
+    #[arg(long, default_value_t = 0.8, allow_hyphen_values = true)]
+    pub zeta: f64,
+    /// LQR weight on angle error [1/rad^2] (default: Bryson, 1/3.14^2).
+    #[arg(long)]
+    pub q_angle: Option<f64>,
+    /// LQR weight on rate error [1/(rad/s)^2] (default: Bryson, 1/13.96^2).
+    #[arg(long)]
+    pub q_rate: Option<f64>,
+    /// LQR weight on each input (default: Bryson, 1/20^2).
+    #[arg(long)]
+    pub r: Option<f64>,
+    /// Body rates p,q,r [rad/s] at which to show one time-varying LQR step.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub rates: Option<Vec<f64>>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn mat_json<const R: usize, const C: usize>(m: &Mat<f64, R, C>) -> Value {
+    json!(m.m.iter().map(|row| row.to_vec()).collect::<Vec<_>>())
+}
+
+fn poles_json(p: &[Complex<f64>; 2]) -> Value {
+    json!(p.iter().map(|c| json!({"re": c.re, "im": c.im})).collect::<Vec<_>>())
+}
+
+fn fmt_pole(c: &Complex<f64>) -> String {
+    if c.im == 0.0 {
+        format!("{:.6}", c.re)
+    } else {
+        format!("{:.6} {} {:.6}i", c.re, if c.im < 0.0 { '-' } else { '+' }, c.im.abs())
+    }
+}
+
+fn axis_json(d: &AxisDesign<f64>) -> Value {
+    let mut v = json!({
+        "axis": d.axis.name(),
+        "k_continuous": mat_json(&d.k_continuous),
+        "k_discrete": mat_json(&d.k_discrete),
+        "poles_continuous": poles_json(&d.poles_continuous),
+        "poles_discrete": poles_json(&d.poles_discrete),
+    });
+    if let Some((pc, pd)) = &d.riccati {
+        v["riccati_continuous"] = mat_json(pc);
+        v["riccati_discrete"] = mat_json(pd);
+    }
+    v
+}
+
+fn axis_text(d: &AxisDesign<f64>) -> String {
+    let mut s = format!(
+        "{:<5}  K continuous = [{:.4} {:.4}]   poles s: {}, {}\n       K discrete   = [{:.4} {:.4}]   poles z: {}, {} (|z| = {:.4})\n",
+        d.axis.name(),
+        d.k_continuous[(0, 0)],
+        d.k_continuous[(0, 1)],
+        fmt_pole(&d.poles_continuous[0]),
+        fmt_pole(&d.poles_continuous[1]),
+        d.k_discrete[(0, 0)],
+        d.k_discrete[(0, 1)],
+        fmt_pole(&d.poles_discrete[0]),
+        fmt_pole(&d.poles_discrete[1]),
+        d.poles_discrete[0].abs(),
+    );
+    if let Some((pc, pd)) = &d.riccati {
+        s += &format!(
+            "       P continuous = [[{:.6e} {:.6e}] [{:.6e} {:.6e}]]\n       P discrete   = [[{:.6e} {:.6e}] [{:.6e} {:.6e}]]\n",
+            pc[(0, 0)],
+            pc[(0, 1)],
+            pc[(1, 0)],
+            pc[(1, 1)],
+            pd[(0, 0)],
+            pd[(0, 1)],
+            pd[(1, 0)],
+            pd[(1, 1)]
+        );
+    }
+    s
+}
+
+/// Run the subcommand; returns the text to print or an error message.
+pub fn run(args: &DesignArgs) -> Result<String, String> {
+    let af = Airframe::load(&args.airframe).map_err(|e| e.to_string())?;
+    let params = AttitudeParams::<f64>::from_airframe(&af);
+    let thesis = LqrWeights::<f64>::thesis();
+    let w = LqrWeights {
+        q_angle: args.q_angle.unwrap_or(thesis.q_angle),
+        q_rate: args.q_rate.unwrap_or(thesis.q_rate),
+        r: args.r.unwrap_or(thesis.r),
+    };
+    let header = json!({
+        "airframe": args.airframe,
+        "sample_time_s": af.sample_time_s,
+        "frame": "FRD body; u = [U_roll N, U_pitch N, U_yaw N m]; u = -K [angle_error rad, rate_error rad/s]",
+    });
+    let (mut out_json, mut text) = (header, String::new());
+    text += &format!(
+        "airframe {}  Ts = {} s  (FRD body; u = -K [angle error, rate error])\n",
+        args.airframe, af.sample_time_s
+    );
+    match args.controller {
+        DesignKind::PolePlacement => {
+            let poles = SecondOrder { omega_n_rad_s: args.omega_n, zeta: args.zeta };
+            let axes = pole_placement(&params, poles).map_err(|e| format!("pole placement: {e}"))?;
+            out_json["controller"] = json!("pole-placement");
+            out_json["omega_n_rad_s"] = json!(args.omega_n);
+            out_json["zeta"] = json!(args.zeta);
+            out_json["axes"] = json!(axes.iter().map(axis_json).collect::<Vec<_>>());
+            text += &format!("pole placement by Sylvester, omega_n = {} rad/s, zeta = {}\n", args.omega_n, args.zeta);
+            for d in &axes {
+                text += &axis_text(d);
+            }
+        }
+        DesignKind::Lqr => {
+            let axes = lqr_design(&params, w).map_err(|e| format!("LQR: {e}"))?;
+            out_json["controller"] = json!("lqr");
+            out_json["weights"] = json!({"q_angle": w.q_angle, "q_rate": w.q_rate, "r": w.r});
+            out_json["axes"] = json!(axes.iter().map(axis_json).collect::<Vec<_>>());
+            text += &format!("steady-state LQR, Q = diag({:.6}, {:.6}), R = {}\n", w.q_angle, w.q_rate, w.r);
+            for d in &axes {
+                text += &axis_text(d);
+            }
+        }
+        DesignKind::Tvlqr => {
+            let mut tv = TvLqr::new(params, w).map_err(|e| format!("time-varying LQR: {e}"))?;
+            let k = *tv.k();
+            let p = *tv.p();
+            out_json["controller"] = json!("tvlqr");
+            out_json["weights"] = json!({"q_angle": w.q_angle, "q_rate": w.q_rate, "r": w.r});
+            out_json["state"] = json!(["roll", "p", "pitch", "q", "yaw", "r"]);
+            out_json["k_hover"] = mat_json(&k);
+            out_json["riccati_hover"] = mat_json(&p);
+            text += "time-varying LQR on x = [roll p pitch q yaw r]; at hover (zero rates) it is the DLQR:\n";
+            let (a, b) = params.coupled_model([0.0; 3], 0.0);
+            let (ad, bd) = common::design::zoh::zoh(&a, &b, af.sample_time_s).map_err(|e| e.to_string())?;
+            let acl = ad - bd * k;
+            let mut axes = Vec::new();
+            for (i, name) in ["roll", "pitch", "yaw"].iter().enumerate() {
+                let blk: Mat<f64, 2, 2> = acl.block(2 * i, 2 * i);
+                let z = eig2(&blk);
+                text += &format!(
+                    "{name:<5}  K discrete = [{:.4} {:.4}]   poles z: {}, {}\n",
+                    k[(i, 2 * i)],
+                    k[(i, 2 * i + 1)],
+                    fmt_pole(&z[0]),
+                    fmt_pole(&z[1])
+                );
+                axes.push(json!({"axis": name, "k_discrete": [k[(i, 2 * i)], k[(i, 2 * i + 1)]], "poles_discrete": poles_json(&z)}));
+            }
+            out_json["axes"] = json!(axes);
+            text += "K (3x6):\n";
+            for row in &k.m {
+                text += &format!("  [{}]\n", row.iter().map(|v| format!("{v:>10.4}")).collect::<Vec<_>>().join(" "));
+            }
+            text += "P (6x6):\n";
+            for row in &p.m {
+                text += &format!("  [{}]\n", row.iter().map(|v| format!("{v:>11.4e}")).collect::<Vec<_>>().join(" "));
+            }
+            if let Some(r) = &args.rates {
+                let rates: [f64; 3] =
+                    r.as_slice().try_into().map_err(|_| "--rates takes three values: p,q,r in rad/s".to_string())?;
+                if rates.iter().any(|v| !v.is_finite()) {
+                    return Err("--rates must be finite".into());
+                }
+                let k1 = *tv.update(rates, 0.0).map_err(|e| e.to_string())?;
+                out_json["k_after_one_step"] = json!({"rates_rad_s": rates, "k": mat_json(&k1)});
+                text += &format!("K after one step at rates {rates:?} rad/s:\n");
+                for row in &k1.m {
+                    text +=
+                        &format!("  [{}]\n", row.iter().map(|v| format!("{v:>10.4}")).collect::<Vec<_>>().join(" "));
+                }
+            }
+        }
+    }
+    if args.json { Ok(serde_json::to_string_pretty(&out_json).expect("json") + "\n") } else { Ok(text) }
+}

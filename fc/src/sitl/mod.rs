@@ -1,0 +1,3 @@
+//! The host side of the flight controller: design tools and the SITL vehicle.
+
+pub mod design;

@@ -1,0 +1,75 @@
+//! `fc-sitl design` as a user runs it.
+
+use std::process::Command;
+
+fn design(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_fc-sitl")).arg("design").args(args).output().expect("run fc-sitl")
+}
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let out = design(args);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("valid JSON")
+}
+
+#[test]
+fn pole_placement_prints_the_documents_roll_gain_by_default() {
+    let v = json(&["--airframe", "quad-plus", "--controller", "pole-placement", "--json"]);
+    let k = &v["axes"][0]["k_continuous"][0];
+    assert_eq!(v["axes"][0]["axis"], "roll");
+    assert!((k[0].as_f64().unwrap() - 6.0267).abs() < 5e-5, "{k}");
+    assert!((k[1].as_f64().unwrap() - 0.9643).abs() < 5e-5, "{k}");
+    let pole = &v["axes"][0]["poles_continuous"][0];
+    assert!((pole["re"].as_f64().unwrap() + 8.0).abs() < 1e-9);
+    // Discrete poles are exp(s Ts) of the continuous ones.
+    let z = &v["axes"][2]["poles_discrete"][0];
+    let want = (-0.08f64).exp() * 0.06f64.cos();
+    assert!((z["re"].as_f64().unwrap() - want).abs() < 1e-9);
+    let text = String::from_utf8(design(&["--controller", "pole-placement"]).stdout).unwrap();
+    assert!(text.contains("[6.0267 0.9643]"), "{text}");
+}
+
+#[test]
+fn lqr_and_tvlqr_print_their_riccati_solutions() {
+    let v = json(&["--controller", "lqr", "--json"]);
+    assert!(v["axes"][1]["riccati_discrete"].is_array());
+    assert!((v["weights"]["r"].as_f64().unwrap() - 0.0025).abs() < 1e-12);
+    let tv = json(&["--controller", "tvlqr", "--json"]);
+    let k = tv["k_hover"].as_array().unwrap();
+    assert_eq!(k.len(), 3);
+    assert_eq!(k[0].as_array().unwrap().len(), 6);
+    // At hover the coupled design is the per-axis DLQR.
+    let per_axis = v["axes"][0]["k_discrete"][0][0].as_f64().unwrap();
+    assert!((k[0][0].as_f64().unwrap() - per_axis).abs() < 1e-9);
+}
+
+#[test]
+fn bad_design_inputs_are_refused_with_a_reason() {
+    for (args, why) in [
+        (&["--controller", "pole-placement", "--zeta", "-1"][..], "zeta must be finite and > 0"),
+        (&["--controller", "pole-placement", "--omega-n", "nan"][..], "omega_n must be finite"),
+        (&["--controller", "lqr", "--r", "0"][..], "R must be symmetric positive definite"),
+        (&["--controller", "lqr", "--airframe", "hexa"][..], "unknown airframe 'hexa'"),
+    ] {
+        let out = design(args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(why), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn an_airframe_file_overrides_the_design_inputs() {
+    let dir = std::env::temp_dir().join(format!("vetor-design-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("long-arms.toml");
+    std::fs::write(&path, "base = \"quad-plus\"\narm_length_m = 0.58\n").unwrap();
+    let v = json(&["--controller", "pole-placement", "--airframe", path.to_str().unwrap(), "--json"]);
+    // Twice the arm, twice the input gain: half the roll gain.
+    let k0 = v["axes"][0]["k_continuous"][0][0].as_f64().unwrap();
+    assert!((k0 - 6.0267 / 2.0).abs() < 1e-3, "{k0}");
+    std::fs::write(&path, "base = \"quad-plus\"\narm_lenght_m = 0.58\n").unwrap();
+    let out = design(&["--controller", "lqr", "--airframe", path.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("did you mean 'arm_length_m'"));
+    std::fs::remove_dir_all(&dir).ok();
+}
