@@ -108,6 +108,8 @@ pub struct Airframe {
     pub rotor_thrust_max_n: f64,
     /// First-order lag of rotor speed behind the ESC command.
     pub motor_time_constant_s: f64,
+    /// Rotor drag: force against the body's horizontal (x, y) velocity.
+    pub rotor_drag_n_s_m: f64,
     pub esc: EscCurve,
     /// Control sample time.
     pub sample_time_s: f64,
@@ -179,6 +181,15 @@ pub const FIELDS: &[Field] = &[
         true,
         Assumed("750 KV motor with an 11 inch prop on 4S: 20-40 ms; 30 ms taken"),
         |a| a.motor_time_constant_s
+    ),
+    field!(
+        "rotor_drag_n_s_m",
+        "N s/m",
+        false,
+        Assumed(
+            "rotor drag (blade flapping), D/m = 0.4 1/s as measured on quadrotors of this size (Faessler et al. 2018); the document has no drag"
+        ),
+        |a| a.rotor_drag_n_s_m
     ),
     field!("esc_a2_n", "N", false, Document("000, eq. 3.36: 9e-6 x^2 (x = pulse - 1000 us)"), |a| a.esc.a2),
     field!("esc_a1_n", "N", false, Document("000, eq. 3.36: 0.0037 x"), |a| a.esc.a1),
@@ -267,6 +278,7 @@ impl Airframe {
             rotor_thrust_min_n: 0.0,
             rotor_thrust_max_n: 12.86,
             motor_time_constant_s: 0.03,
+            rotor_drag_n_s_m: 0.58,
             esc: EscCurve { a2: 9.0e-6, a1: 0.0037, a0: 0.1613, command_max: 1000.0 },
             sample_time_s: 0.01,
         }

@@ -18,6 +18,8 @@ pub mod design;
 pub mod frame;
 pub mod matrix;
 pub mod mixer;
+pub mod param;
 pub mod plant;
 pub mod real;
+pub mod record;
 pub mod rng;

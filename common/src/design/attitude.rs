@@ -149,20 +149,27 @@ pub fn pole_placement<T: Real>(
     Ok([design(Axis::Roll)?, design(Axis::Pitch)?, design(Axis::Yaw)?])
 }
 
-/// LQR weights per axis: `Q = diag(q_angle, q_rate)`, `R = r`.
+/// LQR weights per axis: `Q = diag(q_angle, q_rate)`, `R = r` on roll and
+/// pitch (N) and `r_yaw` on yaw (N m).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LqrWeights<T> {
     pub q_angle: T,
     pub q_rate: T,
     pub r: T,
+    pub r_yaw: T,
 }
 
 impl<T: Real> LqrWeights<T> {
     /// Bryson's rule with the document's spans (eqs. 3.60-3.66).
     pub fn thesis() -> Self {
         let q = bryson([THESIS_SPANS.angle_rad, THESIS_SPANS.rate_rad_s]).expect("constant spans");
-        let r = bryson([THESIS_SPANS.input]).expect("constant span");
-        Self { q_angle: T::from_f64(q[(0, 0)]), q_rate: T::from_f64(q[(1, 1)]), r: T::from_f64(r[(0, 0)]) }
+        let r = T::from_f64(bryson([THESIS_SPANS.input]).expect("constant span")[(0, 0)]);
+        Self { q_angle: T::from_f64(q[(0, 0)]), q_rate: T::from_f64(q[(1, 1)]), r, r_yaw: r }
+    }
+
+    /// The weight of one axis's input.
+    pub fn r_axis(&self, axis: Axis) -> T {
+        if axis == Axis::Yaw { self.r_yaw } else { self.r }
     }
 
     pub fn q2(&self) -> Mat<T, 2, 2> {
@@ -174,15 +181,15 @@ impl<T: Real> LqrWeights<T> {
     }
 
     pub fn r3(&self) -> Mat<T, 3, 3> {
-        Mat::diag([self.r; 3])
+        Mat::diag([self.r, self.r, self.r_yaw])
     }
 }
 
 /// Steady-state LQR on every axis: continuous (CARE) and discrete (DARE on
 /// the ZOH pair).
 pub fn lqr_design<T: Real>(params: &AttitudeParams<T>, w: LqrWeights<T>) -> Result<[AxisDesign<T>; 3], DesignError> {
-    let r = Mat::from_rows([[w.r]]);
     let design = |axis: Axis| -> Result<AxisDesign<T>, DesignError> {
+        let r = Mat::from_rows([[w.r_axis(axis)]]);
         let (a, b) = params.axis_model(axis);
         let cont: Lqr<T, 2, 1> = lqr::<T, 2, 1, 4>(&a, &b, &w.q2(), &r)?;
         let (ad, bd) = zoh(&a, &b, params.sample_time_s)?;
@@ -308,7 +315,7 @@ mod tests {
             let (a, b) = params().axis_model(axis.axis);
             let (ad, bd) = zoh(&a, &b, 0.01).unwrap();
             let (_, pd) = axis.riccati.unwrap();
-            assert!(dare_residual(&ad, &bd, &w.q2(), &Mat::from_rows([[w.r]]), &pd) <= 1e-9);
+            assert!(dare_residual(&ad, &bd, &w.q2(), &Mat::from_rows([[w.r_axis(axis.axis)]]), &pd) <= 1e-9);
             for p in axis.poles_discrete {
                 assert!(p.abs() < 1.0);
             }

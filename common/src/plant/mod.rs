@@ -162,8 +162,10 @@ impl Plant {
         }
         let w = rotor_wrench(&self.airframe, &self.state.rotor_speed_rad_s);
         let f_dist = self.state.attitude.rotate_inv(self.disturbance.force_ned_n());
+        let v_frd = self.state.attitude.rotate_inv(self.state.velocity_ned_m_s);
+        let d = self.airframe.rotor_drag_n_s_m;
         let m = self.airframe.mass_kg;
-        [f_dist[0] / m, f_dist[1] / m, (f_dist[2] - w.thrust_n) / m]
+        [(f_dist[0] - d * v_frd[0]) / m, (f_dist[1] - d * v_frd[1]) / m, (f_dist[2] - w.thrust_n) / m]
     }
 
     fn sample_imu(&mut self) {

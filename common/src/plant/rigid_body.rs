@@ -2,7 +2,8 @@
 //! 000 corrections 3-6), written in FRD/NED so it needs no per-equation sign
 //! changes: rotor geometry comes from [`crate::airframe::PLUS_ROTORS`].
 //!
-//! Translational: `m vdot_ned = m g e_z + R_ned_frd (-T e_z) + F_dist`.
+//! Translational: `m vdot_ned = m g e_z + R_ned_frd (-T e_z - D v_xy_frd) + F_dist`
+//! (D: rotor drag, against the body's horizontal velocity).
 //! Rotational: `I wdot = tau_rotors + tau_dist - w x (I w) - w x h_rotors -
 //! Jr sum(s_i Omegadot_i) e_z`, where `h_rotors = Jr sum(s_i Omega_i) e_z` is
 //! the rotors' angular momentum (s_i = +1 clockwise seen from above).
@@ -93,7 +94,10 @@ pub fn derivative(af: &Airframe, s: &RigidBodyState, u: &Inputs) -> StateDerivat
         rotor_accel[i] = (u.rotor_speed_target_rad_s[i] - s.rotor_speed_rad_s[i]) / af.motor_time_constant_s;
         spin_accel_z += af.rotors()[i].spin.sign_z_frd() * rotor_accel[i];
     }
-    let thrust_ned = s.attitude.rotate([0.0, 0.0, -wrench.thrust_n]);
+    // Rotor drag acts in the rotor plane against the body's velocity.
+    let v_frd = s.attitude.rotate_inv(s.velocity_ned_m_s);
+    let d = af.rotor_drag_n_s_m;
+    let thrust_ned = s.attitude.rotate([-d * v_frd[0], -d * v_frd[1], -wrench.thrust_n]);
     let m = af.mass_kg;
     let accel = [
         (thrust_ned[0] + u.force_ned_n[0]) / m,

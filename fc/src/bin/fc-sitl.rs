@@ -1,12 +1,18 @@
 //! `fc-sitl`: the flight controller on the host.
 //!
-//! - `fc-sitl design`: gains of the thesis's controllers.
+//! - `fc-sitl run`: the SITL vehicle on UDP (and serial), for QGroundControl,
+//!   MAVProxy, pymavlink or the `gcs` daemon;
+//! - `fc-sitl fly`: an offline lockstep flight of a scenario, with metrics;
+//! - `fc-sitl design`: gains of the thesis's controllers;
+//! - `fc-sitl params`: the parameter table.
 
 use clap::{Parser, Subcommand};
 use fc::sitl::design::{self, DesignArgs};
+use fc::sitl::fly::{self, FlyArgs};
+use fc::sitl::run::{self, RunArgs};
 
 #[derive(Parser, Debug)]
-#[command(name = "fc-sitl", version, about = "Vetor flight controller on the host: design tools and SITL vehicle")]
+#[command(name = "fc-sitl", version, about = "Vetor flight controller on the host: SITL vehicle, flights and design")]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -14,14 +20,27 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Run the SITL vehicle on a MAVLink link.
+    Run(RunArgs),
+    /// Fly a scenario offline (lockstep) and print per-axis metrics.
+    Fly(FlyArgs),
     /// Print the gains, closed-loop poles and Riccati solutions of a controller.
     Design(DesignArgs),
+    /// Print the parameter table.
+    Params {
+        /// As JSON (the only format).
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match &cli.command {
+        Command::Run(args) => run::run(args),
+        Command::Fly(args) => fly::run(args),
         Command::Design(args) => design::run(args),
+        Command::Params { .. } => Ok(fc::sitl::params_json()),
     };
     match result {
         Ok(text) => print!("{text}"),

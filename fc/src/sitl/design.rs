@@ -35,9 +35,12 @@ pub struct DesignArgs {
     /// LQR weight on rate error [1/(rad/s)^2] (default: Bryson, 1/13.96^2).
     #[arg(long)]
     pub q_rate: Option<f64>,
-    /// LQR weight on each input (default: Bryson, 1/20^2).
+    /// LQR weight on the roll and pitch inputs (default: Bryson, 1/20^2).
     #[arg(long)]
     pub r: Option<f64>,
+    /// LQR weight on the yaw input (default: the thesis's, equal to --r).
+    #[arg(long)]
+    pub r_yaw: Option<f64>,
     /// Body rates p,q,r [rad/s] at which to show one time-varying LQR step.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub rates: Option<Vec<f64>>,
@@ -116,6 +119,7 @@ pub fn run(args: &DesignArgs) -> Result<String, String> {
         q_angle: args.q_angle.unwrap_or(thesis.q_angle),
         q_rate: args.q_rate.unwrap_or(thesis.q_rate),
         r: args.r.unwrap_or(thesis.r),
+        r_yaw: args.r_yaw.or(args.r).unwrap_or(thesis.r_yaw),
     };
     let header = json!({
         "airframe": args.airframe,
@@ -143,9 +147,12 @@ pub fn run(args: &DesignArgs) -> Result<String, String> {
         DesignKind::Lqr => {
             let axes = lqr_design(&params, w).map_err(|e| format!("LQR: {e}"))?;
             out_json["controller"] = json!("lqr");
-            out_json["weights"] = json!({"q_angle": w.q_angle, "q_rate": w.q_rate, "r": w.r});
+            out_json["weights"] = json!({"q_angle": w.q_angle, "q_rate": w.q_rate, "r": w.r, "r_yaw": w.r_yaw});
             out_json["axes"] = json!(axes.iter().map(axis_json).collect::<Vec<_>>());
-            text += &format!("steady-state LQR, Q = diag({:.6}, {:.6}), R = {}\n", w.q_angle, w.q_rate, w.r);
+            text += &format!(
+                "steady-state LQR, Q = diag({:.6}, {:.6}), R = {} (yaw {})\n",
+                w.q_angle, w.q_rate, w.r, w.r_yaw
+            );
             for d in &axes {
                 text += &axis_text(d);
             }
@@ -155,7 +162,7 @@ pub fn run(args: &DesignArgs) -> Result<String, String> {
             let k = *tv.k();
             let p = *tv.p();
             out_json["controller"] = json!("tvlqr");
-            out_json["weights"] = json!({"q_angle": w.q_angle, "q_rate": w.q_rate, "r": w.r});
+            out_json["weights"] = json!({"q_angle": w.q_angle, "q_rate": w.q_rate, "r": w.r, "r_yaw": w.r_yaw});
             out_json["state"] = json!(["roll", "p", "pitch", "q", "yaw", "r"]);
             out_json["k_hover"] = mat_json(&k);
             out_json["riccati_hover"] = mat_json(&p);

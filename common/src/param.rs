@@ -1,0 +1,423 @@
+//! The one parameter table of the flight controller.
+//!
+//! Every gain and limit is declared here once: name (at most 16 characters,
+//! the MAVLink limit), stable index (its position; append only), type,
+//! default, range, unit, group and doc. The flight controller serves these
+//! over the MAVLink parameter protocol; the ground station joins the same
+//! metadata to live values.
+//!
+//! ```
+//! use common::param::{self, PARAMS};
+//! assert_eq!(PARAMS[param::PP_OMEGA_N.0].name, "PP_OMEGA_N");
+//! assert_eq!(param::find("pp_omega_n"), Some(param::PP_OMEGA_N));
+//! ```
+
+/// The stored type of a parameter (MAVLink MAV_PARAM_TYPE REAL32 or INT32).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ParamType {
+    Real32,
+    Int32,
+}
+
+impl ParamType {
+    pub const fn name(self) -> &'static str {
+        match self {
+            ParamType::Real32 => "REAL32",
+            ParamType::Int32 => "INT32",
+        }
+    }
+}
+
+/// Index of a parameter in [`PARAMS`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct ParamId(pub usize);
+
+/// Declaration of one parameter.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParamMeta {
+    pub name: &'static str,
+    pub ty: ParamType,
+    pub default: f32,
+    pub min: f32,
+    pub max: f32,
+    pub unit: &'static str,
+    pub group: &'static str,
+    pub doc: &'static str,
+}
+
+/// A parameter value as stored.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ParamValue {
+    Real(f32),
+    Int(i32),
+}
+
+impl ParamValue {
+    pub fn as_f32(self) -> f32 {
+        match self {
+            ParamValue::Real(v) => v,
+            ParamValue::Int(i) => i as f32,
+        }
+    }
+}
+
+/// Why a value was refused.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ParamError {
+    UnknownName,
+    NotFinite,
+    OutOfRange {
+        min: f32,
+        max: f32,
+    },
+    NotAnInteger,
+    WrongType,
+    /// The parameter cannot change in the current state (why).
+    Locked(&'static str),
+    /// The value is in range but the design it feeds has no solution.
+    DesignFailed,
+}
+
+impl core::fmt::Display for ParamError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ParamError::UnknownName => write!(f, "unknown parameter"),
+            ParamError::NotFinite => write!(f, "value is not finite"),
+            ParamError::OutOfRange { min, max } => write!(f, "value out of range [{min}, {max}]"),
+            ParamError::NotAnInteger => write!(f, "value must be an integer"),
+            ParamError::WrongType => write!(f, "wrong parameter type"),
+            ParamError::Locked(why) => write!(f, "{why}"),
+            ParamError::DesignFailed => write!(f, "no controller design for this value"),
+        }
+    }
+}
+
+impl ParamMeta {
+    /// Check a candidate value against type and range.
+    pub fn check(&self, value: f32) -> Result<ParamValue, ParamError> {
+        if !value.is_finite() {
+            return Err(ParamError::NotFinite);
+        }
+        if value < self.min || value > self.max {
+            return Err(ParamError::OutOfRange { min: self.min, max: self.max });
+        }
+        match self.ty {
+            ParamType::Real32 => Ok(ParamValue::Real(value)),
+            ParamType::Int32 => {
+                if libm::roundf(value) != value {
+                    return Err(ParamError::NotAnInteger);
+                }
+                Ok(ParamValue::Int(value as i32))
+            }
+        }
+    }
+
+    pub fn default_value(&self) -> ParamValue {
+        match self.ty {
+            ParamType::Real32 => ParamValue::Real(self.default),
+            ParamType::Int32 => ParamValue::Int(self.default as i32),
+        }
+    }
+}
+
+macro_rules! params {
+    ($( $id:ident : $ty:ident = $def:expr, [$min:expr, $max:expr], $unit:literal, $group:literal, $doc:literal; )*) => {
+        params!(@ids 0usize, $($id,)*);
+        /// Every parameter; the position is the MAVLink param_index.
+        pub const PARAMS: &[ParamMeta] = &[
+            $( ParamMeta { name: stringify!($id), ty: ParamType::$ty, default: $def, min: $min, max: $max, unit: $unit, group: $group, doc: $doc }, )*
+        ];
+    };
+    (@ids $n:expr, $id:ident, $($rest:ident,)*) => {
+        pub const $id: ParamId = ParamId($n);
+        params!(@ids $n + 1usize, $($rest,)*);
+    };
+    (@ids $n:expr,) => {};
+}
+
+/// Controller selection values of [`CTRL_TYPE`].
+pub mod controller {
+    pub const POLE_PLACEMENT: i32 = 0;
+    pub const LQR: i32 = 1;
+    pub const TVLQR: i32 = 2;
+    pub const PID: i32 = 3;
+    pub const NAMES: [&str; 4] = ["pole-placement", "lqr", "tvlqr", "pid"];
+}
+
+// Bryson defaults of document 000: 1/3.14^2, 1/13.96^2, 1/20^2.
+params! {
+    CTRL_TYPE: Int32 = 0.0, [0.0, 3.0], "", "control", "Attitude controller: 0 pole placement (thesis), 1 steady-state LQR, 2 time-varying LQR, 3 cascaded PID. Changes only while disarmed.";
+    CTRL_INT_EN: Int32 = 0.0, [0.0, 1.0], "", "control", "Integral action on the state-feedback laws (0 reproduces the document's laws exactly).";
+    CTRL_INT_RATE: Real32 = 1.0, [0.0, 5.0], "1/s", "control", "Integral rate of the state-feedback laws: the angle gain times this acts on the integrated angle error.";
+    CTRL_INT_MAX: Real32 = 1.0, [0.0, 10.0], "N", "control", "Largest control input the integral term may contribute (U_yaw in N m).";
+    PP_OMEGA_N: Real32 = 10.0, [1.0, 40.0], "rad/s", "pole placement", "Natural frequency of the placed closed-loop poles (thesis: 10).";
+    PP_ZETA: Real32 = 0.8, [0.1, 2.0], "", "pole placement", "Damping ratio of the placed closed-loop poles (thesis: 0.8).";
+    LQR_Q_ANG: Real32 = 0.101_424_2, [1e-6, 1e4], "1/rad^2", "lqr", "LQR weight on angle error (Bryson, thesis: 1/3.14^2).";
+    LQR_Q_RATE: Real32 = 0.005_131_3, [1e-8, 1e4], "s^2/rad^2", "lqr", "LQR weight on rate error (Bryson, thesis: 1/13.96^2).";
+    LQR_R: Real32 = 0.0025, [1e-6, 1e4], "1/N^2", "lqr", "LQR weight on each control input (Bryson, thesis: 1/20^2).";
+    ATT_ROLL_P: Real32 = 6.5, [0.0, 20.0], "1/s", "pid", "Roll angle gain: rate setpoint per angle error.";
+    ATT_PITCH_P: Real32 = 6.5, [0.0, 20.0], "1/s", "pid", "Pitch angle gain: rate setpoint per angle error.";
+    ATT_YAW_P: Real32 = 2.8, [0.0, 20.0], "1/s", "pid", "Yaw angle gain: rate setpoint per angle error.";
+    RATE_ROLL_P: Real32 = 25.0, [0.0, 200.0], "1/s", "pid", "Roll rate proportional gain (angular acceleration per rate error).";
+    RATE_ROLL_I: Real32 = 20.0, [0.0, 500.0], "1/s^2", "pid", "Roll rate integral gain.";
+    RATE_ROLL_D: Real32 = 0.3, [0.0, 10.0], "", "pid", "Roll rate derivative gain.";
+    RATE_PITCH_P: Real32 = 25.0, [0.0, 200.0], "1/s", "pid", "Pitch rate proportional gain.";
+    RATE_PITCH_I: Real32 = 20.0, [0.0, 500.0], "1/s^2", "pid", "Pitch rate integral gain.";
+    RATE_PITCH_D: Real32 = 0.3, [0.0, 10.0], "", "pid", "Pitch rate derivative gain.";
+    RATE_YAW_P: Real32 = 15.0, [0.0, 200.0], "1/s", "pid", "Yaw rate proportional gain.";
+    RATE_YAW_I: Real32 = 5.0, [0.0, 500.0], "1/s^2", "pid", "Yaw rate integral gain.";
+    RATE_YAW_D: Real32 = 0.0, [0.0, 10.0], "", "pid", "Yaw rate derivative gain.";
+    RATE_I_MAX: Real32 = 30.0, [0.0, 500.0], "rad/s^2", "pid", "Limit of each rate integrator.";
+    ATT_ANG_MAX: Real32 = 35.0, [5.0, 80.0], "deg", "limits", "Largest roll and pitch setpoint.";
+    ATT_RATE_MAX: Real32 = 220.0, [10.0, 1000.0], "deg/s", "limits", "Largest roll and pitch rate setpoint.";
+    ATT_YRATE_MAX: Real32 = 200.0, [10.0, 1000.0], "deg/s", "limits", "Largest yaw rate setpoint.";
+    EST_KP: Real32 = 0.05, [0.0, 20.0], "1/s", "estimator", "Attitude estimator: accelerometer correction gain in flight (low: in flight the accelerometer also measures manoeuvres).";
+    EST_KI: Real32 = 0.05, [0.0, 5.0], "1/s^2", "estimator", "Attitude estimator: gyro bias estimation gain (on the ground only).";
+    ARM_MAX_TILT: Real32 = 10.0, [1.0, 90.0], "deg", "commander", "Arming refused above this tilt.";
+    ARM_THR_MAX: Real32 = 0.1, [0.0, 1.0], "", "commander", "Arming refused above this normalised thrust setpoint.";
+    FS_RC_TIMEOUT: Real32 = 0.5, [0.1, 10.0], "s", "failsafe", "RC input loss failsafe delay.";
+    FS_GCS_TIMEOUT: Real32 = 5.0, [0.5, 60.0], "s", "failsafe", "Ground-station heartbeat loss failsafe delay.";
+    FS_GCS_ENABLE: Int32 = 1.0, [0.0, 1.0], "", "failsafe", "Ground-station loss failsafe while flying on ground-station setpoints.";
+    FS_DESC_THR: Real32 = 0.85, [0.0, 1.0], "", "failsafe", "Failsafe descent thrust as a fraction of hover thrust.";
+    FS_DESC_TIME: Real32 = 10.0, [0.0, 120.0], "s", "failsafe", "Failsafe descent time before disarming.";
+    RC_MAP_ROLL: Int32 = 1.0, [1.0, 6.0], "", "rc", "RC channel of roll.";
+    RC_MAP_PITCH: Int32 = 2.0, [1.0, 6.0], "", "rc", "RC channel of pitch.";
+    RC_MAP_THR: Int32 = 3.0, [1.0, 6.0], "", "rc", "RC channel of throttle.";
+    RC_MAP_YAW: Int32 = 4.0, [1.0, 6.0], "", "rc", "RC channel of yaw rate.";
+    RC_MIN_US: Real32 = 1000.0, [800.0, 1500.0], "us", "rc", "RC pulse at stick minimum.";
+    RC_MAX_US: Real32 = 2000.0, [1500.0, 2200.0], "us", "rc", "RC pulse at stick maximum.";
+    RC_DZ_US: Real32 = 10.0, [0.0, 100.0], "us", "rc", "RC deadband around centre (roll, pitch, yaw).";
+    THR_HOVER: Real32 = 0.2749, [0.05, 0.9], "", "mixer", "Normalised thrust that holds the vehicle (used by failsafe descent and offline flights).";
+    LQR_R_YAW: Real32 = 1.04, [1e-6, 1e4], "1/(N m)^2", "lqr", "LQR weight on the yaw input (Bryson on the yaw authority, 1/0.98^2; the thesis's 0.0025 makes the yaw loop faster than the motors and it limit-cycles).";
+    EST_KP_GND: Real32 = 2.0, [0.0, 20.0], "1/s", "estimator", "Attitude estimator: accelerometer correction gain while disarmed (at rest it measures gravity only).";
+}
+
+/// Case-insensitive lookup by name (MAVProxy upper-cases names).
+pub fn find(name: &str) -> Option<ParamId> {
+    PARAMS.iter().position(|p| p.name.eq_ignore_ascii_case(name)).map(ParamId)
+}
+
+/// Look up a MAVLink param_id field: up to 16 bytes, NUL-padded.
+pub fn find_bytes(name: &[u8]) -> Option<ParamId> {
+    let end = name.iter().position(|&b| b == 0).unwrap_or(name.len());
+    core::str::from_utf8(&name[..end]).ok().and_then(find)
+}
+
+/// The parameter values of a vehicle, indexed by [`ParamId`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParamSet {
+    values: [ParamValue; PARAMS.len()],
+}
+
+impl Default for ParamSet {
+    fn default() -> Self {
+        let mut values = [ParamValue::Real(0.0); PARAMS.len()];
+        for (v, meta) in values.iter_mut().zip(PARAMS) {
+            *v = meta.default_value();
+        }
+        Self { values }
+    }
+}
+
+impl ParamSet {
+    pub fn get(&self, id: ParamId) -> ParamValue {
+        self.values[id.0]
+    }
+
+    pub fn f32(&self, id: ParamId) -> f32 {
+        self.values[id.0].as_f32()
+    }
+
+    pub fn i32(&self, id: ParamId) -> i32 {
+        match self.values[id.0] {
+            ParamValue::Int(i) => i,
+            ParamValue::Real(v) => v as i32,
+        }
+    }
+
+    /// Set after checking type and range; the old value stays on error.
+    pub fn set(&mut self, id: ParamId, value: f32) -> Result<ParamValue, ParamError> {
+        let meta = PARAMS.get(id.0).ok_or(ParamError::UnknownName)?;
+        let v = meta.check(value)?;
+        self.values[id.0] = v;
+        Ok(v)
+    }
+
+    /// Serialise for storage: `VTP1`, count, then (name[16], value bits) per
+    /// parameter, then a CRC-32. Stored by name so that a table that grows
+    /// still reads old files.
+    pub fn encode(&self, out: &mut [u8]) -> Option<usize> {
+        let need = Self::encoded_len();
+        if out.len() < need {
+            return None;
+        }
+        out[..4].copy_from_slice(b"VTP1");
+        out[4..8].copy_from_slice(&(PARAMS.len() as u32).to_le_bytes());
+        let mut at = 8;
+        for (meta, v) in PARAMS.iter().zip(&self.values) {
+            let mut name = [0u8; 16];
+            name[..meta.name.len()].copy_from_slice(meta.name.as_bytes());
+            out[at..at + 16].copy_from_slice(&name);
+            let bits = match v {
+                ParamValue::Real(f) => f.to_bits(),
+                ParamValue::Int(i) => *i as u32,
+            };
+            out[at + 16..at + 20].copy_from_slice(&bits.to_le_bytes());
+            at += 20;
+        }
+        let crc = crc32(&out[..at]);
+        out[at..at + 4].copy_from_slice(&crc.to_le_bytes());
+        Some(at + 4)
+    }
+
+    pub const fn encoded_len() -> usize {
+        8 + 20 * PARAMS.len() + 4
+    }
+
+    /// Read stored values; entries with unknown names or invalid values are
+    /// skipped (their defaults stay). Returns how many were applied, or
+    /// `None` if the data is not a valid parameter image.
+    pub fn decode(&mut self, data: &[u8]) -> Option<usize> {
+        if data.len() < 12 || &data[..4] != b"VTP1" {
+            return None;
+        }
+        let n = u32::from_le_bytes(data[4..8].try_into().ok()?) as usize;
+        let end = 8 + 20 * n;
+        if data.len() < end + 4 || crc32(&data[..end]) != u32::from_le_bytes(data[end..end + 4].try_into().ok()?) {
+            return None;
+        }
+        let mut applied = 0;
+        for k in 0..n {
+            let rec = &data[8 + 20 * k..8 + 20 * (k + 1)];
+            let Some(id) = find_bytes(&rec[..16]) else { continue };
+            let bits = u32::from_le_bytes(rec[16..20].try_into().ok()?);
+            let value = match PARAMS[id.0].ty {
+                ParamType::Real32 => f32::from_bits(bits),
+                ParamType::Int32 => bits as i32 as f32,
+            };
+            if self.set(id, value).is_ok() {
+                applied += 1;
+            }
+        }
+        Some(applied)
+    }
+}
+
+/// CRC-32 (IEEE 802.3), bitwise: small code for the firmware.
+pub fn crc32(data: &[u8]) -> u32 {
+    let mut crc = 0xFFFF_FFFFu32;
+    for &b in data {
+        crc ^= b as u32;
+        for _ in 0..8 {
+            let mask = (crc & 1).wrapping_neg();
+            crc = (crc >> 1) ^ (0xEDB8_8320 & mask);
+        }
+    }
+    !crc
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The MAVLink param_index of each name is part of the protocol: a ground
+    /// station may cache it. Append new parameters; never reorder.
+    const FROZEN: &[&str] = &[
+        "CTRL_TYPE",
+        "CTRL_INT_EN",
+        "CTRL_INT_RATE",
+        "CTRL_INT_MAX",
+        "PP_OMEGA_N",
+        "PP_ZETA",
+        "LQR_Q_ANG",
+        "LQR_Q_RATE",
+        "LQR_R",
+        "ATT_ROLL_P",
+        "ATT_PITCH_P",
+        "ATT_YAW_P",
+        "RATE_ROLL_P",
+        "RATE_ROLL_I",
+        "RATE_ROLL_D",
+        "RATE_PITCH_P",
+        "RATE_PITCH_I",
+        "RATE_PITCH_D",
+        "RATE_YAW_P",
+        "RATE_YAW_I",
+        "RATE_YAW_D",
+        "RATE_I_MAX",
+        "ATT_ANG_MAX",
+        "ATT_RATE_MAX",
+        "ATT_YRATE_MAX",
+        "EST_KP",
+        "EST_KI",
+        "ARM_MAX_TILT",
+        "ARM_THR_MAX",
+        "FS_RC_TIMEOUT",
+        "FS_GCS_TIMEOUT",
+        "FS_GCS_ENABLE",
+        "FS_DESC_THR",
+        "FS_DESC_TIME",
+        "RC_MAP_ROLL",
+        "RC_MAP_PITCH",
+        "RC_MAP_THR",
+        "RC_MAP_YAW",
+        "RC_MIN_US",
+        "RC_MAX_US",
+        "RC_DZ_US",
+        "THR_HOVER",
+        "LQR_R_YAW",
+        "EST_KP_GND",
+    ];
+
+    #[test]
+    fn names_are_unique_short_and_indices_stable() {
+        for (i, p) in PARAMS.iter().enumerate() {
+            assert!(p.name.len() <= 16 && !p.name.is_empty(), "{}", p.name);
+            assert!(p.name.bytes().all(|b| b.is_ascii_uppercase() || b.is_ascii_digit() || b == b'_'));
+            for q in &PARAMS[i + 1..] {
+                assert_ne!(p.name, q.name);
+            }
+            assert!(p.min <= p.default && p.default <= p.max, "{} default out of range", p.name);
+            assert!(!p.doc.is_empty() && !p.group.is_empty());
+            if p.ty == ParamType::Int32 {
+                assert_eq!(p.default.fract(), 0.0);
+            }
+        }
+        assert!(PARAMS.len() >= FROZEN.len());
+        for (i, name) in FROZEN.iter().enumerate() {
+            assert_eq!(PARAMS[i].name, *name, "index {i} moved");
+        }
+        assert_eq!(PARAMS[PP_OMEGA_N.0].name, "PP_OMEGA_N");
+        assert_eq!(PARAMS[THR_HOVER.0].name, "THR_HOVER");
+    }
+
+    #[test]
+    fn bad_values_are_refused_and_leave_the_old_value() {
+        let mut s = ParamSet::default();
+        assert_eq!(s.set(PP_OMEGA_N, f32::NAN), Err(ParamError::NotFinite));
+        assert_eq!(s.set(PP_OMEGA_N, f32::INFINITY), Err(ParamError::NotFinite));
+        assert!(matches!(s.set(PP_OMEGA_N, 100.0), Err(ParamError::OutOfRange { .. })));
+        assert_eq!(s.set(CTRL_TYPE, 1.5), Err(ParamError::NotAnInteger));
+        assert_eq!(s.f32(PP_OMEGA_N), 10.0);
+        assert_eq!(s.set(CTRL_TYPE, 2.0), Ok(ParamValue::Int(2)));
+        assert_eq!(find("nope"), None);
+        assert_eq!(find_bytes(b"PP_ZETA\0\0\0\0\0\0\0\0\0"), Some(PP_ZETA));
+    }
+
+    #[test]
+    fn storage_round_trips_and_rejects_corruption() {
+        let mut s = ParamSet::default();
+        s.set(PP_OMEGA_N, 12.5).unwrap();
+        s.set(CTRL_TYPE, 3.0).unwrap();
+        let mut buf = [0u8; ParamSet::encoded_len()];
+        let n = s.encode(&mut buf).unwrap();
+        let mut back = ParamSet::default();
+        assert_eq!(back.decode(&buf[..n]), Some(PARAMS.len()));
+        assert_eq!(back, s);
+        buf[20] ^= 0x40;
+        let mut other = ParamSet::default();
+        assert_eq!(other.decode(&buf[..n]), None, "a flipped bit must be caught by the CRC");
+        assert_eq!(other, ParamSet::default());
+        assert_eq!(other.decode(&buf[..10]), None);
+    }
+}

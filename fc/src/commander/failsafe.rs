@@ -1,0 +1,46 @@
+//! Failsafes: what to do when the pilot's or the ground station's link is lost.
+//!
+//! The action is the same for both: level the vehicle, descend at a thrust
+//! below hover, and disarm after the descent time.
+
+use core::fmt;
+
+/// Why the failsafe is active.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FailsafeReason {
+    RcLoss,
+    GcsLoss,
+    ImuFault,
+}
+
+impl fmt::Display for FailsafeReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            FailsafeReason::RcLoss => "Failsafe: RC lost, levelling and descending",
+            FailsafeReason::GcsLoss => "Failsafe: ground station lost, levelling and descending",
+            FailsafeReason::ImuFault => "Failsafe: IMU fault, descending",
+        })
+    }
+}
+
+/// An active failsafe.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Failsafe {
+    pub reason: FailsafeReason,
+    pub since_us: u64,
+}
+
+impl Failsafe {
+    /// Whether the descent is over and the vehicle must disarm.
+    pub fn descent_over(&self, now_us: u64, descent_s: f32) -> bool {
+        now_us.saturating_sub(self.since_us) as f32 * 1e-6 >= descent_s
+    }
+}
+
+/// Age in seconds of an event at `then_us`, or infinity if it never happened.
+pub fn age_s(now_us: u64, then_us: Option<u64>) -> f32 {
+    match then_us {
+        Some(t) => now_us.saturating_sub(t) as f32 * 1e-6,
+        None => f32::INFINITY,
+    }
+}

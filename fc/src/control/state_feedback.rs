@@ -1,0 +1,204 @@
+//! The state-feedback laws of document 000 on `x = [angle, rate]` per axis:
+//! `u = -K (x - x_sp) - u_i`, where the optional integral action
+//! `u_i = K_angle * CTRL_INT_RATE * integral(angle error)` removes the steady
+//! offset a constant disturbance leaves (model.md correction 13). With it off
+//! the law is the document's exactly.
+//!
+//! The gains come from one of three designs, computed on the vehicle:
+//! discrete pole placement (Sylvester on the ZOH pair), steady-state DLQR,
+//! or the time-varying LQR (one ZOH + Riccati step per sample).
+
+use super::{AttitudeSetpoint, AttitudeState, ControlInputs, angle_error, axis_saturated};
+use common::design::DesignError;
+use common::design::attitude::{AttitudeParams, LqrWeights, TvLqr, lqr_design, pole_placement};
+use common::design::sylvester::SecondOrder;
+use common::matrix::Mat;
+use common::mixer::Saturation;
+
+/// Where the gain comes from.
+// The core cannot box: both variants live in place (no heap on the vehicle).
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Gains {
+    /// Fixed per-axis gains `[K_angle, K_rate]`.
+    PerAxis([[f32; 2]; 3]),
+    /// The time-varying LQR: `K` (3x6 on `[roll p pitch q yaw r]`) updated every sample.
+    TimeVarying(TvLqr<f32>),
+}
+
+/// Integral action settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IntegralAction {
+    pub enabled: bool,
+    /// 1/s: the integral gain is `K_angle * rate`.
+    pub rate_per_s: f32,
+    /// Limit of `|u_i|` per axis.
+    pub max: f32,
+}
+
+impl IntegralAction {
+    pub const OFF: Self = Self { enabled: false, rate_per_s: 0.0, max: 0.0 };
+}
+
+/// A state-feedback attitude controller.
+#[derive(Clone, Debug)]
+pub struct StateFeedback {
+    gains: Gains,
+    integral: IntegralAction,
+    /// `u_i` per axis.
+    integrator: [f32; 3],
+}
+
+/// Pole-placement gains on the ZOH pair (discrete, as the vehicle runs it).
+pub fn pole_placement_gains(params: &AttitudeParams<f32>, poles: SecondOrder<f64>) -> Result<Gains, DesignError> {
+    let d = pole_placement(params, poles)?;
+    Ok(Gains::PerAxis(d.map(|a| [a.k_discrete[(0, 0)], a.k_discrete[(0, 1)]])))
+}
+
+/// Steady-state DLQR gains.
+pub fn lqr_gains(params: &AttitudeParams<f32>, w: LqrWeights<f32>) -> Result<Gains, DesignError> {
+    let d = lqr_design(params, w)?;
+    Ok(Gains::PerAxis(d.map(|a| [a.k_discrete[(0, 0)], a.k_discrete[(0, 1)]])))
+}
+
+/// The time-varying LQR, started at its hover solution.
+pub fn tvlqr_gains(params: &AttitudeParams<f32>, w: LqrWeights<f32>) -> Result<Gains, DesignError> {
+    Ok(Gains::TimeVarying(TvLqr::new(*params, w)?))
+}
+
+impl StateFeedback {
+    pub fn new(gains: Gains, integral: IntegralAction) -> Self {
+        Self { gains, integral, integrator: [0.0; 3] }
+    }
+
+    pub fn gains(&self) -> &Gains {
+        &self.gains
+    }
+
+    pub fn set_integral(&mut self, integral: IntegralAction) {
+        self.integral = integral;
+        if !integral.enabled {
+            self.integrator = [0.0; 3];
+        }
+    }
+
+    pub fn reset(&mut self) {
+        self.integrator = [0.0; 3];
+    }
+
+    /// Keep another instance's integrator (new gains without a bump).
+    pub fn take_integrator_from(&mut self, other: &StateFeedback) {
+        if self.integral.enabled {
+            self.integrator = other.integrator;
+        }
+    }
+
+    /// The angle gain of each axis (for the integral action).
+    fn angle_gain(&self, axis: usize) -> f32 {
+        match &self.gains {
+            Gains::PerAxis(k) => k[axis][0],
+            Gains::TimeVarying(tv) => tv.k()[(axis, 2 * axis)],
+        }
+    }
+
+    pub fn step(&mut self, sp: &AttitudeSetpoint, x: &AttitudeState, sat: &Saturation, dt: f32) -> ControlInputs {
+        let e_angle = angle_error(x, sp);
+        let mut e_rate = [0.0; 3];
+        for i in 0..3 {
+            e_rate[i] = x.rate_frd_rad_s[i] - sp.rate_frd_rad_s[i];
+        }
+        let mut u = [0.0f32; 3];
+        match &mut self.gains {
+            Gains::PerAxis(k) => {
+                for i in 0..3 {
+                    u[i] = -(k[i][0] * e_angle[i] + k[i][1] * e_rate[i]);
+                }
+            }
+            Gains::TimeVarying(tv) => {
+                // A failed update (non-finite rates) keeps the previous gain.
+                let _ = tv.update(x.rate_frd_rad_s, x.rotor_momentum_z);
+                let err = Mat::<f32, 6, 1>::from_rows([
+                    [e_angle[0]],
+                    [e_rate[0]],
+                    [e_angle[1]],
+                    [e_rate[1]],
+                    [e_angle[2]],
+                    [e_rate[2]],
+                ]);
+                let ku = *tv.k() * err;
+                for i in 0..3 {
+                    u[i] = -ku[(i, 0)];
+                }
+            }
+        }
+        if self.integral.enabled {
+            for i in 0..3 {
+                if !axis_saturated(sat, i) {
+                    let ki = self.angle_gain(i) * self.integral.rate_per_s;
+                    self.integrator[i] =
+                        (self.integrator[i] + ki * e_angle[i] * dt).clamp(-self.integral.max, self.integral.max);
+                }
+                u[i] -= self.integrator[i];
+            }
+        }
+        u
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use common::airframe::Airframe;
+    use common::design::attitude::THESIS_POLES;
+
+    fn params() -> AttitudeParams<f32> {
+        AttitudeParams::from_airframe(&Airframe::quad_plus())
+    }
+
+    #[test]
+    fn without_integral_action_the_law_is_the_documents() {
+        let gains = pole_placement_gains(&params(), THESIS_POLES).unwrap();
+        let Gains::PerAxis(k) = gains else { panic!() };
+        let mut c = StateFeedback::new(gains, IntegralAction::OFF);
+        let x = AttitudeState { euler_rad: [0.1, -0.2, 0.05], rate_frd_rad_s: [0.3, 0.1, -0.2], rotor_momentum_z: 0.0 };
+        let u = c.step(&AttitudeSetpoint::default(), &x, &Saturation::default(), 0.01);
+        for i in 0..3 {
+            let want = -(k[i][0] * x.euler_rad[i] + k[i][1] * x.rate_frd_rad_s[i]);
+            assert!((u[i] - want).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn a_roll_right_error_commands_roll_left_input() {
+        let mut c = StateFeedback::new(lqr_gains(&params(), LqrWeights::thesis()).unwrap(), IntegralAction::OFF);
+        let sp = AttitudeSetpoint { euler_rad: [0.2, 0.0, 0.0], ..AttitudeSetpoint::default() };
+        let u = c.step(&sp, &AttitudeState::default(), &Saturation::default(), 0.01);
+        assert!(u[0] > 0.0, "setpoint right of the state: positive roll input ({u:?})");
+        assert_eq!(u[1], 0.0);
+    }
+
+    #[test]
+    fn integral_action_grows_against_a_persistent_error_and_holds_when_saturated() {
+        let integral = IntegralAction { enabled: true, rate_per_s: 1.0, max: 1.0 };
+        let mut c = StateFeedback::new(pole_placement_gains(&params(), THESIS_POLES).unwrap(), integral);
+        let x = AttitudeState { euler_rad: [-0.05, 0.0, 0.0], ..AttitudeState::default() };
+        let sp = AttitudeSetpoint::default();
+        let u0 = c.step(&sp, &x, &Saturation::default(), 0.01)[0];
+        for _ in 0..100 {
+            c.step(&sp, &x, &Saturation::default(), 0.01);
+        }
+        let u1 = c.step(&sp, &x, &Saturation::default(), 0.01)[0];
+        assert!(u1 > u0, "{u0} -> {u1}");
+        let sat = Saturation { roll_pitch: true, ..Saturation::default() };
+        let held = c.step(&sp, &x, &sat, 0.01)[0];
+        assert!((c.step(&sp, &x, &sat, 0.01)[0] - held).abs() < 1e-7);
+    }
+
+    #[test]
+    fn time_varying_gain_starts_at_the_steady_state_dlqr() {
+        let tv = tvlqr_gains(&params(), LqrWeights::thesis()).unwrap();
+        let Gains::PerAxis(k) = lqr_gains(&params(), LqrWeights::thesis()).unwrap() else { panic!() };
+        let Gains::TimeVarying(t) = tv else { panic!() };
+        assert!((t.k()[(0, 0)] - k[0][0]).abs() < 1e-3 * k[0][0]);
+    }
+}

@@ -1,0 +1,434 @@
+//! The messages the vehicle sends, and their encoding.
+//!
+//! Queued messages are small descriptors: telemetry is filled in from the
+//! vehicle's state when a frame is encoded, so one queued ATTITUDE becomes a
+//! frame per client, each in that client's MAVLink version with its own
+//! sequence numbers. Payloads are written at their wire offsets (tests check
+//! them against the `mavlink` crate's decoders).
+
+use super::framer::{MAX_FRAME_LEN, RxStats, encode_frame};
+use crate::core::Telemetry;
+use common::param::{PARAMS, ParamId, ParamSet, ParamType, ParamValue};
+use mavlink::MavlinkVersion;
+use mavlink::MessageData;
+use mavlink::dialects::common as m;
+
+/// A message to send.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Outbound {
+    Heartbeat,
+    SysStatus,
+    Attitude,
+    AttitudeQuaternion,
+    AttitudeTarget,
+    ServoOutputRaw,
+    HilActuatorControls,
+    ParamValue(ParamId),
+    CommandAck { command: u16, result: u8, target_system: u8, target_component: u8 },
+    StatusText { severity: u8, text: [u8; 50] },
+    AutopilotVersion,
+    ProtocolVersion,
+    MissionCount { target_system: u8, target_component: u8, mission_type: u8 },
+    FtpNak { target_system: u8, target_component: u8, seq: u16, session: u8, req_opcode: u8 },
+    Ping { target_system: u8, target_component: u8, time_usec: u64, seq: u32 },
+    Timesync { tc1: i64, ts1: i64 },
+    MessageInterval { message_id: u16, interval_us: i32 },
+}
+
+/// MAV_RESULT values.
+pub mod result {
+    pub const ACCEPTED: u8 = 0;
+    pub const TEMPORARILY_REJECTED: u8 = 1;
+    pub const DENIED: u8 = 2;
+    pub const UNSUPPORTED: u8 = 3;
+    pub const FAILED: u8 = 4;
+}
+
+/// MAV_SEVERITY values.
+pub mod severity {
+    pub const CRITICAL: u8 = 2;
+    pub const WARNING: u8 = 4;
+    pub const INFO: u8 = 6;
+}
+
+impl Outbound {
+    /// A STATUSTEXT, truncated to 50 bytes.
+    pub fn status_text(severity: u8, text: &str) -> Self {
+        let mut t = [0u8; 50];
+        let n = text.len().min(50);
+        t[..n].copy_from_slice(&text.as_bytes()[..n]);
+        Outbound::StatusText { severity, text: t }
+    }
+}
+
+/// What the encoder reads to fill in telemetry.
+#[derive(Clone, Copy, Debug)]
+pub struct Context<'a> {
+    pub telemetry: &'a Telemetry,
+    pub params: &'a ParamSet,
+    pub system_id: u8,
+    pub component_id: u8,
+    pub rx: RxStats,
+    pub hil: bool,
+}
+
+/// Per-destination encoder state: version and sequence number.
+#[derive(Clone, Copy, Debug)]
+pub struct Encoder {
+    pub version: MavlinkVersion,
+    sequence: u8,
+}
+
+impl Default for Encoder {
+    fn default() -> Self {
+        Self::new(MavlinkVersion::V2)
+    }
+}
+
+struct Writer {
+    b: [u8; 255],
+}
+
+impl Writer {
+    fn u8(&mut self, at: usize, v: u8) {
+        self.b[at] = v;
+    }
+    fn u16(&mut self, at: usize, v: u16) {
+        self.b[at..at + 2].copy_from_slice(&v.to_le_bytes());
+    }
+    fn u32(&mut self, at: usize, v: u32) {
+        self.b[at..at + 4].copy_from_slice(&v.to_le_bytes());
+    }
+    fn u64(&mut self, at: usize, v: u64) {
+        self.b[at..at + 8].copy_from_slice(&v.to_le_bytes());
+    }
+    fn f32(&mut self, at: usize, v: f32) {
+        self.u32(at, v.to_bits());
+    }
+    fn f32s(&mut self, at: usize, v: &[f32]) {
+        for (i, x) in v.iter().enumerate() {
+            self.f32(at + 4 * i, *x);
+        }
+    }
+    fn bytes(&mut self, at: usize, v: &[u8]) {
+        self.b[at..at + v.len()].copy_from_slice(v);
+    }
+}
+
+pub const VERSION: u32 = 0x0001_0000 | 0xFF; // 0.1.0, FIRMWARE_VERSION_TYPE_OFFICIAL
+
+const MODE_CUSTOM: u8 = 1;
+const MODE_HIL: u8 = 32;
+const MODE_STABILIZE: u8 = 16;
+const MODE_MANUAL_INPUT: u8 = 64;
+const MODE_ARMED: u8 = 128;
+
+impl Encoder {
+    pub fn new(version: MavlinkVersion) -> Self {
+        Self { version, sequence: 0 }
+    }
+
+    /// Encode `msg` into `out`; `None` if it cannot go in this version.
+    pub fn encode(&mut self, msg: &Outbound, ctx: &Context<'_>, out: &mut [u8; MAX_FRAME_LEN]) -> Option<usize> {
+        let mut w = Writer { b: [0; 255] };
+        let t = ctx.telemetry;
+        let boot_ms = (t.time_us / 1000) as u32;
+        // (message id, crc extra, MAVLink 1 length, MAVLink 2 length)
+        let (id, extra, len_v1, len_v2) = match *msg {
+            Outbound::Heartbeat => {
+                w.u32(0, t.controller.max(0) as u32);
+                w.u8(4, 2); // MAV_TYPE_QUADROTOR
+                w.u8(5, 0); // MAV_AUTOPILOT_GENERIC
+                let mut mode = MODE_CUSTOM | MODE_STABILIZE | MODE_MANUAL_INPUT;
+                if t.armed {
+                    mode |= MODE_ARMED;
+                }
+                if ctx.hil {
+                    mode |= MODE_HIL;
+                }
+                w.u8(6, mode);
+                // MAV_STATE: STANDBY, ACTIVE, CRITICAL (failsafe)
+                w.u8(
+                    7,
+                    if t.failsafe.is_some() {
+                        5
+                    } else if t.armed {
+                        4
+                    } else {
+                        3
+                    },
+                );
+                w.u8(8, 3);
+                (m::HEARTBEAT_DATA::ID, m::HEARTBEAT_DATA::EXTRA_CRC, 9, 9)
+            }
+            Outbound::SysStatus => {
+                const GYRO: u32 = 1;
+                const ACCEL: u32 = 2;
+                const RATE: u32 = 0x400;
+                const ATTITUDE: u32 = 0x800;
+                const MOTORS: u32 = 0x8000;
+                const AHRS: u32 = 0x20_0000;
+                const PREARM: u32 = 0x1000_0000;
+                let present = GYRO | ACCEL | RATE | ATTITUDE | MOTORS | AHRS | PREARM;
+                let mut health = RATE | ATTITUDE | MOTORS;
+                if t.imu_healthy {
+                    health |= GYRO | ACCEL;
+                }
+                if t.aligned {
+                    health |= AHRS | PREARM;
+                }
+                w.u32(0, present);
+                w.u32(4, present);
+                w.u32(8, health);
+                w.u16(14, u16::MAX); // battery voltage unknown
+                w.u16(16, u16::MAX); // current unknown (-1)
+                w.u16(20, ctx.rx.crc_errors.min(u16::MAX as u32) as u16);
+                w.u16(24, t.imu_faults.min(u16::MAX as u32) as u16);
+                w.u8(30, 0xFF); // battery remaining unknown (-1)
+                (m::SYS_STATUS_DATA::ID, m::SYS_STATUS_DATA::EXTRA_CRC, 31, 31)
+            }
+            Outbound::Attitude => {
+                let e = t.estimate.euler;
+                w.u32(0, boot_ms);
+                w.f32s(4, &[e.roll_rad, e.pitch_rad, e.yaw_rad]);
+                w.f32s(16, &t.estimate.rate_frd_rad_s);
+                (m::ATTITUDE_DATA::ID, m::ATTITUDE_DATA::EXTRA_CRC, 28, 28)
+            }
+            Outbound::AttitudeQuaternion => {
+                w.u32(0, boot_ms);
+                w.f32s(4, &t.estimate.attitude.to_array());
+                w.f32s(20, &t.estimate.rate_frd_rad_s);
+                (m::ATTITUDE_QUATERNION_DATA::ID, m::ATTITUDE_QUATERNION_DATA::EXTRA_CRC, 32, 48)
+            }
+            Outbound::AttitudeTarget => {
+                let e = t.setpoint.euler_rad;
+                let q = common::frame::Quat::from_euler(common::frame::Euler {
+                    roll_rad: e[0],
+                    pitch_rad: e[1],
+                    yaw_rad: e[2],
+                });
+                w.u32(0, boot_ms);
+                w.f32s(4, &q.to_array());
+                w.f32s(20, &t.setpoint.rate_frd_rad_s);
+                w.f32(32, t.setpoint.thrust);
+                (m::ATTITUDE_TARGET_DATA::ID, m::ATTITUDE_TARGET_DATA::EXTRA_CRC, 37, 37)
+            }
+            Outbound::ServoOutputRaw => {
+                w.u32(0, t.time_us as u32);
+                for (i, p) in t.outputs.esc_pulse_us.iter().enumerate() {
+                    w.u16(4 + 2 * i, *p);
+                }
+                (m::SERVO_OUTPUT_RAW_DATA::ID, m::SERVO_OUTPUT_RAW_DATA::EXTRA_CRC, 21, 21)
+            }
+            Outbound::HilActuatorControls => {
+                w.u64(0, t.time_us);
+                for (i, p) in t.outputs.esc_pulse_us.iter().enumerate() {
+                    w.f32(16 + 4 * i, (*p as f32 - 1000.0) / 1000.0);
+                }
+                w.u8(80, if t.armed { MODE_ARMED | MODE_HIL } else { MODE_HIL });
+                (m::HIL_ACTUATOR_CONTROLS_DATA::ID, m::HIL_ACTUATOR_CONTROLS_DATA::EXTRA_CRC, 81, 81)
+            }
+            Outbound::ParamValue(pid) => {
+                let meta = PARAMS.get(pid.0)?;
+                let (value, ty) = match ctx.params.get(pid) {
+                    ParamValue::Real(v) => (v, 9),
+                    ParamValue::Int(i) => (i as f32, 6), // C-cast encoding
+                };
+                debug_assert!(matches!((meta.ty, ty), (ParamType::Real32, 9) | (ParamType::Int32, 6)));
+                w.f32(0, value);
+                w.u16(4, PARAMS.len() as u16);
+                w.u16(6, pid.0 as u16);
+                w.bytes(8, meta.name.as_bytes());
+                w.u8(24, ty);
+                (m::PARAM_VALUE_DATA::ID, m::PARAM_VALUE_DATA::EXTRA_CRC, 25, 25)
+            }
+            Outbound::CommandAck { command, result, target_system, target_component } => {
+                w.u16(0, command);
+                w.u8(2, result);
+                w.u8(8, target_system);
+                w.u8(9, target_component);
+                (m::COMMAND_ACK_DATA::ID, m::COMMAND_ACK_DATA::EXTRA_CRC, 3, 10)
+            }
+            Outbound::StatusText { severity, text } => {
+                w.u8(0, severity);
+                w.bytes(1, &text);
+                (m::STATUSTEXT_DATA::ID, m::STATUSTEXT_DATA::EXTRA_CRC, 51, 51)
+            }
+            Outbound::AutopilotVersion => {
+                // MAVLINK2 | PARAM_ENCODE_C_CAST | SET_ATTITUDE_TARGET | COMMAND_INT
+                w.u64(0, 0x2000 | 0x2_0000 | 0x40 | 0x8);
+                w.u64(8, 0x5645_544F_5200_0000 | ctx.system_id as u64);
+                w.u32(16, VERSION);
+                w.u16(32, 0x1209); // pid.codes open-source vendor id
+                w.u16(34, 0x0001);
+                (m::AUTOPILOT_VERSION_DATA::ID, m::AUTOPILOT_VERSION_DATA::EXTRA_CRC, 60, 60)
+            }
+            Outbound::ProtocolVersion => {
+                w.u16(0, 200);
+                w.u16(2, 100);
+                w.u16(4, 200);
+                (m::PROTOCOL_VERSION_DATA::ID, m::PROTOCOL_VERSION_DATA::EXTRA_CRC, 22, 22)
+            }
+            Outbound::MissionCount { target_system, target_component, mission_type } => {
+                w.u8(2, target_system);
+                w.u8(3, target_component);
+                w.u8(4, mission_type);
+                (m::MISSION_COUNT_DATA::ID, m::MISSION_COUNT_DATA::EXTRA_CRC, 4, 9)
+            }
+            Outbound::FtpNak { target_system, target_component, seq, session, req_opcode } => {
+                w.u8(1, target_system);
+                w.u8(2, target_component);
+                w.u16(3, seq.wrapping_add(1));
+                w.u8(5, session);
+                w.u8(6, 129); // Nack
+                w.u8(7, 1); // size: one error byte
+                w.u8(8, req_opcode);
+                w.u8(15, 10); // ERR_FileNotFound: the client falls back at once
+                (m::FILE_TRANSFER_PROTOCOL_DATA::ID, m::FILE_TRANSFER_PROTOCOL_DATA::EXTRA_CRC, 254, 254)
+            }
+            Outbound::Ping { target_system, target_component, time_usec, seq } => {
+                w.u64(0, time_usec);
+                w.u32(8, seq);
+                w.u8(12, target_system);
+                w.u8(13, target_component);
+                (m::PING_DATA::ID, m::PING_DATA::EXTRA_CRC, 14, 14)
+            }
+            Outbound::Timesync { tc1, ts1 } => {
+                w.u64(0, tc1 as u64);
+                w.u64(8, ts1 as u64);
+                (m::TIMESYNC_DATA::ID, m::TIMESYNC_DATA::EXTRA_CRC, 16, 16)
+            }
+            Outbound::MessageInterval { message_id, interval_us } => {
+                w.u32(0, interval_us as u32);
+                w.u16(4, message_id);
+                (m::MESSAGE_INTERVAL_DATA::ID, m::MESSAGE_INTERVAL_DATA::EXTRA_CRC, 6, 6)
+            }
+        };
+        let len = if self.version == MavlinkVersion::V1 { len_v1 } else { len_v2 };
+        let n =
+            encode_frame(out, self.version, self.sequence, ctx.system_id, ctx.component_id, id, extra, &w.b[..len])?;
+        self.sequence = self.sequence.wrapping_add(1);
+        Some(n)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::link::framer::Decoder;
+    use common::param;
+
+    fn decode_all(bytes: &[u8]) -> Vec<(MavlinkVersion, m::MavMessage)> {
+        let mut d = Decoder::default();
+        let mut out = Vec::new();
+        d.push(bytes, |f| {
+            use mavlink::Message;
+            out.push((f.version, m::MavMessage::parse(f.version, f.message_id, f.payload).expect("parses")))
+        });
+        out
+    }
+
+    fn telemetry() -> Telemetry {
+        let mut t = Telemetry { time_us: 1_234_000, armed: true, controller: 2, ..Telemetry::default() };
+        t.estimate.euler = common::frame::Euler { roll_rad: 0.1, pitch_rad: -0.2, yaw_rad: 0.3 };
+        t.estimate.rate_frd_rad_s = [0.01, 0.02, 0.03];
+        t.outputs.esc_pulse_us = [1100, 1200, 1300, 1400];
+        t.setpoint.thrust = 0.4;
+        t
+    }
+
+    #[test]
+    fn payloads_decode_with_the_mavlink_crate_in_both_versions() {
+        let t = telemetry();
+        let mut ps = ParamSet::default();
+        ps.set(param::CTRL_TYPE, 2.0).unwrap();
+        let ctx =
+            Context { telemetry: &t, params: &ps, system_id: 1, component_id: 1, rx: RxStats::default(), hil: false };
+        let msgs = [
+            Outbound::Heartbeat,
+            Outbound::SysStatus,
+            Outbound::Attitude,
+            Outbound::AttitudeQuaternion,
+            Outbound::AttitudeTarget,
+            Outbound::ServoOutputRaw,
+            Outbound::ParamValue(param::PP_OMEGA_N),
+            Outbound::ParamValue(param::CTRL_TYPE),
+            Outbound::CommandAck { command: 400, result: 0, target_system: 255, target_component: 190 },
+            Outbound::status_text(severity::INFO, "hello"),
+            Outbound::AutopilotVersion,
+            Outbound::MissionCount { target_system: 255, target_component: 0, mission_type: 0 },
+            Outbound::FtpNak { target_system: 255, target_component: 230, seq: 7, session: 3, req_opcode: 4 },
+            Outbound::Ping { target_system: 255, target_component: 0, time_usec: 99, seq: 5 },
+            Outbound::Timesync { tc1: 5, ts1: 7 },
+            Outbound::MessageInterval { message_id: 30, interval_us: 10_000 },
+        ];
+        for version in [MavlinkVersion::V1, MavlinkVersion::V2] {
+            let mut enc = Encoder::new(version);
+            let mut bytes = Vec::new();
+            for msg in &msgs {
+                let mut out = [0u8; MAX_FRAME_LEN];
+                let n = enc.encode(msg, &ctx, &mut out).unwrap();
+                bytes.extend_from_slice(&out[..n]);
+            }
+            let got = decode_all(&bytes);
+            assert_eq!(got.len(), msgs.len(), "{version:?}");
+            for (v, msg) in &got {
+                assert_eq!(*v, version);
+                match msg {
+                    m::MavMessage::HEARTBEAT(h) => {
+                        assert_eq!(h.mavtype, m::MavType::MAV_TYPE_QUADROTOR);
+                        assert!(h.base_mode.contains(m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED));
+                        assert_eq!(h.system_status, m::MavState::MAV_STATE_ACTIVE);
+                        assert_eq!(h.custom_mode, 2);
+                    }
+                    m::MavMessage::ATTITUDE(a) => {
+                        assert_eq!((a.time_boot_ms, a.roll, a.pitch, a.yaw), (1234, 0.1, -0.2, 0.3));
+                        assert_eq!(a.yawspeed, 0.03);
+                    }
+                    m::MavMessage::SERVO_OUTPUT_RAW(s) => assert_eq!((s.servo1_raw, s.servo4_raw), (1100, 1400)),
+                    m::MavMessage::ATTITUDE_TARGET(a) => assert_eq!(a.thrust, 0.4),
+                    m::MavMessage::PARAM_VALUE(p) => {
+                        let name = p.param_id.to_str().unwrap();
+                        assert_eq!(p.param_count as usize, PARAMS.len());
+                        if name == "CTRL_TYPE" {
+                            assert_eq!((p.param_value, p.param_type), (2.0, m::MavParamType::MAV_PARAM_TYPE_INT32));
+                        } else {
+                            assert_eq!(name, "PP_OMEGA_N");
+                            assert_eq!(p.param_value, 10.0);
+                            assert_eq!(p.param_index as usize, param::PP_OMEGA_N.0);
+                        }
+                    }
+                    m::MavMessage::COMMAND_ACK(a) => {
+                        assert_eq!(a.command, m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM);
+                        assert_eq!(a.result, m::MavResult::MAV_RESULT_ACCEPTED);
+                    }
+                    m::MavMessage::STATUSTEXT(s) => assert_eq!(s.text.to_str().unwrap(), "hello"),
+                    m::MavMessage::FILE_TRANSFER_PROTOCOL(f) => {
+                        assert_eq!((f.target_system, f.target_component), (255, 230));
+                        assert_eq!(&f.payload[..9], &[8, 0, 3, 129, 1, 4, 0, 0, 0]);
+                        assert_eq!(f.payload[12], 10);
+                    }
+                    m::MavMessage::AUTOPILOT_VERSION(a) => assert!(
+                        a.capabilities.contains(m::MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
+                    ),
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn large_ids_are_skipped_on_mavlink1_only() {
+        let t = telemetry();
+        let ps = ParamSet::default();
+        let ctx =
+            Context { telemetry: &t, params: &ps, system_id: 1, component_id: 1, rx: RxStats::default(), hil: false };
+        let mut out = [0u8; MAX_FRAME_LEN];
+        assert!(Encoder::new(MavlinkVersion::V1).encode(&Outbound::ProtocolVersion, &ctx, &mut out).is_none());
+        let n = Encoder::new(MavlinkVersion::V2).encode(&Outbound::ProtocolVersion, &ctx, &mut out).unwrap();
+        match &decode_all(&out[..n])[0].1 {
+            m::MavMessage::PROTOCOL_VERSION(p) => assert_eq!(p.version, 200),
+            other => panic!("{other:?}"),
+        }
+    }
+}

@@ -1,0 +1,104 @@
+//! The output stage: collective thrust and control inputs to ESC pulses.
+//!
+//! `common::mixer` allocates rotor thrusts with saturation priority; here
+//! each thrust becomes an ESC command through eq. 3.36 inverted
+//! (`x = pulse - 1000 us`, `F = a2 x^2 + a1 x + a0`). Disarmed, every
+//! output is the 1000 us disarmed pulse.
+
+use common::airframe::Airframe;
+use common::mixer::{Mixer, Saturation};
+
+/// Pulse that keeps an ESC disarmed (motor stopped).
+pub const DISARMED_PULSE_US: u16 = 1000;
+pub const MAX_PULSE_US: u16 = 2000;
+
+/// What the outputs are.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Outputs {
+    pub esc_pulse_us: [u16; 4],
+    pub rotor_thrust_n: [f32; 4],
+    pub saturation: Saturation,
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct OutputStage {
+    mixer: Mixer<f32>,
+    esc: [f32; 3],
+    command_max: f32,
+    thrust_total_max_n: f32,
+}
+
+impl OutputStage {
+    pub fn new(af: &Airframe) -> Self {
+        Self {
+            mixer: Mixer::new(
+                af.rotors(),
+                af.yaw_torque_per_thrust_m() as f32,
+                af.rotor_thrust_min_n as f32,
+                af.rotor_thrust_max_n as f32,
+            ),
+            esc: [af.esc.a2 as f32, af.esc.a1 as f32, af.esc.a0 as f32],
+            command_max: af.esc.command_max as f32,
+            thrust_total_max_n: 4.0 * af.rotor_thrust_max_n as f32,
+        }
+    }
+
+    /// Total thrust of a normalised thrust setpoint (linear: 1 = all rotors at full thrust).
+    pub fn collective_n(&self, thrust: f32) -> f32 {
+        thrust.clamp(0.0, 1.0) * self.thrust_total_max_n
+    }
+
+    /// ESC command 0..=command_max for a rotor thrust (eq. 3.36 inverted).
+    pub fn command_for_thrust(&self, thrust_n: f32) -> f32 {
+        let [a2, a1, a0] = self.esc;
+        if !(thrust_n > a0) {
+            return 0.0;
+        }
+        let x = (-a1 + libm::sqrtf(a1 * a1 + 4.0 * a2 * (thrust_n - a0))) / (2.0 * a2);
+        x.clamp(0.0, self.command_max)
+    }
+
+    pub fn run(&self, armed: bool, thrust: f32, u: [f32; 3]) -> Outputs {
+        if !armed {
+            return Outputs { esc_pulse_us: [DISARMED_PULSE_US; 4], ..Outputs::default() };
+        }
+        let out = self.mixer.mix([self.collective_n(thrust), u[0], u[1], u[2]]);
+        let mut pulses = [DISARMED_PULSE_US; 4];
+        for i in 0..4 {
+            let x = self.command_for_thrust(out.rotor_thrust_n[i]);
+            pulses[i] = (DISARMED_PULSE_US as f32 + libm::roundf(x * 1000.0 / self.command_max)) as u16;
+        }
+        Outputs { esc_pulse_us: pulses, rotor_thrust_n: out.rotor_thrust_n, saturation: out.saturation }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn disarmed_outputs_the_disarmed_pulse_whatever_the_demand() {
+        let s = OutputStage::new(&Airframe::quad_plus());
+        assert_eq!(s.run(false, 0.9, [5.0, 0.0, 0.0]).esc_pulse_us, [1000; 4]);
+    }
+
+    #[test]
+    fn hover_thrust_gives_the_documents_hover_pulse() {
+        let af = Airframe::quad_plus();
+        let s = OutputStage::new(&af);
+        let hover = (af.mass_kg * af.gravity_m_s2 / (4.0 * af.rotor_thrust_max_n)) as f32;
+        let p = s.run(true, hover, [0.0; 3]).esc_pulse_us;
+        for x in p {
+            assert!((1438..=1442).contains(&x), "{p:?}");
+        }
+    }
+
+    #[test]
+    fn positive_roll_input_speeds_up_the_left_rotor() {
+        let s = OutputStage::new(&Airframe::quad_plus());
+        let p = s.run(true, 0.3, [0.5, 0.0, 0.0]).esc_pulse_us;
+        assert!(p[3] > p[1], "rotor 4 (left) above rotor 2 (right): {p:?}");
+        let p = s.run(true, 0.3, [0.0, 0.5, 0.0]).esc_pulse_us;
+        assert!(p[0] > p[2], "pitch up: front rotor above rear: {p:?}");
+    }
+}

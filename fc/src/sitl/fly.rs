@@ -1,0 +1,194 @@
+//! `fc-sitl fly`: an offline lockstep flight of a scenario, with per-axis
+//! metrics and the flight record.
+
+use super::metrics::{AxisMetrics, Step, axis_metrics, estimation_error};
+use super::scenario::Scenario;
+use super::sim::Sim;
+use crate::control::AttitudeSetpoint;
+use crate::vehicle::VehicleConfig;
+use common::airframe::Airframe;
+use common::frame::Euler;
+use common::param::{self, ParamSet, controller};
+use common::plant::{DisturbanceSpec, ImuSpec, PlantConfig};
+use common::record::RecordSample;
+use serde_json::json;
+
+const DEG: f64 = core::f64::consts::PI / 180.0;
+
+/// The controllers by name.
+pub fn controller_index(name: &str) -> Result<i32, String> {
+    controller::NAMES
+        .iter()
+        .position(|n| *n == name)
+        .map(|i| i as i32)
+        .ok_or_else(|| format!("unknown controller '{name}' (known: {})", controller::NAMES.join(", ")))
+}
+
+/// Options of `fc-sitl fly`.
+#[derive(Clone, Debug, clap::Args)]
+pub struct FlyArgs {
+    #[arg(long, default_value = "quad-plus")]
+    pub airframe: String,
+    /// pole-placement, lqr, tvlqr or pid.
+    #[arg(long, default_value = "pole-placement")]
+    pub controller: String,
+    /// step-roll, step-pitch, step-yaw, initial-attitude, disturbance, gusts, or a TOML file.
+    #[arg(long, default_value = "step-roll")]
+    pub scenario: String,
+    /// Turn on integral action of the state-feedback laws.
+    #[arg(long)]
+    pub integral: bool,
+    /// Extra parameters, NAME=VALUE (repeatable).
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    pub params: Vec<String>,
+    /// Write the flight record as CSV.
+    #[arg(long)]
+    pub out: Option<std::path::PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Result of one flight.
+#[derive(Clone, Debug)]
+pub struct Flight {
+    pub samples: Vec<RecordSample>,
+    pub metrics: [AxisMetrics; 3],
+    /// RMS and largest estimation error per axis (true - estimated) [rad].
+    pub estimation_error: [(f64, f64); 3],
+}
+
+/// Parameters with `NAME=VALUE` overrides, each checked like a PARAM_SET.
+pub fn params_with(overrides: &[String], base: ParamSet) -> Result<ParamSet, String> {
+    let mut ps = base;
+    for o in overrides {
+        let (name, value) = o.split_once('=').ok_or_else(|| format!("--param '{o}' must be NAME=VALUE"))?;
+        let id = param::find(name.trim()).ok_or_else(|| format!("unknown parameter '{name}'"))?;
+        let v: f32 = value.trim().parse().map_err(|_| format!("--param {name}: '{value}' is not a number"))?;
+        ps.set(id, v).map_err(|e| format!("--param {name}: {e}"))?;
+    }
+    Ok(ps)
+}
+
+/// Fly a scenario with a parameter set.
+pub fn fly(af: Airframe, scenario: &Scenario, params: ParamSet) -> Result<Flight, String> {
+    scenario.validate()?;
+    let init = scenario.initial_attitude_deg.map(|d| d * DEG);
+    let plant_cfg = PlantConfig {
+        attitude: Euler { roll_rad: init[0], pitch_rad: init[1], yaw_rad: init[2] },
+        disturbance: DisturbanceSpec {
+            torque_frd_n_m: scenario.disturbance_torque_n_m,
+            gust: scenario.gust_spec(),
+            ..DisturbanceSpec::default()
+        },
+        imu: ImuSpec { noisy: scenario.sensor_noise, ..ImuSpec::default() },
+        seed: scenario.seed,
+        ..PlantConfig::hovering(scenario.altitude_m)
+    };
+    let hover = params.f32(param::THR_HOVER);
+    let mut sim = Sim::new(af, plant_cfg, params, VehicleConfig::default())?;
+    let bias = sim.plant.imu().gyro_bias_rad_s().map(|b| b as f32);
+    let init32 = Euler { roll_rad: init[0] as f32, pitch_rad: init[1] as f32, yaw_rad: init[2] as f32 };
+    sim.vehicle.core_mut().start_in_flight(0, init32, bias, hover);
+    // The reference: level (heading 0) from the start, plus the step.
+    let step_axis = scenario.step_axis()?;
+    let dt = af.sample_time_s;
+    let mut samples = Vec::with_capacity(scenario.samples);
+    for k in 0..scenario.samples {
+        let t = k as f64 * dt;
+        let mut euler = [0.0f32; 3];
+        if let (Some(axis), Some(st)) = (step_axis, &scenario.step)
+            && t >= st.at_s
+        {
+            euler[axis] = (st.deg * DEG) as f32;
+        }
+        let sp = AttitudeSetpoint { euler_rad: euler, rate_frd_rad_s: [0.0; 3], thrust: hover };
+        let now = sim.time_us();
+        sim.vehicle.core_mut().set_setpoint(now, sp);
+        sim.step();
+        samples.push(sim.record_sample());
+    }
+    let metrics = core::array::from_fn(|axis| {
+        let step = match (step_axis, &scenario.step) {
+            (Some(a), Some(st)) if a == axis => Some(Step { at_s: st.at_s, from_rad: 0.0, to_rad: st.deg * DEG }),
+            _ if init[axis] != 0.0 => Some(Step { at_s: 0.0, from_rad: init[axis], to_rad: 0.0 }),
+            _ => None,
+        };
+        axis_metrics(&samples, axis, step)
+    });
+    let estimation_error =
+        core::array::from_fn(|axis| estimation_error(&samples, axis).unwrap_or((f64::NAN, f64::NAN)));
+    Ok(Flight { samples, metrics, estimation_error })
+}
+
+fn metrics_json(m: &AxisMetrics, est: (f64, f64)) -> serde_json::Value {
+    json!({
+        "estimation_error_rms_rad": est.0,
+        "estimation_error_max_rad": est.1,
+        "rise_time_s": m.rise_time_s,
+        "overshoot_pct": m.overshoot_pct,
+        "settling_time_s": m.settling_time_s,
+        "steady_state_error_rad": m.steady_state_error_rad,
+        "rms_error_rad": m.rms_error_rad,
+        "max_abs_error_rad": m.max_abs_error_rad,
+        "peak_effort": m.peak_effort,
+    })
+}
+
+pub fn run(args: &FlyArgs) -> Result<String, String> {
+    let af = Airframe::load(&args.airframe).map_err(|e| e.to_string())?;
+    let scenario = Scenario::load(&args.scenario)?;
+    let mut base = ParamSet::default();
+    base.set(param::CTRL_TYPE, controller_index(&args.controller)? as f32).map_err(|e| e.to_string())?;
+    if args.integral {
+        base.set(param::CTRL_INT_EN, 1.0).map_err(|e| e.to_string())?;
+    }
+    let params = params_with(&args.params, base)?;
+    let flight = fly(af, &scenario, params)?;
+    if let Some(path) = &args.out {
+        let tmp = path.with_extension("csv.tmp");
+        std::fs::write(&tmp, common::record::to_csv(&flight.samples))
+            .and_then(|_| std::fs::rename(&tmp, path))
+            .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    let names = ["roll", "pitch", "yaw"];
+    if args.json {
+        let axes: serde_json::Map<String, serde_json::Value> = names
+            .iter()
+            .zip(flight.metrics.iter().zip(&flight.estimation_error))
+            .map(|(n, (m, e))| (n.to_string(), metrics_json(m, *e)))
+            .collect();
+        let v = json!({
+            "scenario": scenario.name,
+            "controller": args.controller,
+            "integral": args.integral,
+            "samples": flight.samples.len(),
+            "sample_time_s": af.sample_time_s,
+            "axes": axes,
+        });
+        return Ok(serde_json::to_string_pretty(&v).expect("json") + "\n");
+    }
+    let opt =
+        |v: Option<f64>, k: f64, w: usize| v.map(|x| format!("{:>w$.3}", x * k)).unwrap_or(format!("{:>w$}", "-"));
+    let mut s = format!(
+        "scenario {}, controller {}{}, {} samples at {} s\naxis    rise_s  overshoot_%  settling_s  ss_error_deg  rms_deg  max_deg  peak_effort  est_err_rms_deg\n",
+        scenario.name,
+        args.controller,
+        if args.integral { " + integral" } else { "" },
+        flight.samples.len(),
+        af.sample_time_s
+    );
+    for (n, (m, e)) in names.iter().zip(flight.metrics.iter().zip(&flight.estimation_error)) {
+        s += &format!(
+            "{n:<6} {} {} {} {:>13.3} {:>8.3} {:>8.3} {:>12.3} {:>16.3}\n",
+            opt(m.rise_time_s, 1.0, 7),
+            opt(m.overshoot_pct, 1.0, 12),
+            opt(m.settling_time_s, 1.0, 11),
+            m.steady_state_error_rad / DEG,
+            m.rms_error_rad / DEG,
+            m.max_abs_error_rad / DEG,
+            m.peak_effort,
+            e.0 / DEG
+        );
+    }
+    Ok(s)
+}

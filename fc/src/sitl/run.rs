@@ -1,0 +1,340 @@
+//! `fc-sitl run`: the SITL vehicle on a real MAVLink link.
+//!
+//! UDP on 127.0.0.1:14560 by default: clients are learned from any packet
+//! they send and streamed to while they keep talking (each in the MAVLink
+//! version it speaks); `--udpout` adds fixed destinations, `--mavlink
+//! serial:PATH:BAUD` a serial device. The plant runs in lockstep with the
+//! vehicle, paced to real time (or a speed factor, or as fast as possible);
+//! `time_boot_ms` is simulated time. With `--hil` there is no internal plant:
+//! the vehicle steps on each HIL_SENSOR and answers HIL_ACTUATOR_CONTROLS.
+
+use super::sim::Sim;
+use crate::core::StepInput;
+use crate::link::framer::MAX_FRAME_LEN;
+use crate::link::outbound::Encoder;
+use crate::vehicle::{Vehicle, VehicleConfig};
+use common::airframe::Airframe;
+use common::frame::Euler;
+use common::param::{self, ParamSet};
+use common::plant::{DisturbanceSpec, GustSpec, ImuSpec, PlantConfig};
+use std::io::{Read, Write};
+use std::net::{SocketAddr, UdpSocket};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// Options of `fc-sitl run`.
+#[derive(Clone, Debug, clap::Args)]
+pub struct RunArgs {
+    /// UDP address to listen on.
+    #[arg(long, default_value = "127.0.0.1:14560")]
+    pub listen: SocketAddr,
+    #[arg(long, default_value = "quad-plus")]
+    pub airframe: String,
+    /// pole-placement, lqr, tvlqr or pid (sets CTRL_TYPE at start).
+    #[arg(long)]
+    pub controller: Option<String>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Initial roll,pitch,yaw in degrees (meaningful with --altitude > 0).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub initial_attitude_deg: Option<Vec<f64>>,
+    /// Start this high above the ground (0: on the ground).
+    #[arg(long, default_value_t = 0.0)]
+    pub altitude_m: f64,
+    /// Constant disturbance torque x,y,z in N m (FRD).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub disturbance_torque: Option<Vec<f64>>,
+    /// Gusts: torque sigma [N m], force sigma [N], correlation time [s].
+    #[arg(long, value_delimiter = ',')]
+    pub gusts: Option<Vec<f64>>,
+    /// Ideal sensors (no noise or bias).
+    #[arg(long)]
+    pub no_noise: bool,
+    /// Simulated seconds per wall second; 0 runs as fast as possible.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Also stream to this UDP address (repeatable).
+    #[arg(long, value_name = "HOST:PORT")]
+    pub udpout: Vec<SocketAddr>,
+    /// A serial link: serial:/dev/ttyX:BAUD.
+    #[arg(long)]
+    pub mavlink: Option<String>,
+    /// Parameter storage file.
+    #[arg(long)]
+    pub param_file: Option<PathBuf>,
+    /// Hardware in the loop: no internal plant.
+    #[arg(long)]
+    pub hil: bool,
+    /// Stop after this many simulated seconds.
+    #[arg(long)]
+    pub duration_s: Option<f64>,
+    /// Forget UDP clients silent for this long [s].
+    #[arg(long, default_value_t = 10.0)]
+    pub client_timeout_s: f64,
+    #[arg(long, default_value_t = 1)]
+    pub system_id: u8,
+}
+
+struct Client {
+    addr: SocketAddr,
+    encoder: Encoder,
+    last_seen: Instant,
+    permanent: bool,
+}
+
+enum Mode {
+    Sim(Box<Sim>),
+    Hil(Box<Vehicle>),
+}
+
+impl Mode {
+    fn vehicle(&mut self) -> &mut Vehicle {
+        match self {
+            Mode::Sim(s) => &mut s.vehicle,
+            Mode::Hil(v) => v,
+        }
+    }
+}
+
+fn triple(v: &Option<Vec<f64>>, what: &str) -> Result<[f64; 3], String> {
+    match v {
+        None => Ok([0.0; 3]),
+        Some(v) => {
+            let a: [f64; 3] =
+                v.as_slice().try_into().map_err(|_| format!("{what} takes three comma-separated numbers"))?;
+            if a.iter().all(|x| x.is_finite()) { Ok(a) } else { Err(format!("{what} must be finite")) }
+        }
+    }
+}
+
+/// Parameter storage in a file, replaced atomically (write, then rename).
+#[derive(Debug)]
+pub struct FileStorage {
+    pub path: PathBuf,
+}
+
+impl crate::hal::ParamStorage for FileStorage {
+    type Error = std::io::Error;
+    fn load(&mut self, buf: &mut [u8]) -> Result<usize, Self::Error> {
+        match std::fs::File::open(&self.path) {
+            Ok(mut f) => f.read(buf),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(0),
+            Err(e) => Err(e),
+        }
+    }
+    fn store(&mut self, image: &[u8]) -> Result<(), Self::Error> {
+        if let Some(dir) = self.path.parent() {
+            std::fs::create_dir_all(dir)?;
+        }
+        let tmp = self.path.with_extension("tmp");
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(image)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, &self.path)
+    }
+}
+
+fn default_param_file() -> PathBuf {
+    let base = std::env::var_os("XDG_STATE_HOME")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(std::env::var_os("HOME").unwrap_or_else(|| ".".into())).join(".local/state"));
+    base.join("vetor/sitl-params.bin")
+}
+
+/// Load stored parameters; a missing file gives defaults, a corrupt one a warning.
+pub fn load_params(storage: &mut FileStorage) -> ParamSet {
+    use crate::hal::ParamStorage;
+    let mut ps = ParamSet::default();
+    let mut buf = vec![0u8; ParamSet::encoded_len() + 4096];
+    match storage.load(&mut buf) {
+        Ok(0) => {}
+        Ok(n) => {
+            if ps.decode(&buf[..n]).is_none() {
+                eprintln!("fc-sitl: {} is not a valid parameter file; using defaults", storage.path.display());
+            }
+        }
+        Err(e) => eprintln!("fc-sitl: cannot read {}: {e}; using defaults", storage.path.display()),
+    }
+    ps
+}
+
+fn open_serial(spec: &str) -> Result<Box<dyn serialport::SerialPort>, String> {
+    let rest = spec.strip_prefix("serial:").ok_or_else(|| format!("--mavlink '{spec}' must be serial:PATH:BAUD"))?;
+    let (path, baud) = rest.rsplit_once(':').ok_or_else(|| format!("--mavlink '{spec}' must be serial:PATH:BAUD"))?;
+    let baud: u32 = baud.parse().map_err(|_| format!("--mavlink: baud '{baud}' is not a number"))?;
+    serialport::new(path, baud).timeout(Duration::ZERO).open().map_err(|e| format!("cannot open {path}: {e}"))
+}
+
+pub fn run(args: &RunArgs) -> Result<String, String> {
+    use crate::hal::ParamStorage;
+    let af = Airframe::load(&args.airframe).map_err(|e| e.to_string())?;
+    if !(args.speed >= 0.0 && args.speed.is_finite()) {
+        return Err("--speed must be >= 0 (0: as fast as possible)".into());
+    }
+    let mut storage = FileStorage { path: args.param_file.clone().unwrap_or_else(default_param_file) };
+    let mut params = load_params(&mut storage);
+    if let Some(c) = &args.controller {
+        let idx = super::fly::controller_index(c)?;
+        params.set(param::CTRL_TYPE, idx as f32).map_err(|e| e.to_string())?;
+    }
+    let cfg = VehicleConfig { system_id: args.system_id, hil: args.hil, ..VehicleConfig::default() };
+    let init = triple(&args.initial_attitude_deg, "--initial-attitude-deg")?.map(f64::to_radians);
+    let gust = match &args.gusts {
+        None => None,
+        Some(g) => {
+            let [t, f, tau] = triple(&Some(g.clone()), "--gusts")?;
+            if tau <= 0.0 || t < 0.0 || f < 0.0 {
+                return Err("--gusts: sigmas >= 0 and correlation time > 0".into());
+            }
+            Some(GustSpec { torque_sigma_n_m: t, force_sigma_n: f, correlation_time_s: tau })
+        }
+    };
+    let mut mode = if args.hil {
+        Mode::Hil(Box::new(Vehicle::new(&af, params, cfg).map_err(|e| format!("parameters: {e}"))?))
+    } else {
+        let plant = PlantConfig {
+            attitude: Euler { roll_rad: init[0], pitch_rad: init[1], yaw_rad: init[2] },
+            position_ned_m: [0.0, 0.0, -args.altitude_m.max(0.0)],
+            rate_frd_rad_s: [0.0; 3],
+            rotors_at_hover: false,
+            disturbance: DisturbanceSpec {
+                torque_frd_n_m: triple(&args.disturbance_torque, "--disturbance-torque")?,
+                gust,
+                ..DisturbanceSpec::default()
+            },
+            imu: ImuSpec { noisy: !args.no_noise, ..ImuSpec::default() },
+            seed: args.seed,
+        };
+        Mode::Sim(Box::new(Sim::new(af, plant, params, cfg)?))
+    };
+    let socket = UdpSocket::bind(args.listen).map_err(|e| format!("cannot listen on {}: {e}", args.listen))?;
+    socket.set_nonblocking(true).map_err(|e| e.to_string())?;
+    let mut serial = match &args.mavlink {
+        Some(s) => Some((open_serial(s)?, Encoder::default())),
+        None => None,
+    };
+    let now = Instant::now();
+    let mut clients: Vec<Client> = args
+        .udpout
+        .iter()
+        .map(|a| Client { addr: *a, encoder: Encoder::default(), last_seen: now, permanent: true })
+        .collect();
+    eprintln!(
+        "fc-sitl: vehicle {} on udp {}{}, airframe {}, parameters in {}{}",
+        args.system_id,
+        socket.local_addr().map_err(|e| e.to_string())?,
+        args.mavlink.as_deref().map(|s| format!(" and {s}")).unwrap_or_default(),
+        args.airframe,
+        storage.path.display(),
+        if args.hil { ", HIL (waiting for HIL_SENSOR)" } else { "" },
+    );
+    let client_timeout = Duration::from_secs_f64(args.client_timeout_s.max(0.1));
+    let start = Instant::now();
+    let mut sim_time_us: u64 = 0;
+    let mut buf = [0u8; 2048];
+    let mut frame = [0u8; MAX_FRAME_LEN];
+    let mut image = vec![0u8; ParamSet::encoded_len()];
+    loop {
+        // Bytes in: every datagram waiting, and the serial port.
+        loop {
+            match socket.recv_from(&mut buf) {
+                Ok((n, addr)) => {
+                    let info = mode.vehicle().receive(sim_time_us, &buf[..n]);
+                    let c = match clients.iter_mut().position(|c| c.addr == addr) {
+                        Some(i) => &mut clients[i],
+                        None => {
+                            clients.push(Client {
+                                addr,
+                                encoder: Encoder::default(),
+                                last_seen: now,
+                                permanent: false,
+                            });
+                            clients.last_mut().expect("just pushed")
+                        }
+                    };
+                    c.last_seen = Instant::now();
+                    if let Some(v) = info.version {
+                        c.encoder.version = v;
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
+                // ICMP port unreachable from a client that left: ignore.
+                Err(_) => break,
+            }
+        }
+        if let Some((port, enc)) = &mut serial {
+            match port.read(&mut buf) {
+                Ok(n) if n > 0 => {
+                    if let Some(v) = mode.vehicle().receive(sim_time_us, &buf[..n]).version {
+                        enc.version = v;
+                    }
+                }
+                Ok(_) => {}
+                Err(e) if matches!(e.kind(), std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock) => {}
+                Err(e) => return Err(format!("serial link failed: {e}")),
+            }
+        }
+        // One control sample.
+        match &mut mode {
+            Mode::Sim(sim) => {
+                sim.step();
+                sim_time_us = sim.time_us();
+            }
+            Mode::Hil(v) => match v.take_hil_sensor() {
+                Some((t, imu)) => {
+                    sim_time_us = t;
+                    v.step(&StepInput { time_us: t, imu: Ok(imu), rc: None });
+                }
+                None => {
+                    std::thread::sleep(Duration::from_micros(200));
+                    continue;
+                }
+            },
+        }
+        // Frames out, per destination.
+        let wall = Instant::now();
+        clients.retain(|c| c.permanent || wall.duration_since(c.last_seen) < client_timeout);
+        let vehicle = mode.vehicle();
+        while let Some(msg) = vehicle.pop() {
+            for c in clients.iter_mut() {
+                if let Some(n) = vehicle.encode(&msg, &mut c.encoder, &mut frame) {
+                    let _ = socket.send_to(&frame[..n], c.addr);
+                }
+            }
+            if let Some((port, enc)) = &mut serial
+                && let Some(n) = vehicle.encode(&msg, enc, &mut frame)
+            {
+                // A full serial buffer drops telemetry rather than stalling the loop.
+                let _ = port.write(&frame[..n]);
+            }
+        }
+        if vehicle.store_pending()
+            && let Some(n) = vehicle.take_param_image(&mut image)
+            && let Err(e) = storage.store(&image[..n])
+        {
+            eprintln!("fc-sitl: cannot store parameters in {}: {e}", storage.path.display());
+            vehicle.store_failed();
+        }
+        if let Some(d) = args.duration_s
+            && sim_time_us as f64 * 1e-6 >= d
+        {
+            break;
+        }
+        if args.speed > 0.0 && !args.hil {
+            let due = start + Duration::from_secs_f64(sim_time_us as f64 * 1e-6 / args.speed);
+            let now = Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
+        }
+    }
+    let v = mode.vehicle();
+    let rx = v.rx_stats();
+    Ok(format!(
+        "fc-sitl: stopped at {:.2} s: {} frames in, {} checksum errors, {} unknown\n",
+        sim_time_us as f64 * 1e-6,
+        rx.frames,
+        rx.crc_errors,
+        rx.unknown_messages
+    ))
+}

@@ -1,0 +1,165 @@
+//! Flight scenarios for offline lockstep flights: built-in ones and TOML files.
+//!
+//! ```toml
+//! name = "my-step"
+//! samples = 1000                    # at the airframe's sample time
+//! initial_attitude_deg = [0, 0, 0]  # roll, pitch, yaw at t = 0
+//! step = { axis = "roll", deg = 10, at_s = 0.5 }
+//! disturbance_torque_n_m = [0.05, 0, 0]   # FRD, constant
+//! gust = { torque_sigma_n_m = 0.02, force_sigma_n = 0.5, correlation_time_s = 0.5 }
+//! sensor_noise = true
+//! seed = 1
+//! ```
+
+use common::plant::GustSpec;
+use serde::Deserialize;
+
+/// A setpoint step.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StepSpec {
+    pub axis: String,
+    pub deg: f64,
+    #[serde(default)]
+    pub at_s: f64,
+}
+
+/// Gusts as in [`GustSpec`].
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GustToml {
+    pub torque_sigma_n_m: f64,
+    pub force_sigma_n: f64,
+    pub correlation_time_s: f64,
+}
+
+fn default_samples() -> usize {
+    1000
+}
+fn yes() -> bool {
+    true
+}
+fn altitude() -> f64 {
+    50.0
+}
+
+/// One scenario.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    #[serde(default = "default_samples")]
+    pub samples: usize,
+    #[serde(default)]
+    pub initial_attitude_deg: [f64; 3],
+    #[serde(default)]
+    pub step: Option<StepSpec>,
+    #[serde(default)]
+    pub disturbance_torque_n_m: [f64; 3],
+    #[serde(default)]
+    pub gust: Option<GustToml>,
+    #[serde(default = "yes")]
+    pub sensor_noise: bool,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default = "altitude")]
+    pub altitude_m: f64,
+}
+
+pub const BUILT_IN: &[&str] = &["step-roll", "step-pitch", "step-yaw", "initial-attitude", "disturbance", "gusts"];
+
+impl Scenario {
+    fn base(name: &str) -> Self {
+        Scenario {
+            name: name.into(),
+            samples: 1000,
+            initial_attitude_deg: [0.0; 3],
+            step: None,
+            disturbance_torque_n_m: [0.0; 3],
+            gust: None,
+            sensor_noise: true,
+            seed: 1,
+            altitude_m: 50.0,
+        }
+    }
+
+    pub fn built_in(name: &str) -> Option<Self> {
+        let step = |axis: &str| Some(StepSpec { axis: axis.into(), deg: 10.0, at_s: 0.5 });
+        let mut s = Self::base(name);
+        match name {
+            "step-roll" => s.step = step("roll"),
+            "step-pitch" => s.step = step("pitch"),
+            "step-yaw" => s.step = step("yaw"),
+            "initial-attitude" => s.initial_attitude_deg = [20.0, 20.0, 20.0],
+            // About 40 % of the hover roll authority: a visible offset without integral action.
+            "disturbance" => s.disturbance_torque_n_m = [0.05, 0.0, 0.0],
+            "gusts" => s.gust = Some(GustToml { torque_sigma_n_m: 0.02, force_sigma_n: 0.5, correlation_time_s: 0.5 }),
+            _ => return None,
+        }
+        Some(s)
+    }
+
+    /// A built-in name or a TOML file.
+    pub fn load(name_or_path: &str) -> Result<Self, String> {
+        if let Some(s) = Self::built_in(name_or_path) {
+            return Ok(s);
+        }
+        if !std::path::Path::new(name_or_path).exists() {
+            return Err(format!(
+                "unknown scenario '{name_or_path}' (built in: {}; or a .toml file)",
+                BUILT_IN.join(", ")
+            ));
+        }
+        let text = std::fs::read_to_string(name_or_path).map_err(|e| format!("cannot read {name_or_path}: {e}"))?;
+        let s: Scenario = toml::from_str(&text).map_err(|e| format!("scenario {name_or_path}: {e}"))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=1_000_000).contains(&self.samples) {
+            return Err("samples must be 1..=1000000".into());
+        }
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if !finite(&self.initial_attitude_deg) || self.initial_attitude_deg[..2].iter().any(|a| a.abs() > 80.0) {
+            return Err("initial_attitude_deg must be finite, roll and pitch within +-80".into());
+        }
+        if !finite(&self.disturbance_torque_n_m) || !self.altitude_m.is_finite() || self.altitude_m <= 0.0 {
+            return Err("disturbance_torque_n_m must be finite and altitude_m > 0".into());
+        }
+        if let Some(st) = &self.step {
+            self.step_axis()?;
+            if !st.deg.is_finite() || st.deg.abs() > 80.0 || !st.at_s.is_finite() || st.at_s < 0.0 {
+                return Err("step: deg within +-80, at_s >= 0".into());
+            }
+        }
+        if let Some(g) = &self.gust
+            && (![g.torque_sigma_n_m, g.force_sigma_n, g.correlation_time_s].iter().all(|v| v.is_finite() && *v >= 0.0)
+                || g.correlation_time_s <= 0.0)
+        {
+            return Err("gust values must be finite, >= 0, correlation_time_s > 0".into());
+        }
+        Ok(())
+    }
+
+    /// The axis index of the step, if any.
+    pub fn step_axis(&self) -> Result<Option<usize>, String> {
+        match &self.step {
+            None => Ok(None),
+            Some(s) => match s.axis.as_str() {
+                "roll" => Ok(Some(0)),
+                "pitch" => Ok(Some(1)),
+                "yaw" => Ok(Some(2)),
+                other => Err(format!("step axis '{other}' must be roll, pitch or yaw")),
+            },
+        }
+    }
+
+    pub fn gust_spec(&self) -> Option<GustSpec> {
+        self.gust.map(|g| GustSpec {
+            torque_sigma_n_m: g.torque_sigma_n_m,
+            force_sigma_n: g.force_sigma_n,
+            correlation_time_s: g.correlation_time_s,
+        })
+    }
+}

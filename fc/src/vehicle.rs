@@ -1,0 +1,440 @@
+//! `Vehicle`: the flight core, its parameters and its MAVLink endpoint.
+//!
+//! Boards drive it in three calls: [`Vehicle::receive`] with the bytes that
+//! arrived, [`Vehicle::step`] once per sample with the sensors, and
+//! [`Vehicle::pop`] + [`Vehicle::encode`] to send what it queued. It owns no
+//! I/O, allocates nothing, and is the same on the Due, in QEMU and in SITL.
+
+use crate::core::{CoreEvent, DisarmRefusal, FlightCore, OffboardSetpoint, StepInput};
+use crate::hal::{ImuReading, RcFrame};
+use crate::link::framer::{Decoder, Frame, MAX_FRAME_LEN, RxStats};
+use crate::link::inbound::{Inbound, Target, decode};
+use crate::link::outbound::{Context, Encoder, Outbound, result, severity};
+use crate::link::telemetry::Streams;
+use crate::mixer::Outputs;
+use common::airframe::Airframe;
+use common::frame::Quat;
+use common::param::{PARAMS, ParamError, ParamId, ParamSet, ParamType, find_bytes};
+use core::fmt::Write as _;
+use mavlink::MavlinkVersion;
+
+/// MAV_CMD values the vehicle acts on.
+pub mod cmd {
+    pub const COMPONENT_ARM_DISARM: u16 = 400;
+    pub const GET_MESSAGE_INTERVAL: u16 = 510;
+    pub const SET_MESSAGE_INTERVAL: u16 = 511;
+    pub const REQUEST_MESSAGE: u16 = 512;
+    pub const REQUEST_PROTOCOL_VERSION: u16 = 519;
+    pub const REQUEST_AUTOPILOT_CAPABILITIES: u16 = 520;
+    /// param2 of ARM_DISARM that forces a disarm in flight.
+    pub const FORCE_MAGIC: f32 = 21196.0;
+}
+
+const QUEUE_LEN: usize = 64;
+
+/// How the vehicle presents itself.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct VehicleConfig {
+    pub system_id: u8,
+    pub component_id: u8,
+    /// PARAM_VALUEs streamed per sample after PARAM_REQUEST_LIST (link budget).
+    pub params_per_step: usize,
+    /// Hardware in the loop: sensors come as HIL_SENSOR, outputs go as HIL_ACTUATOR_CONTROLS.
+    pub hil: bool,
+}
+
+impl Default for VehicleConfig {
+    fn default() -> Self {
+        Self { system_id: 1, component_id: 1, params_per_step: 10, hil: false }
+    }
+}
+
+/// What one `receive` call saw.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RxInfo {
+    pub frames: usize,
+    /// Version of the last frame (a client is answered in its version).
+    pub version: Option<MavlinkVersion>,
+}
+
+/// A fixed ring of outbound descriptors.
+#[derive(Clone, Debug)]
+struct Queue {
+    items: [Option<Outbound>; QUEUE_LEN],
+    head: usize,
+    len: usize,
+    dropped: u32,
+}
+
+impl Queue {
+    fn push(&mut self, m: Outbound) {
+        if self.len == QUEUE_LEN {
+            self.dropped += 1;
+            return;
+        }
+        self.items[(self.head + self.len) % QUEUE_LEN] = Some(m);
+        self.len += 1;
+    }
+    fn pop(&mut self) -> Option<Outbound> {
+        if self.len == 0 {
+            return None;
+        }
+        let m = self.items[self.head].take();
+        self.head = (self.head + 1) % QUEUE_LEN;
+        self.len -= 1;
+        m
+    }
+    fn free(&self) -> usize {
+        QUEUE_LEN - self.len
+    }
+}
+
+/// A small formatter into a fixed buffer (STATUSTEXT is 50 bytes).
+struct Text {
+    buf: [u8; 50],
+    len: usize,
+}
+
+impl core::fmt::Write for Text {
+    fn write_str(&mut self, s: &str) -> core::fmt::Result {
+        let n = s.len().min(50 - self.len);
+        self.buf[self.len..self.len + n].copy_from_slice(&s.as_bytes()[..n]);
+        self.len += n;
+        Ok(())
+    }
+}
+
+fn status(sev: u8, args: core::fmt::Arguments<'_>) -> Outbound {
+    let mut t = Text { buf: [0; 50], len: 0 };
+    let _ = t.write_fmt(args);
+    Outbound::StatusText { severity: sev, text: t.buf }
+}
+
+fn name_str(name: &[u8; 16]) -> &str {
+    let end = name.iter().position(|&b| b == 0).unwrap_or(16);
+    core::str::from_utf8(&name[..end]).unwrap_or("?")
+}
+
+/// The vehicle.
+#[derive(Clone, Debug)]
+pub struct Vehicle {
+    cfg: VehicleConfig,
+    core: FlightCore,
+    params: ParamSet,
+    decoder: Decoder,
+    queue: Queue,
+    streams: Streams,
+    param_cursor: Option<usize>,
+    store_pending: bool,
+    hil_sensor: Option<(u64, ImuReading)>,
+    now_us: u64,
+}
+
+impl Vehicle {
+    pub fn new(af: &Airframe, params: ParamSet, cfg: VehicleConfig) -> Result<Self, ParamError> {
+        let core = FlightCore::new(af, &params)?;
+        let min_interval = (af.sample_time_s * 1e6) as u32;
+        Ok(Self {
+            cfg,
+            core,
+            params,
+            decoder: Decoder::default(),
+            queue: Queue { items: [None; QUEUE_LEN], head: 0, len: 0, dropped: 0 },
+            streams: Streams::new(min_interval),
+            param_cursor: None,
+            store_pending: false,
+            hil_sensor: None,
+            now_us: 0,
+        })
+    }
+
+    pub fn core(&self) -> &FlightCore {
+        &self.core
+    }
+
+    pub fn core_mut(&mut self) -> &mut FlightCore {
+        &mut self.core
+    }
+
+    pub fn params(&self) -> &ParamSet {
+        &self.params
+    }
+
+    pub fn rx_stats(&self) -> RxStats {
+        self.decoder.stats()
+    }
+
+    pub fn queue_dropped(&self) -> u32 {
+        self.queue.dropped
+    }
+
+    /// Bytes from the link, at `now_us`.
+    pub fn receive(&mut self, now_us: u64, bytes: &[u8]) -> RxInfo {
+        self.now_us = now_us;
+        let mut info = RxInfo::default();
+        let mut decoder = core::mem::take(&mut self.decoder);
+        decoder.push(bytes, |f: Frame<'_>| {
+            info.frames += 1;
+            info.version = Some(f.version);
+            let msg = decode(&f);
+            self.handle(now_us, f.system_id, f.component_id, msg);
+        });
+        self.decoder = decoder;
+        info
+    }
+
+    /// The newest HIL_SENSOR reading (HIL mode), taken once.
+    pub fn take_hil_sensor(&mut self) -> Option<(u64, ImuReading)> {
+        self.hil_sensor.take()
+    }
+
+    fn for_me(&self, t: &Target) -> bool {
+        t.includes(self.cfg.system_id, self.cfg.component_id)
+    }
+
+    fn ack(&mut self, command: u16, res: u8, sys: u8, comp: u8) {
+        self.queue.push(Outbound::CommandAck { command, result: res, target_system: sys, target_component: comp });
+    }
+
+    fn handle(&mut self, now_us: u64, sys: u8, comp: u8, msg: Inbound) {
+        match msg {
+            // MAV_TYPE_GCS: the ground station is alive.
+            Inbound::Heartbeat { mav_type: 6, .. } => self.core.gcs_heartbeat(now_us),
+            Inbound::SetAttitudeTarget { target, q, body_rate_rad_s, thrust, type_mask } if self.for_me(&target) => {
+                let rate = |bit: u8, v: f32| if type_mask & bit != 0 { None } else { Some(v) };
+                let sp = OffboardSetpoint {
+                    attitude: if type_mask & 0x80 != 0 { None } else { Some(Quat::from_array(q)) },
+                    body_rate_rad_s: [
+                        rate(1, body_rate_rad_s[0]),
+                        rate(2, body_rate_rad_s[1]),
+                        rate(4, body_rate_rad_s[2]),
+                    ],
+                    thrust: if type_mask & 0x40 != 0 { None } else { Some(thrust) },
+                };
+                self.core.offboard_setpoint(now_us, sp);
+            }
+            Inbound::ManualControl { target_system, x, y, z, r }
+                if target_system == 0 || target_system == self.cfg.system_id =>
+            {
+                self.core.manual_control(now_us, x, y, z, r);
+            }
+            Inbound::RcChannelsOverride { target, channels_us } if self.for_me(&target) => {
+                let mut frame = RcFrame::default();
+                for i in 0..6 {
+                    let v = channels_us[i];
+                    frame.pulses_us[i] = if v == u16::MAX { 0 } else { v };
+                }
+                self.core.rc_frame(now_us, &frame);
+            }
+            Inbound::ParamRequestList { target } if self.for_me(&target) => self.param_cursor = Some(0),
+            Inbound::ParamRequestRead { target, index, name } if self.for_me(&target) => {
+                let id = if index >= 0 { (index as usize) < PARAMS.len() } else { false };
+                match if id { Some(ParamId(index as usize)) } else { find_bytes(&name) } {
+                    Some(pid) => self.queue.push(Outbound::ParamValue(pid)),
+                    None => self.queue.push(status(
+                        severity::WARNING,
+                        format_args!("Unknown parameter '{}' (index {index})", name_str(&name)),
+                    )),
+                }
+            }
+            Inbound::ParamSet { target, name, value, param_type } if self.for_me(&target) => {
+                self.param_set(&name, value, param_type);
+            }
+            Inbound::Command { target, command, params, .. } if self.for_me(&target) => {
+                self.command(command, params, sys, comp);
+            }
+            Inbound::MissionRequestList { target, mission_type } if self.for_me(&target) => {
+                self.queue.push(Outbound::MissionCount { target_system: sys, target_component: comp, mission_type });
+            }
+            Inbound::FileTransfer { target, seq, session, opcode }
+                if (target.system == 0 || target.system == self.cfg.system_id) && opcode < 128 =>
+            {
+                self.queue.push(Outbound::FtpNak {
+                    target_system: sys,
+                    target_component: comp,
+                    seq,
+                    session,
+                    req_opcode: opcode,
+                });
+            }
+            Inbound::Ping { target, time_usec, seq } if target.system == 0 => {
+                self.queue.push(Outbound::Ping { target_system: sys, target_component: comp, time_usec, seq });
+            }
+            Inbound::Timesync { tc1: 0, ts1 } => {
+                self.queue.push(Outbound::Timesync { tc1: (now_us * 1000) as i64, ts1 });
+            }
+            Inbound::HilSensor { time_usec, accel_frd_m_s2, gyro_frd_rad_s } if self.cfg.hil => {
+                self.hil_sensor = Some((time_usec, ImuReading { gyro_frd_rad_s, accel_frd_m_s2 }));
+            }
+            _ => {}
+        }
+    }
+
+    fn param_set(&mut self, name: &[u8; 16], value: f32, param_type: u8) {
+        let Some(id) = find_bytes(name) else {
+            self.queue
+                .push(status(severity::WARNING, format_args!("PARAM_SET: unknown parameter '{}'", name_str(name))));
+            return;
+        };
+        let meta = &PARAMS[id.0];
+        // REAL32 is accepted for every parameter (pymavlink's default); integer types only for INT32 ones.
+        let type_ok = param_type == 9 || (meta.ty == ParamType::Int32 && (1..=6).contains(&param_type));
+        let outcome = if !type_ok {
+            Err(ParamError::WrongType)
+        } else {
+            let mut candidate = self.params.clone();
+            candidate.set(id, value).and_then(|_| self.core.prepare(&candidate).map(|p| (candidate, p)))
+        };
+        match outcome {
+            Ok((candidate, prepared)) => {
+                self.params = candidate;
+                self.core.schedule(prepared);
+                self.store_pending = true;
+            }
+            Err(e) => {
+                self.queue.push(status(severity::WARNING, format_args!("{}: {e}", meta.name)));
+            }
+        }
+        // Accepted: the new value; refused: the unchanged one.
+        self.queue.push(Outbound::ParamValue(id));
+    }
+
+    fn command(&mut self, command: u16, p: [f32; 7], sys: u8, comp: u8) {
+        match command {
+            cmd::COMPONENT_ARM_DISARM => {
+                if p[0] == 1.0 {
+                    match self.core.arm(self.now_us) {
+                        Ok(()) => self.ack(command, result::ACCEPTED, sys, comp),
+                        Err(r) => {
+                            let res = if r.is_temporary() { result::TEMPORARILY_REJECTED } else { result::DENIED };
+                            self.ack(command, res, sys, comp);
+                            self.flush_events();
+                        }
+                    }
+                } else if p[0] == 0.0 {
+                    match self.core.disarm(p[1] == cmd::FORCE_MAGIC) {
+                        Ok(()) => self.ack(command, result::ACCEPTED, sys, comp),
+                        Err(DisarmRefusal::ThrustNotLow) => {
+                            self.ack(command, result::DENIED, sys, comp);
+                            self.queue.push(Outbound::status_text(
+                                severity::WARNING,
+                                "Disarm denied: thrust not low (21196 forces)",
+                            ));
+                        }
+                    }
+                } else {
+                    self.ack(command, result::DENIED, sys, comp);
+                }
+            }
+            cmd::SET_MESSAGE_INTERVAL => {
+                let res = match self.streams.set_interval(p[0] as u32, p[1]) {
+                    Ok(()) => result::ACCEPTED,
+                    Err(_) => result::DENIED,
+                };
+                self.ack(command, res, sys, comp);
+            }
+            cmd::GET_MESSAGE_INTERVAL => {
+                self.ack(command, result::ACCEPTED, sys, comp);
+                let interval_us = self.streams.interval_us(p[0] as u32);
+                self.queue.push(Outbound::MessageInterval { message_id: p[0] as u16, interval_us });
+            }
+            cmd::REQUEST_MESSAGE | cmd::REQUEST_AUTOPILOT_CAPABILITIES | cmd::REQUEST_PROTOCOL_VERSION => {
+                let id = match command {
+                    cmd::REQUEST_AUTOPILOT_CAPABILITIES => 148,
+                    cmd::REQUEST_PROTOCOL_VERSION => 300,
+                    _ => p[0] as u32,
+                };
+                let msg = match id {
+                    148 => Some(Outbound::AutopilotVersion),
+                    300 => Some(Outbound::ProtocolVersion),
+                    22 if (p[1] as usize) < PARAMS.len() && p[1] >= 0.0 => {
+                        Some(Outbound::ParamValue(ParamId(p[1] as usize)))
+                    }
+                    _ => crate::link::telemetry::DEFAULT_INTERVALS_US.iter().find(|s| s.0 == id).map(|s| s.1),
+                };
+                match msg {
+                    Some(m) => {
+                        self.ack(command, result::ACCEPTED, sys, comp);
+                        self.queue.push(m);
+                    }
+                    None => self.ack(command, result::DENIED, sys, comp),
+                }
+            }
+            _ => self.ack(command, result::UNSUPPORTED, sys, comp),
+        }
+    }
+
+    fn flush_events(&mut self) {
+        while let Some(e) = self.core.take_event() {
+            let msg = match e {
+                CoreEvent::Armed => Outbound::status_text(severity::INFO, "Armed"),
+                CoreEvent::Disarmed => Outbound::status_text(severity::INFO, "Disarmed"),
+                CoreEvent::FailsafeEntered(r) => status(severity::CRITICAL, format_args!("{r}")),
+                CoreEvent::FailsafeCleared => Outbound::status_text(severity::INFO, "Failsafe cleared"),
+                CoreEvent::ImuFault => Outbound::status_text(severity::CRITICAL, "IMU fault"),
+                CoreEvent::ArmRefused(r) => status(severity::WARNING, format_args!("{r}")),
+            };
+            self.queue.push(msg);
+        }
+    }
+
+    /// One control sample; queues telemetry and streamed parameters.
+    pub fn step(&mut self, input: &StepInput) -> Outputs {
+        self.now_us = input.time_us;
+        let out = self.core.step(input);
+        self.flush_events();
+        let queue = &mut self.queue;
+        self.streams.due(input.time_us, |m| queue.push(m));
+        if self.cfg.hil {
+            self.queue.push(Outbound::HilActuatorControls);
+        }
+        if let Some(mut next) = self.param_cursor {
+            let budget = self.cfg.params_per_step.min(self.queue.free().saturating_sub(8));
+            for _ in 0..budget {
+                if next >= PARAMS.len() {
+                    break;
+                }
+                self.queue.push(Outbound::ParamValue(ParamId(next)));
+                next += 1;
+            }
+            self.param_cursor = if next >= PARAMS.len() { None } else { Some(next) };
+        }
+        out
+    }
+
+    /// The next message to send.
+    pub fn pop(&mut self) -> Option<Outbound> {
+        self.queue.pop()
+    }
+
+    /// Encode `msg` for one destination.
+    pub fn encode(&self, msg: &Outbound, encoder: &mut Encoder, out: &mut [u8; MAX_FRAME_LEN]) -> Option<usize> {
+        let ctx = Context {
+            telemetry: self.core.telemetry(),
+            params: &self.params,
+            system_id: self.cfg.system_id,
+            component_id: self.cfg.component_id,
+            rx: self.decoder.stats(),
+            hil: self.cfg.hil,
+        };
+        encoder.encode(msg, &ctx, out)
+    }
+
+    /// Whether changed parameters wait to be stored.
+    pub fn store_pending(&self) -> bool {
+        self.store_pending
+    }
+
+    /// The parameter image to store; clears the pending flag. Call
+    /// [`Vehicle::store_failed`] if writing it fails.
+    pub fn take_param_image(&mut self, buf: &mut [u8]) -> Option<usize> {
+        let n = self.params.encode(buf)?;
+        self.store_pending = false;
+        Some(n)
+    }
+
+    pub fn store_failed(&mut self) {
+        self.store_pending = true;
+        self.queue.push(Outbound::status_text(severity::WARNING, "Parameter storage failed; will retry"));
+    }
+}
