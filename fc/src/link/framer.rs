@@ -54,6 +54,46 @@ impl Default for Decoder {
     }
 }
 
+enum Bad {
+    Crc,
+    Unknown,
+}
+
+enum Check {
+    Incomplete,
+    Bad(Bad),
+    Frame(usize),
+}
+
+/// Check the candidate frame at the start of `b` (which starts with a start byte).
+fn check(b: &[u8]) -> Check {
+    let v2 = b[0] == STX_V2;
+    let header = if v2 { 10 } else { 6 };
+    if b.len() < header.min(3) {
+        return Check::Incomplete;
+    }
+    // Incompatibility flags we do not implement: not a frame for us.
+    if v2 && b.len() > 2 && b[2] & !IFLAG_SIGNED != 0 {
+        return Check::Bad(Bad::Crc);
+    }
+    if b.len() < header {
+        return Check::Incomplete;
+    }
+    let payload_len = b[1] as usize;
+    let signed = v2 && b[2] & IFLAG_SIGNED != 0;
+    let total = header + payload_len + 2 + if signed { 13 } else { 0 };
+    let id = if v2 { u32::from_le_bytes([b[7], b[8], b[9], 0]) } else { b[5] as u32 };
+    let Some(extra) = crc_extra(id) else {
+        return Check::Bad(Bad::Unknown);
+    };
+    if b.len() < total {
+        return Check::Incomplete;
+    }
+    let crc = calculate_crc(&b[1..header + payload_len], extra);
+    let got = u16::from_le_bytes([b[header + payload_len], b[header + payload_len + 1]]);
+    if crc != got { Check::Bad(Bad::Crc) } else { Check::Frame(total) }
+}
+
 enum Parse {
     NeedMore,
     /// Drop this many bytes and look again.
@@ -107,34 +147,28 @@ impl Decoder {
             self.stats.bytes_skipped += skip as u32;
             return Parse::Skip(skip);
         }
-        let v2 = b[0] == STX_V2;
-        let header = if v2 { 10 } else { 6 };
-        if b.len() < header {
-            return Parse::NeedMore;
+        match check(b) {
+            Check::Frame(total) => Parse::Frame(total),
+            Check::Bad(what) => {
+                match what {
+                    Bad::Crc => self.stats.crc_errors += 1,
+                    Bad::Unknown => self.stats.unknown_messages += 1,
+                }
+                Parse::Skip(1)
+            }
+            Check::Incomplete => {
+                // A truncated frame must not hold back a complete one behind
+                // it: if a later start byte begins a valid frame, this
+                // candidate was garbage.
+                for i in 1..b.len() {
+                    if (b[i] == STX_V1 || b[i] == STX_V2) && matches!(check(&b[i..]), Check::Frame(_)) {
+                        self.stats.crc_errors += 1;
+                        return Parse::Skip(i);
+                    }
+                }
+                Parse::NeedMore
+            }
         }
-        let payload_len = b[1] as usize;
-        let signed = v2 && b[2] & IFLAG_SIGNED != 0;
-        if v2 && b[2] & !IFLAG_SIGNED != 0 {
-            // Incompatibility flags we do not implement: not a frame for us.
-            self.stats.crc_errors += 1;
-            return Parse::Skip(1);
-        }
-        let total = header + payload_len + 2 + if signed { 13 } else { 0 };
-        if b.len() < total {
-            return Parse::NeedMore;
-        }
-        let id = if v2 { u32::from_le_bytes([b[7], b[8], b[9], 0]) } else { b[5] as u32 };
-        let Some(extra) = crc_extra(id) else {
-            self.stats.unknown_messages += 1;
-            return Parse::Skip(1);
-        };
-        let crc = calculate_crc(&b[1..header + payload_len], extra);
-        let got = u16::from_le_bytes([b[header + payload_len], b[header + payload_len + 1]]);
-        if crc != got {
-            self.stats.crc_errors += 1;
-            return Parse::Skip(1);
-        }
-        Parse::Frame(total)
     }
 
     fn frame(&self) -> Frame<'_> {

@@ -1,0 +1,89 @@
+//! Benchmarks of the flight controller.
+//!
+//! `cargo bench -p fc` prints the median cost of one `FlightCore::step` per
+//! controller (armed, in flight, at a 10 deg roll setpoint) and the lockstep
+//! real-time factor of a 60 s SITL flight (plant + vehicle + telemetry
+//! encoding, one core).
+
+use common::airframe::Airframe;
+use common::frame::Euler;
+use common::param::{self, ParamSet};
+use common::plant::PlantConfig;
+use fc::control::AttitudeSetpoint;
+use fc::core::{FlightCore, StepInput};
+use fc::hal::ImuReading;
+use fc::link::framer::MAX_FRAME_LEN;
+use fc::link::outbound::Encoder;
+use fc::sitl::sim::Sim;
+use fc::vehicle::VehicleConfig;
+use std::hint::black_box;
+use std::time::Instant;
+
+fn median_ns(batch: u32, mut f: impl FnMut()) -> f64 {
+    for _ in 0..batch {
+        f();
+    }
+    let mut v: Vec<f64> = (0..21)
+        .map(|_| {
+            let t = Instant::now();
+            for _ in 0..batch {
+                f();
+            }
+            t.elapsed().as_nanos() as f64 / batch as f64
+        })
+        .collect();
+    v.sort_by(f64::total_cmp);
+    v[10]
+}
+
+fn main() {
+    let af = Airframe::quad_plus();
+    for (i, name) in param::controller::NAMES.iter().enumerate() {
+        let mut ps = ParamSet::default();
+        ps.set(param::CTRL_TYPE, i as f32).unwrap();
+        let mut core = FlightCore::new(&af, &ps).unwrap();
+        core.start_in_flight(0, Euler::default(), [0.0; 3], 0.2749);
+        let sp = AttitudeSetpoint { euler_rad: [0.17, 0.0, 0.0], rate_frd_rad_s: [0.0; 3], thrust: 0.28 };
+        let mut t = 0u64;
+        let ns = median_ns(20_000, || {
+            t += 10_000;
+            core.set_setpoint(t, sp);
+            let imu = ImuReading { gyro_frd_rad_s: [0.01, -0.02, 0.005], accel_frd_m_s2: [0.0, 0.0, -9.81] };
+            black_box(core.step(&StepInput { time_us: t, imu: Ok(imu), rc: None }));
+        });
+        println!("FlightCore::step, {name:<15} median {ns:>8.1} ns");
+    }
+
+    let mut ps = ParamSet::default();
+    ps.set(param::CTRL_TYPE, param::controller::TVLQR as f32).unwrap();
+    let mut sim = Sim::new(af, PlantConfig::hovering(50.0), ps, VehicleConfig::default()).unwrap();
+    sim.vehicle.core_mut().start_in_flight(
+        0,
+        Euler::default(),
+        sim.plant.imu().gyro_bias_rad_s().map(|b| b as f32),
+        0.2749,
+    );
+    let mut enc = Encoder::default();
+    let mut frame = [0u8; MAX_FRAME_LEN];
+    let mut bytes = 0usize;
+    let start = Instant::now();
+    let samples = 6000; // 60 s at 100 Hz
+    for k in 0..samples {
+        let roll = if (k / 200) % 2 == 0 { 0.17 } else { -0.17 };
+        let now = sim.time_us();
+        sim.vehicle.core_mut().set_setpoint(
+            now,
+            AttitudeSetpoint { euler_rad: [roll, 0.0, 0.0], rate_frd_rad_s: [0.0; 3], thrust: 0.28 },
+        );
+        sim.step();
+        while let Some(m) = sim.vehicle.pop() {
+            bytes += sim.vehicle.encode(&m, &mut enc, &mut frame).unwrap_or(0);
+        }
+    }
+    let wall = start.elapsed().as_secs_f64();
+    println!(
+        "lockstep SITL, tvlqr, 60 s flight: {wall:.3} s wall, real-time factor {:.0}x ({} telemetry bytes)",
+        60.0 / wall,
+        bytes
+    );
+}

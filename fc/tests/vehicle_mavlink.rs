@@ -1,0 +1,342 @@
+//! The vehicle through its MAVLink endpoint, in process: client frames in,
+//! replies out, the simulated plant responding. No sockets: the endpoint is
+//! sans-io, so these run as plain tests.
+
+use common::airframe::Airframe;
+use common::frame::{Euler, Quat};
+use common::param::{self, PARAMS, ParamSet};
+use common::plant::{ImuSpec, PlantConfig};
+use fc::link::framer::{Decoder, MAX_FRAME_LEN};
+use fc::link::outbound::Encoder;
+use fc::sitl::sim::Sim;
+use fc::vehicle::VehicleConfig;
+use mavlink::dialects::common as m;
+use mavlink::{MavHeader, MavlinkVersion, Message};
+
+const GCS: MavHeader = MavHeader { system_id: 255, component_id: 190, sequence: 0 };
+
+fn frame(msg: &m::MavMessage, version: MavlinkVersion) -> Vec<u8> {
+    let mut out = Vec::new();
+    mavlink::write_versioned_msg(&mut out, version, GCS, msg).expect("encodes");
+    out
+}
+
+fn heartbeat() -> m::MavMessage {
+    m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: m::MavType::MAV_TYPE_GCS,
+        autopilot: m::MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: m::MavModeFlag::empty(),
+        system_status: m::MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+fn command(cmd: m::MavCmd, p1: f32, p2: f32) -> m::MavMessage {
+    m::MavMessage::COMMAND_LONG(m::COMMAND_LONG_DATA {
+        param1: p1,
+        param2: p2,
+        command: cmd,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    })
+}
+
+fn attitude_target(roll_deg: f32, pitch_deg: f32, thrust: f32) -> m::MavMessage {
+    let q =
+        Quat::from_euler(Euler { roll_rad: roll_deg.to_radians(), pitch_rad: pitch_deg.to_radians(), yaw_rad: 0.0 });
+    m::MavMessage::SET_ATTITUDE_TARGET(m::SET_ATTITUDE_TARGET_DATA {
+        q: q.to_array(),
+        thrust,
+        target_system: 1,
+        target_component: 1,
+        type_mask: m::AttitudeTargetTypemask::from_bits_truncate(0x07),
+        ..Default::default()
+    })
+}
+
+/// A SITL vehicle with a client that records what it receives.
+struct Bench {
+    sim: Sim,
+    encoder: Encoder,
+    decoder: Decoder,
+    received: Vec<m::MavMessage>,
+    /// Every frame as (message id, payload), including ones the dialect cannot parse.
+    raw: Vec<(u32, Vec<u8>)>,
+}
+
+impl Bench {
+    fn new(noisy: bool) -> Self {
+        let plant = PlantConfig { imu: ImuSpec { noisy, ..ImuSpec::default() }, seed: 3, ..PlantConfig::default() };
+        let sim = Sim::new(Airframe::quad_plus(), plant, ParamSet::default(), VehicleConfig::default()).unwrap();
+        Self {
+            sim,
+            encoder: Encoder::new(MavlinkVersion::V2),
+            decoder: Decoder::default(),
+            received: Vec::new(),
+            raw: Vec::new(),
+        }
+    }
+
+    fn send(&mut self, msg: &m::MavMessage) {
+        let bytes = frame(msg, MavlinkVersion::V2);
+        let now = self.sim.time_us();
+        self.sim.vehicle.receive(now, &bytes);
+    }
+
+    /// Run samples, draining the vehicle's output into `received`.
+    fn run(&mut self, samples: usize, mut each: impl FnMut(&mut Self)) {
+        for _ in 0..samples {
+            each(self);
+            self.sim.step();
+            let mut out = [0u8; MAX_FRAME_LEN];
+            while let Some(msg) = self.sim.vehicle.pop() {
+                if let Some(n) = self.sim.vehicle.encode(&msg, &mut self.encoder, &mut out) {
+                    let (received, raw) = (&mut self.received, &mut self.raw);
+                    self.decoder.push(&out[..n], |f| {
+                        raw.push((f.message_id, f.payload.to_vec()));
+                        if let Ok(msg) = m::MavMessage::parse(f.version, f.message_id, f.payload) {
+                            received.push(msg);
+                        }
+                    });
+                }
+            }
+        }
+    }
+
+    fn acks(&self, cmd: m::MavCmd) -> Vec<m::MavResult> {
+        self.received
+            .iter()
+            .filter_map(|x| match x {
+                m::MavMessage::COMMAND_ACK(a) if a.command == cmd => Some(a.result),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn texts(&self) -> Vec<String> {
+        self.received
+            .iter()
+            .filter_map(|x| match x {
+                m::MavMessage::STATUSTEXT(s) => Some(s.text.to_str().unwrap_or("").to_string()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn last_param(&self, name: &str) -> Option<f32> {
+        self.received.iter().rev().find_map(|x| match x {
+            m::MavMessage::PARAM_VALUE(p) if p.param_id.to_str() == Ok(name) => Some(p.param_value),
+            _ => None,
+        })
+    }
+
+    fn roll_true_deg(&self) -> f64 {
+        self.sim.plant.state().attitude.to_euler().roll_rad.to_degrees()
+    }
+
+    /// Align, arm, climb for a second at 1.2x hover.
+    fn take_off(&mut self) {
+        self.run(150, |b| {
+            if b.sim.time_us() % 500_000 == 0 {
+                b.send(&heartbeat());
+            }
+        });
+        self.send(&command(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+        self.run(100, |b| {
+            b.send(&attitude_target(0.0, 0.0, 0.33));
+            if b.sim.time_us() % 500_000 == 0 {
+                b.send(&heartbeat());
+            }
+        });
+        assert_eq!(self.acks(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM), vec![m::MavResult::MAV_RESULT_ACCEPTED]);
+        assert!(
+            self.sim.plant.state().position_ned_m[2] < -0.3,
+            "it climbed: {:?}",
+            self.sim.plant.state().position_ned_m
+        );
+    }
+}
+
+#[test]
+fn arming_is_refused_without_a_ground_station_and_says_why() {
+    let mut b = Bench::new(true);
+    b.run(150, |_| {});
+    b.send(&command(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    b.run(1, |_| {});
+    assert_eq!(b.acks(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM), vec![m::MavResult::MAV_RESULT_DENIED]);
+    assert!(b.texts().iter().any(|t| t.contains("no ground station")), "{:?}", b.texts());
+    assert!(!b.sim.vehicle.core().armed());
+}
+
+#[test]
+fn arming_before_alignment_is_temporarily_rejected() {
+    let mut b = Bench::new(true);
+    b.send(&heartbeat());
+    b.run(5, |_| {});
+    b.send(&command(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    b.run(1, |_| {});
+    assert_eq!(b.acks(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM), vec![m::MavResult::MAV_RESULT_TEMPORARILY_REJECTED]);
+    assert!(b.texts().iter().any(|t| t.contains("not aligned")));
+}
+
+#[test]
+fn a_positive_roll_setpoint_rolls_the_vehicle_right_side_down() {
+    for ctrl in 0..4 {
+        let mut b = Bench::new(true);
+        b.send(&m::MavMessage::PARAM_SET(m::PARAM_SET_DATA {
+            param_value: ctrl as f32,
+            target_system: 1,
+            target_component: 1,
+            param_id: "CTRL_TYPE".into(),
+            param_type: m::MavParamType::MAV_PARAM_TYPE_INT32,
+        }));
+        b.take_off();
+        let thrust = 0.2749 / 10f32.to_radians().cos();
+        b.run(100, |b| b.send(&attitude_target(10.0, 0.0, thrust)));
+        let roll = b.roll_true_deg();
+        assert!((roll - 10.0).abs() < 1.0, "controller {ctrl}: roll {roll} deg after 1 s");
+        let right_arm = b.sim.plant.state().attitude.rotate([0.0, 1.0, 0.0]);
+        assert!(right_arm[2] > 0.1, "right arm points down (NED z > 0): {right_arm:?}");
+        // ATTITUDE reports the same physical sense.
+        let reported = b.received.iter().rev().find_map(|x| match x {
+            m::MavMessage::ATTITUDE(a) => Some(a.roll.to_degrees()),
+            _ => None,
+        });
+        assert!((reported.unwrap() - 10.0).abs() < 1.5);
+    }
+}
+
+#[test]
+fn a_positive_pitch_setpoint_lifts_the_nose() {
+    let mut b = Bench::new(false);
+    b.take_off();
+    b.run(80, |b| b.send(&attitude_target(0.0, 10.0, 0.28)));
+    let nose = b.sim.plant.state().attitude.rotate([1.0, 0.0, 0.0]);
+    assert!(nose[2] < -0.1, "nose up: {nose:?}");
+}
+
+#[test]
+fn ground_station_loss_levels_descends_and_disarms() {
+    let mut b = Bench::new(false);
+    b.take_off();
+    b.run(50, |b| b.send(&attitude_target(5.0, 0.0, 0.28)));
+    // Setpoints keep coming but heartbeats stop: after 5 s the failsafe takes over.
+    b.run(700, |b| b.send(&attitude_target(5.0, 0.0, 0.28)));
+    assert!(b.texts().iter().any(|t| t.contains("ground station lost")), "{:?}", b.texts());
+    let t = b.sim.vehicle.core().telemetry();
+    assert!(t.failsafe.is_some());
+    assert_eq!(t.setpoint.euler_rad[0], 0.0, "levelled");
+    assert!(t.setpoint.thrust < 0.2749, "descending");
+    assert!(b.roll_true_deg().abs() < 1.0);
+    b.run(1100, |_| {});
+    assert!(!b.sim.vehicle.core().armed(), "disarmed after the descent time");
+    assert!(b.sim.plant.on_ground());
+}
+
+#[test]
+fn disarm_in_flight_needs_low_thrust_or_the_kill_code() {
+    let mut b = Bench::new(false);
+    b.take_off();
+    b.send(&command(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 0.0));
+    b.run(1, |b| b.send(&attitude_target(0.0, 0.0, 0.3)));
+    assert_eq!(b.acks(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM).last(), Some(&m::MavResult::MAV_RESULT_DENIED));
+    assert!(b.sim.vehicle.core().armed());
+    b.send(&command(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 21196.0));
+    b.run(1, |_| {});
+    assert_eq!(b.acks(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM).last(), Some(&m::MavResult::MAV_RESULT_ACCEPTED));
+    assert!(!b.sim.vehicle.core().armed());
+    assert_eq!(b.sim.vehicle.core().telemetry().outputs.esc_pulse_us, [1000; 4], "motors stopped at once");
+}
+
+#[test]
+fn param_set_applies_good_values_and_echoes_the_old_value_on_rejection() {
+    let mut b = Bench::new(false);
+    let set = |name: &str, value: f32, ty: m::MavParamType| {
+        m::MavMessage::PARAM_SET(m::PARAM_SET_DATA {
+            param_value: value,
+            target_system: 1,
+            target_component: 0, // 0: any component
+            param_id: name.into(),
+            param_type: ty,
+        })
+    };
+    let real = m::MavParamType::MAV_PARAM_TYPE_REAL32;
+    b.send(&set("PP_OMEGA_N", 12.0, real));
+    b.run(1, |_| {});
+    assert_eq!(b.last_param("PP_OMEGA_N"), Some(12.0));
+    for bad in [f32::NAN, f32::INFINITY, 100.0, -1.0] {
+        b.send(&set("PP_OMEGA_N", bad, real));
+        b.run(1, |_| {});
+        assert_eq!(b.last_param("PP_OMEGA_N"), Some(12.0), "{bad} refused, old value echoed");
+    }
+    assert!(b.texts().iter().any(|t| t.contains("PP_OMEGA_N: value out of range")), "{:?}", b.texts());
+    assert!(b.texts().iter().any(|t| t.contains("not finite")));
+    b.send(&set("CTRL_TYPE", 1.5, real));
+    b.send(&set("CTRL_TYPE", 2.0, m::MavParamType::MAV_PARAM_TYPE_REAL64));
+    b.send(&set("NO_SUCH_PARAM", 1.0, real));
+    b.run(1, |_| {});
+    assert_eq!(b.last_param("CTRL_TYPE"), Some(0.0));
+    assert!(b.texts().iter().any(|t| t.contains("must be an integer")));
+    assert!(b.texts().iter().any(|t| t.contains("wrong parameter type")));
+    assert!(b.texts().iter().any(|t| t.contains("unknown parameter 'NO_SUCH_PARAM'")));
+    assert_eq!(b.sim.vehicle.params().f32(param::PP_OMEGA_N), 12.0);
+    assert!(b.sim.vehicle.store_pending());
+}
+
+#[test]
+fn controller_type_is_locked_while_armed() {
+    let mut b = Bench::new(false);
+    b.take_off();
+    b.send(&m::MavMessage::PARAM_SET(m::PARAM_SET_DATA {
+        param_value: 3.0,
+        target_system: 1,
+        target_component: 1,
+        param_id: "CTRL_TYPE".into(),
+        param_type: m::MavParamType::MAV_PARAM_TYPE_INT32,
+    }));
+    b.run(1, |b| b.send(&attitude_target(0.0, 0.0, 0.28)));
+    assert_eq!(b.last_param("CTRL_TYPE"), Some(0.0));
+    assert!(b.texts().iter().any(|t| t.contains("only while disarmed")));
+}
+
+#[test]
+fn param_list_streams_every_parameter_once_with_stable_indices() {
+    let mut b = Bench::new(false);
+    b.send(&m::MavMessage::PARAM_REQUEST_LIST(m::PARAM_REQUEST_LIST_DATA { target_system: 1, target_component: 1 }));
+    b.run(20, |_| {});
+    let mut seen = vec![0; PARAMS.len()];
+    for x in &b.received {
+        if let m::MavMessage::PARAM_VALUE(p) = x {
+            assert_eq!(p.param_count as usize, PARAMS.len());
+            assert_eq!(p.param_id.to_str().unwrap(), PARAMS[p.param_index as usize].name);
+            seen[p.param_index as usize] += 1;
+        }
+    }
+    assert!(seen.iter().all(|&n| n == 1), "{seen:?}");
+}
+
+#[test]
+fn unknown_commands_are_acked_unsupported_and_requests_answered() {
+    let mut b = Bench::new(false);
+    // A command id outside the dialect still gets an answer.
+    let mut raw = frame(&command(m::MavCmd::MAV_CMD_NAV_TAKEOFF, 0.0, 0.0), MavlinkVersion::V2);
+    let hdr = 10;
+    raw[hdr + 28..hdr + 30].copy_from_slice(&31000u16.to_le_bytes());
+    let len = raw[1] as usize;
+    let crc = mavlink::calculate_crc(&raw[1..hdr + len], <m::COMMAND_LONG_DATA as mavlink::MessageData>::EXTRA_CRC);
+    raw[hdr + len..hdr + len + 2].copy_from_slice(&crc.to_le_bytes());
+    b.sim.vehicle.receive(0, &raw);
+    b.send(&command(m::MavCmd::MAV_CMD_NAV_TAKEOFF, 0.0, 0.0));
+    b.send(&command(m::MavCmd::MAV_CMD_REQUEST_MESSAGE, 148.0, 0.0));
+    b.send(&command(m::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, 30.0, 50_000.0));
+    b.run(100, |_| {});
+    assert_eq!(b.acks(m::MavCmd::MAV_CMD_NAV_TAKEOFF), vec![m::MavResult::MAV_RESULT_UNSUPPORTED]);
+    let unknown_ack = b.raw.iter().find(|(id, p)| *id == 77 && p[..2] == 31000u16.to_le_bytes());
+    assert_eq!(unknown_ack.map(|(_, p)| p[2]), Some(3), "command 31000 is ACKed UNSUPPORTED");
+    assert_eq!(b.acks(m::MavCmd::MAV_CMD_REQUEST_MESSAGE), vec![m::MavResult::MAV_RESULT_ACCEPTED]);
+    assert!(b.received.iter().any(|x| matches!(x, m::MavMessage::AUTOPILOT_VERSION(_))));
+    let attitudes = b.received.iter().filter(|x| matches!(x, m::MavMessage::ATTITUDE(_))).count();
+    assert!((19..=21).contains(&attitudes), "20 Hz after SET_MESSAGE_INTERVAL: {attitudes}");
+}
