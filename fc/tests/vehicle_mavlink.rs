@@ -340,3 +340,37 @@ fn unknown_commands_are_acked_unsupported_and_requests_answered() {
     let attitudes = b.received.iter().filter(|x| matches!(x, m::MavMessage::ATTITUDE(_))).count();
     assert!((19..=21).contains(&attitudes), "20 Hz after SET_MESSAGE_INTERVAL: {attitudes}");
 }
+
+fn rc(roll: u16, pitch: u16, throttle: u16, yaw: u16) -> m::MavMessage {
+    m::MavMessage::RC_CHANNELS_OVERRIDE(m::RC_CHANNELS_OVERRIDE_DATA {
+        chan1_raw: roll,
+        chan2_raw: pitch,
+        chan3_raw: throttle,
+        chan4_raw: yaw,
+        chan5_raw: 1500,
+        chan6_raw: 1500,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    })
+}
+
+#[test]
+fn rc_sticks_arm_by_gesture_fly_and_their_loss_triggers_the_failsafe() {
+    let mut b = Bench::new(false);
+    b.run(150, |b| b.send(&rc(1500, 1500, 1000, 1500)));
+    assert!(!b.sim.vehicle.core().armed());
+    // Throttle down, yaw right, held for a second: armed.
+    b.run(110, |b| b.send(&rc(1500, 1500, 1000, 2000)));
+    assert!(b.sim.vehicle.core().armed(), "{:?}", b.texts());
+    // Throttle up and roll stick right: climbs and rolls right.
+    b.run(100, |b| b.send(&rc(1500, 1500, 1330, 1500)));
+    b.run(60, |b| b.send(&rc(1750, 1500, 1290, 1500)));
+    let sp = b.sim.vehicle.core().telemetry().setpoint.euler_rad[0];
+    assert!(sp > 0.2 && sp < 0.31, "half stick right: about half of ATT_ANG_MAX: {sp}");
+    assert!(b.roll_true_deg() > 10.0);
+    // The transmitter goes silent: RC loss after 0.5 s.
+    b.run(60, |_| {});
+    assert!(b.sim.vehicle.core().telemetry().failsafe.is_some());
+    assert!(b.texts().iter().any(|t| t.contains("RC lost")), "{:?}", b.texts());
+}

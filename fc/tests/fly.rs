@@ -1,0 +1,91 @@
+//! Offline lockstep flights: what each controller does on the built-in
+//! scenarios, in physical terms.
+
+use common::airframe::Airframe;
+use common::design::attitude::{AttitudeParams, THESIS_POLES, pole_placement};
+use common::param::{self, ParamSet};
+use fc::sitl::fly::{controller_index, fly, params_with};
+use fc::sitl::scenario::Scenario;
+
+fn params(controller: &str, integral: bool) -> ParamSet {
+    let mut ps = ParamSet::default();
+    ps.set(param::CTRL_TYPE, controller_index(controller).unwrap() as f32).unwrap();
+    ps.set(param::CTRL_INT_EN, if integral { 1.0 } else { 0.0 }).unwrap();
+    ps
+}
+
+#[test]
+fn every_controller_follows_a_ten_degree_roll_step() {
+    let s = Scenario::built_in("step-roll").unwrap();
+    for c in ["pole-placement", "lqr", "tvlqr", "pid"] {
+        let f = fly(Airframe::quad_plus(), &s, params(c, false)).unwrap();
+        let m = f.metrics[0];
+        assert!(m.rise_time_s.unwrap() < 0.6, "{c}: {m:?}");
+        assert!(m.overshoot_pct.unwrap() < 15.0, "{c}: {m:?}");
+        assert!(m.settling_time_s.unwrap() < 2.0, "{c}: {m:?}");
+        assert!(m.steady_state_error_rad.abs() < 0.2f64.to_radians(), "{c}: {m:?}");
+        // The other axes stay put.
+        assert!(f.metrics[1].max_abs_error_rad < 1f64.to_radians(), "{c}: pitch {:?}", f.metrics[1]);
+        // The plant really rolled (the estimate is not fooling the metrics).
+        let last = f.samples.last().unwrap();
+        assert!((last.true_attitude_rad[0].to_degrees() - 10.0).abs() < 2.0, "{c}: {last:?}");
+    }
+}
+
+#[test]
+fn a_constant_torque_leaves_the_offset_the_document_predicts_and_integral_action_removes_it() {
+    let af = Airframe::quad_plus();
+    let s = Scenario::built_in("disturbance").unwrap();
+    let tau = s.disturbance_torque_n_m[0];
+    let k1 = pole_placement(&AttitudeParams::<f64>::from_airframe(&af), THESIS_POLES).unwrap()[0].k_discrete[(0, 0)];
+    let predicted = tau / (af.arm_length_m * k1);
+    let plain = fly(af, &s, params("pole-placement", false)).unwrap();
+    let offset = plain.metrics[0].steady_state_error_rad;
+    assert!((offset - predicted).abs() < 0.05 * predicted, "offset {offset} vs tau/(l K1) = {predicted}");
+    assert!(offset > 0.0, "a positive roll torque rolls right: positive error");
+    let with_i = fly(af, &s, params("pole-placement", true)).unwrap();
+    assert!(with_i.metrics[0].steady_state_error_rad.abs() < 0.05 * predicted, "{:?}", with_i.metrics[0]);
+}
+
+#[test]
+fn a_tilted_start_is_brought_level_on_every_axis() {
+    let s = Scenario::built_in("initial-attitude").unwrap();
+    for c in ["pole-placement", "lqr", "tvlqr", "pid"] {
+        let f = fly(Airframe::quad_plus(), &s, params(c, false)).unwrap();
+        for (axis, m) in f.metrics.iter().enumerate() {
+            assert!(m.settling_time_s.is_some_and(|t| t < 3.0), "{c} axis {axis}: {m:?}");
+        }
+    }
+}
+
+#[test]
+fn the_same_scenario_flies_the_same_bit_for_bit() {
+    let s = Scenario::built_in("gusts").unwrap();
+    let a = fly(Airframe::quad_plus(), &s, params("tvlqr", false)).unwrap();
+    let b = fly(Airframe::quad_plus(), &s, params("tvlqr", false)).unwrap();
+    assert_eq!(common::record::to_csv(&a.samples), common::record::to_csv(&b.samples));
+    let mut other = s.clone();
+    other.seed += 1;
+    let c = fly(Airframe::quad_plus(), &other, params("tvlqr", false)).unwrap();
+    assert_ne!(common::record::to_csv(&a.samples), common::record::to_csv(&c.samples));
+    assert_eq!(a.samples.len(), 1000);
+    assert!((a.samples[999].time_s - 9.99).abs() < 1e-9, "1000 samples at 0.01 s");
+}
+
+#[test]
+fn scenario_files_are_checked_and_errors_name_the_problem() {
+    let dir = std::env::temp_dir().join(format!("vetor-scn-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("s.toml");
+    std::fs::write(&p, "name = \"x\"\nstep = { axis = \"pitch\", deg = -5 }\nsamples = 300\n").unwrap();
+    let s = Scenario::load(p.to_str().unwrap()).unwrap();
+    assert_eq!((s.samples, s.step_axis().unwrap()), (300, Some(1)));
+    std::fs::write(&p, "name = \"x\"\nstepp = 1\n").unwrap();
+    assert!(Scenario::load(p.to_str().unwrap()).unwrap_err().contains("unknown field `stepp`"));
+    std::fs::write(&p, "name = \"x\"\nstep = { axis = \"spin\", deg = 5 }\n").unwrap();
+    assert!(Scenario::load(p.to_str().unwrap()).unwrap_err().contains("must be roll, pitch or yaw"));
+    assert!(Scenario::load("nope").unwrap_err().contains("unknown scenario"));
+    assert!(params_with(&["PP_ZETA=abc".into()], ParamSet::default()).unwrap_err().contains("not a number"));
+    assert!(params_with(&["PP_ZETA=9".into()], ParamSet::default()).unwrap_err().contains("out of range"));
+    std::fs::remove_dir_all(&dir).ok();
+}
