@@ -1,15 +1,83 @@
-//! `gcs`: the Vetor ground-station daemon (link bridge, router, web API).
-//!
-//! This build knows the airframes and prints them; the link, router and API
-//! are not part of it yet.
+//! `gcs`: the Vetor ground-station daemon.
 
-fn main() {
-    let name = std::env::args().nth(1).unwrap_or_else(|| "quad-plus".into());
-    match common::airframe::Airframe::load(&name) {
-        Ok(af) => print!("{}", af.to_toml()),
-        Err(e) => {
-            eprintln!("gcs: {e}");
-            std::process::exit(2);
-        }
+use clap::Parser;
+use gcs::api::{self, AppState};
+use gcs::config::{Config, LinkSpec};
+use gcs::records::{Records, utc_stamp};
+use gcs::router::{self, Endpoint, EndpointStats};
+use gcs::transport::{self, Wiring};
+use gcs::vehicle::{Hub, params, store::Store};
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::{broadcast, mpsc};
+
+#[tokio::main]
+async fn main() {
+    if let Err(e) = run(Config::parse()).await {
+        eprintln!("gcs: {e}");
+        std::process::exit(2);
     }
+}
+
+async fn run(cfg: Config) -> Result<(), String> {
+    std::fs::create_dir_all(&cfg.data_dir).map_err(|e| format!("data dir {}: {e}", cfg.data_dir.display()))?;
+    let (token, new) = gcs::auth::token(&cfg.data_dir, cfg.token.as_deref()).map_err(|e| format!("API token: {e}"))?;
+    if new {
+        println!("gcs: API token (stored in {}): {token}", cfg.data_dir.join(gcs::auth::TOKEN_FILE).display());
+    }
+    let mut sitl = None;
+    let (vehicle_link, airframe) = match &cfg.link {
+        Some(l) => (l.clone(), "unknown".to_string()),
+        None => {
+            let s = gcs::sitl::Sitl::start(&cfg.data_dir, &cfg.sitl_controller)?;
+            let l = LinkSpec::Udp(s.addr);
+            sitl = Some(s);
+            (l, "quad-plus".to_string())
+        }
+    };
+    let mut specs = vec![vehicle_link.clone()];
+    if !cfg.no_default_endpoints {
+        specs.push("udpout:127.0.0.1:14550".parse()?);
+        specs.push("udpin:127.0.0.1:14551".parse()?);
+    }
+    specs.extend(cfg.endpoints.iter().cloned());
+
+    let (to_router, router_rx) = mpsc::channel(8192);
+    let (events, _) = broadcast::channel(8192);
+    let mut endpoints = Vec::new();
+    for (i, spec) in specs.iter().enumerate() {
+        let (tx, rx) = mpsc::channel(4096);
+        let stats = Arc::new(EndpointStats::default());
+        let wiring = Wiring {
+            id: i + 1,
+            to_router: to_router.clone(),
+            stats: stats.clone(),
+            peer_timeout: Duration::from_secs_f64(cfg.peer_timeout_s.max(0.5)),
+        };
+        transport::spawn(spec, wiring, rx).map_err(|e| format!("endpoint {spec}: {e}"))?;
+        endpoints.push(Endpoint { id: i + 1, name: spec.to_string(), tx, stats });
+    }
+    let (store_tx, store_rx) = mpsc::unbounded_channel();
+    let (tlog_tx, tlog_rx) = mpsc::unbounded_channel();
+    let started = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
+    gcs::tlog::spawn(cfg.data_dir.join("tlogs"), format!("session-{}", utc_stamp(started)), cfg.tlog_rotate_mib << 20, tlog_rx);
+    let stats: Vec<(String, Arc<EndpointStats>)> = endpoints.iter().map(|e| (e.name.clone(), e.stats.clone())).collect();
+    tokio::spawn(router::run(router_rx, endpoints, events.clone(), vec![store_tx, tlog_tx]));
+    let hub = Hub::new(to_router, events, Store::spawn(store_rx), cfg.system_id);
+    hub.spawn_heartbeat();
+    params::spawn_fetcher(hub.clone());
+    let records = Records::new(cfg.data_dir.join("records"), vehicle_link.to_string(), airframe).map_err(|e| format!("records: {e}"))?;
+    let state = AppState { hub, token: Arc::new(token), endpoints: Arc::new(stats), records, link: Arc::new(vehicle_link.to_string()) };
+    let app = api::router(state);
+    let listener = tokio::net::TcpListener::bind(cfg.http).await.map_err(|e| format!("HTTP {}: {e}", cfg.http))?;
+    println!("gcs: vehicle link {vehicle_link}; routing to {}", specs[1..].iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "));
+    println!("gcs: dashboard and API on http://{}/ (API under /api/v1)", listener.local_addr().map_err(|e| e.to_string())?);
+    axum::serve(listener, app)
+        .with_graceful_shutdown(async {
+            let _ = tokio::signal::ctrl_c().await;
+        })
+        .await
+        .map_err(|e| e.to_string())?;
+    drop(sitl);
+    Ok(())
 }

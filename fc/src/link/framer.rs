@@ -23,6 +23,8 @@ pub struct Frame<'a> {
     pub component_id: u8,
     pub message_id: u32,
     pub payload: &'a [u8],
+    /// The whole frame as received (for forwarding and logging).
+    pub raw: &'a [u8],
 }
 
 /// What the decoder has seen.
@@ -125,7 +127,7 @@ impl Decoder {
                 Parse::Skip(n) => self.consume(n),
                 Parse::Frame(total) => {
                     self.stats.frames += 1;
-                    on_frame(self.frame());
+                    on_frame(self.frame(total));
                     self.consume(total);
                 }
             }
@@ -171,7 +173,7 @@ impl Decoder {
         }
     }
 
-    fn frame(&self) -> Frame<'_> {
+    fn frame(&self, total: usize) -> Frame<'_> {
         let b = &self.buf[..self.len];
         let v2 = b[0] == STX_V2;
         let (header, seq, sys, comp, id) = if v2 {
@@ -186,6 +188,7 @@ impl Decoder {
             component_id: comp,
             message_id: id,
             payload: &b[header..header + b[1] as usize],
+            raw: &b[..total],
         }
     }
 }

@@ -20,6 +20,7 @@ use common::plant::{DisturbanceSpec, GustSpec, ImuSpec, PlantConfig};
 use std::io::{Read, Write};
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// Options of `fc-sitl run`.
@@ -166,6 +167,13 @@ fn open_serial(spec: &str) -> Result<Box<dyn serialport::SerialPort>, String> {
 }
 
 pub fn run(args: &RunArgs) -> Result<String, String> {
+    let socket = UdpSocket::bind(args.listen).map_err(|e| format!("cannot listen on {}: {e}", args.listen))?;
+    run_on(args, socket, &AtomicBool::new(false))
+}
+
+/// Run on a bound socket until `stop` is set (or `--duration-s` passes):
+/// how a ground station embeds a SITL vehicle.
+pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<String, String> {
     use crate::hal::ParamStorage;
     let af = Airframe::load(&args.airframe).map_err(|e| e.to_string())?;
     if !(args.speed >= 0.0 && args.speed.is_finite()) {
@@ -207,7 +215,6 @@ pub fn run(args: &RunArgs) -> Result<String, String> {
         };
         Mode::Sim(Box::new(Sim::new(af, plant, params, cfg)?))
     };
-    let socket = UdpSocket::bind(args.listen).map_err(|e| format!("cannot listen on {}: {e}", args.listen))?;
     socket.set_nonblocking(true).map_err(|e| e.to_string())?;
     let mut serial = match &args.mavlink {
         Some(s) => Some((open_serial(s)?, Encoder::default())),
@@ -234,7 +241,7 @@ pub fn run(args: &RunArgs) -> Result<String, String> {
     let mut buf = [0u8; 2048];
     let mut frame = [0u8; MAX_FRAME_LEN];
     let mut image = vec![0u8; ParamSet::encoded_len()];
-    loop {
+    while !stop.load(Ordering::Relaxed) {
         // Bytes in: every datagram waiting, and the serial port.
         loop {
             match socket.recv_from(&mut buf) {

@@ -1,0 +1,119 @@
+//! Vehicle commands: arm, disarm, kill, and attitude setpoints.
+
+use super::{ApiError, ApiResult, AppState, body};
+use crate::vehicle::commands::{CommandError, command};
+use axum::body::Bytes;
+use axum::extract::State;
+use axum::http::StatusCode;
+use axum::Json;
+use common::frame::{Euler, Quat};
+use mavlink::dialects::common as m;
+use serde_json::{Value, json};
+use std::time::Duration;
+
+async fn arm_disarm(st: &AppState, arm: bool, force: bool) -> ApiResult<Json<Value>> {
+    let p = [if arm { 1.0 } else { 0.0 }, if force { 21196.0 } else { 0.0 }, 0.0, 0.0, 0.0, 0.0, 0.0];
+    match command(&st.hub, m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, p).await {
+        Ok(r) => {
+            let accepted = r == m::MavResult::MAV_RESULT_ACCEPTED;
+            let reason = if accepted {
+                None
+            } else {
+                let s = st.hub.state.lock().expect("vehicle state");
+                s.status_texts.back().map(|(_, _, t)| t.clone())
+            };
+            let v = json!({ "result": format!("{r:?}"), "accepted": accepted, "reason": reason });
+            if accepted { Ok(Json(v)) } else { Err(ApiError::new(StatusCode::CONFLICT, v.to_string())) }
+        }
+        Err(CommandError::NoVehicle) => Err(ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "no vehicle connected")),
+        Err(CommandError::Timeout) => Err(ApiError::new(StatusCode::GATEWAY_TIMEOUT, "the vehicle did not acknowledge the command")),
+    }
+}
+
+pub async fn arm(State(st): State<AppState>) -> ApiResult<Json<Value>> {
+    arm_disarm(&st, true, false).await
+}
+
+pub async fn disarm(State(st): State<AppState>) -> ApiResult<Json<Value>> {
+    arm_disarm(&st, false, false).await
+}
+
+/// Emergency stop: disarm even in flight (MAVLink's 21196).
+pub async fn kill(State(st): State<AppState>) -> ApiResult<Json<Value>> {
+    arm_disarm(&st, false, true).await
+}
+
+/// An attitude setpoint, degrees at the interface.
+#[derive(Debug, Clone, Copy, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Setpoint {
+    #[serde(default)]
+    pub roll_deg: f64,
+    #[serde(default)]
+    pub pitch_deg: f64,
+    #[serde(default)]
+    pub yaw_deg: f64,
+    /// Normalised collective thrust 0..1.
+    pub thrust: f64,
+}
+
+impl Setpoint {
+    pub fn validate(&self) -> Result<(), String> {
+        for (n, v) in [("roll_deg", self.roll_deg), ("pitch_deg", self.pitch_deg)] {
+            if !v.is_finite() || v.abs() > 80.0 {
+                return Err(format!("{n} must be finite and within +-80"));
+            }
+        }
+        if !self.yaw_deg.is_finite() || self.yaw_deg.abs() > 360.0 {
+            return Err("yaw_deg must be finite and within +-360".into());
+        }
+        if !(0.0..=1.0).contains(&self.thrust) {
+            return Err("thrust must be within 0..1".into());
+        }
+        Ok(())
+    }
+
+    pub fn message(&self, sys: u8, comp: u8) -> m::MavMessage {
+        let q = Quat::from_euler(Euler {
+            roll_rad: self.roll_deg.to_radians() as f32,
+            pitch_rad: self.pitch_deg.to_radians() as f32,
+            yaw_rad: self.yaw_deg.to_radians() as f32,
+        });
+        m::MavMessage::SET_ATTITUDE_TARGET(m::SET_ATTITUDE_TARGET_DATA {
+            time_boot_ms: 0,
+            q: q.to_array(),
+            body_roll_rate: 0.0,
+            body_pitch_rate: 0.0,
+            body_yaw_rate: 0.0,
+            thrust: self.thrust as f32,
+            target_system: sys,
+            target_component: comp,
+            // Ignore body rates: attitude and thrust only.
+            type_mask: m::AttitudeTargetTypemask::from_bits_truncate(0x07),
+        })
+    }
+}
+
+/// Send a setpoint; answered with the vehicle's ATTITUDE_TARGET that shows it taken.
+pub async fn setpoint(State(st): State<AppState>, raw: Bytes) -> ApiResult<Json<Value>> {
+    let sp: Setpoint = body(&raw)?;
+    sp.validate().map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e))?;
+    let (sys, comp) = st.hub.vehicle_id().ok_or_else(|| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "no vehicle connected"))?;
+    let mut rx = st.hub.subscribe();
+    st.hub.send(sp.message(sys, comp)).await;
+    let taken = crate::vehicle::Hub::wait_for(&mut rx, Duration::from_millis(1000), |f| match &f.message {
+        Some(m::MavMessage::ATTITUDE_TARGET(t)) if f.system_id == sys && (t.thrust as f64 - sp.thrust).abs() < 1e-3 => {
+            Some(t.clone())
+        }
+        _ => None,
+    })
+    .await;
+    match taken {
+        Some(t) => {
+            let e = Quat::from_array(t.q).to_euler();
+            Ok(Json(json!({ "accepted": true, "attitude_target": {
+                "roll_deg": e.roll_rad.to_degrees(), "pitch_deg": e.pitch_rad.to_degrees(), "yaw_deg": e.yaw_rad.to_degrees(), "thrust": t.thrust }})))
+        }
+        None => Err(ApiError::new(StatusCode::GATEWAY_TIMEOUT, "the vehicle's ATTITUDE_TARGET did not show the setpoint")),
+    }
+}

@@ -1,0 +1,69 @@
+//! The OpenAPI 3.1 description of the API.
+
+use axum::Json;
+use serde_json::{Value, json};
+
+fn op(summary: &str, auth: bool) -> Value {
+    let mut v = json!({ "summary": summary, "responses": { "200": { "description": "OK" } } });
+    if auth {
+        v["security"] = json!([{ "bearer": [] }]);
+        v["responses"]["401"] = json!({ "description": "missing or wrong bearer token" });
+        v["responses"]["403"] = json!({ "description": "cross-origin write refused" });
+    }
+    v
+}
+
+fn with_body(mut v: Value, schema: Value) -> Value {
+    v["requestBody"] = json!({ "required": true, "content": { "application/json": { "schema": schema } } });
+    v["responses"]["400"] = json!({ "description": "bad JSON body" });
+    v["responses"]["422"] = json!({ "description": "a value out of range, not finite, or of the wrong type" });
+    v
+}
+
+pub fn spec() -> Value {
+    let setpoint = json!({ "type": "object", "required": ["thrust"], "additionalProperties": false, "properties": {
+        "roll_deg": {"type": "number"}, "pitch_deg": {"type": "number"}, "yaw_deg": {"type": "number"},
+        "thrust": {"type": "number", "minimum": 0, "maximum": 1} } });
+    let record = json!({ "type": "object", "additionalProperties": false, "properties": {
+        "samples": {"type": "integer", "default": 1000}, "period_s": {"type": "number", "default": 0.01},
+        "step": {"type": "object", "required": ["axis", "deg"], "properties": {
+            "axis": {"enum": ["roll", "pitch", "yaw"]}, "deg": {"type": "number"}, "at_s": {"type": "number", "default": 0.5}}}}});
+    let param_set = json!({ "type": "object", "required": ["value"], "additionalProperties": false, "properties": { "value": {"type": "number"} } });
+    let name = json!([{ "name": "name", "in": "path", "required": true, "schema": {"type": "string"} }]);
+    let id = json!([{ "name": "id", "in": "path", "required": true, "schema": {"type": "string"},
+        "description": "record id; add .csv, .json or .rrd to download that file" }]);
+    json!({
+        "openapi": "3.1.0",
+        "info": { "title": "Vetor ground station", "version": env!("CARGO_PKG_VERSION"),
+            "description": "Vehicle state, parameters, commands, message stream and flight records. Angles in degrees at this interface." },
+        "components": { "securitySchemes": { "bearer": { "type": "http", "scheme": "bearer" } } },
+        "paths": {
+            "/api/v1/vehicle": { "get": op("Vehicle identity, arming, failsafe, controller, status texts", false) },
+            "/api/v1/messages": { "get": op("Latest message of each type per (system, component), with count and rate", false) },
+            "/api/v1/messages/{name}": { "parameters": name, "get": op("Latest message of one type", false) },
+            "/api/v1/attitude": { "get": op("Attitude and setpoint in degrees", false) },
+            "/api/v1/link": { "get": op("Link statistics: frames, checksum errors, sequence gaps, per endpoint", false) },
+            "/api/v1/stream": { "get": {
+                "summary": "Every message at full rate: WebSocket when upgraded, Server-Sent Events otherwise",
+                "parameters": [{ "name": "filter", "in": "query", "schema": {"type": "string"}, "description": "regex on message names" }],
+                "responses": { "101": {"description": "WebSocket"}, "200": {"description": "text/event-stream"}, "400": {"description": "bad regex"} } } },
+            "/api/v1/params": { "get": op("Every parameter: the vehicle's value joined to min, max, unit and doc", false) },
+            "/api/v1/params/{name}": { "parameters": name, "get": op("One parameter", false),
+                "put": with_body(op("Set a parameter; answered once the vehicle echoes it (409 refused by the vehicle, 504 unconfirmed)", true), param_set) },
+            "/api/v1/params.params": { "get": op("Export as a QGroundControl .params file", false) },
+            "/api/v1/params/import": { "post": op("Import a QGroundControl .params file (all lines checked before anything is sent)", true) },
+            "/api/v1/setpoint": { "post": with_body(op("Attitude and thrust setpoint", true), setpoint) },
+            "/api/v1/arm": { "post": op("Arm; answered with the COMMAND_ACK result", true) },
+            "/api/v1/disarm": { "post": op("Disarm (refused in flight unless thrust is low)", true) },
+            "/api/v1/kill": { "post": op("Emergency stop: disarm at once, even in flight", true) },
+            "/api/v1/records": { "get": op("Records and the one in progress", false),
+                "post": with_body(op("Take a record (optionally with a step test); 202 while it runs", true), record) },
+            "/api/v1/records/{id}": { "parameters": id, "get": op("Record metadata or file", false), "delete": op("Delete a record", true) },
+            "/api/v1/openapi.json": { "get": op("This document", false) },
+        }
+    })
+}
+
+pub async fn document() -> Json<Value> {
+    Json(spec())
+}

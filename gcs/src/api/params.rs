@@ -1,0 +1,73 @@
+//! Parameters: list (joined to the table's metadata), get, set (confirmed by
+//! the vehicle), and QGroundControl `.params` export and import.
+
+use super::{ApiError, ApiResult, AppState, body};
+use crate::vehicle::params::{self as vp, SetError};
+use axum::body::Bytes;
+use axum::extract::{Path, State};
+use axum::http::{StatusCode, header};
+use axum::response::IntoResponse;
+use axum::Json;
+use serde_json::{Value, json};
+
+pub async fn list(State(st): State<AppState>) -> Json<Value> {
+    Json(vp::list(&st.hub))
+}
+
+pub async fn get(State(st): State<AppState>, Path(name): Path<String>) -> ApiResult<Json<Value>> {
+    let all = vp::list(&st.hub);
+    all["params"]
+        .as_array()
+        .and_then(|v| v.iter().find(|p| p["name"].as_str().is_some_and(|n| n.eq_ignore_ascii_case(&name))).cloned())
+        .map(Json)
+        .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("unknown parameter '{name}'")))
+}
+
+fn status_of(e: &SetError) -> StatusCode {
+    match e {
+        SetError::UnknownName(_) => StatusCode::NOT_FOUND,
+        SetError::WrongType(_) | SetError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
+        SetError::NoVehicle => StatusCode::SERVICE_UNAVAILABLE,
+        SetError::Rejected { .. } => StatusCode::CONFLICT,
+        SetError::Timeout => StatusCode::GATEWAY_TIMEOUT,
+    }
+}
+
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SetBody {
+    value: Value,
+}
+
+pub async fn set(State(st): State<AppState>, Path(name): Path<String>, raw: Bytes) -> ApiResult<Json<Value>> {
+    let b: SetBody = body(&raw)?;
+    match vp::set(&st.hub, &name, &b.value).await {
+        Ok(e) => Ok(Json(json!({ "name": name.to_ascii_uppercase(), "value": e.value, "confirmed": true }))),
+        Err(e) => Err(ApiError::new(status_of(&e), format!("{}: {e}", name.to_ascii_uppercase()))),
+    }
+}
+
+pub async fn export(State(st): State<AppState>) -> impl IntoResponse {
+    (
+        [(header::CONTENT_TYPE, "text/plain; charset=utf-8"), (header::CONTENT_DISPOSITION, "attachment; filename=\"vetor.params\"")],
+        vp::export(&st.hub),
+    )
+}
+
+/// Import a `.params` file: every line is checked first; nothing is sent
+/// unless all are valid. Then each is set and confirmed in turn.
+pub async fn import(State(st): State<AppState>, raw: Bytes) -> ApiResult<Json<Value>> {
+    let text = std::str::from_utf8(&raw).map_err(|_| ApiError::new(StatusCode::BAD_REQUEST, "a .params file is UTF-8 text"))?;
+    let pairs = vp::parse_params_file(text)
+        .map_err(|errs| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, format!("nothing imported: {}", errs.join("; "))))?;
+    let mut applied = Vec::new();
+    let mut failed = Vec::new();
+    for (name, value) in pairs {
+        match vp::set(&st.hub, &name, &json!(value)).await {
+            Ok(e) => applied.push(json!({"name": name, "value": e.value})),
+            Err(e) => failed.push(json!({"name": name, "error": e.to_string()})),
+        }
+    }
+    let status = if failed.is_empty() { "ok" } else { "partial" };
+    Ok(Json(json!({ "status": status, "applied": applied, "failed": failed })))
+}

@@ -1,0 +1,52 @@
+//! Flight records: start, list, get (metadata or a file), delete.
+
+use super::{ApiError, ApiResult, AppState, body};
+use crate::records::RecordRequest;
+use axum::body::{Body, Bytes};
+use axum::extract::{Path, State};
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde_json::{Value, json};
+
+pub async fn start(State(st): State<AppState>, raw: Bytes) -> ApiResult<(StatusCode, Json<Value>)> {
+    let req: RecordRequest = if raw.is_empty() { body(b"{}")? } else { body(&raw)? };
+    match st.records.start(st.hub.clone(), req) {
+        Ok(info) => Ok((StatusCode::ACCEPTED, Json(info))),
+        Err((code, msg)) => Err(ApiError::new(StatusCode::from_u16(code).unwrap_or(StatusCode::BAD_REQUEST), msg)),
+    }
+}
+
+pub async fn list(State(st): State<AppState>) -> Json<Value> {
+    Json(json!({ "active": st.records.active(), "records": st.records.list() }))
+}
+
+/// `GET /records/{id}` is the metadata; `{id}.csv`, `{id}.json`, `{id}.rrd` the files.
+pub async fn get(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
+    let (stem, ext) = match id.rsplit_once('.') {
+        Some((s, e)) if ["csv", "json", "rrd"].contains(&e) => (s.to_string(), Some(e)),
+        _ => (id.clone(), None),
+    };
+    let not_found = || ApiError::new(StatusCode::NOT_FOUND, format!("no record '{stem}'"));
+    let path = st.records.path(&stem, ext.unwrap_or("json")).ok_or_else(not_found)?;
+    let data = tokio::fs::read(&path).await.map_err(|_| not_found())?;
+    let ctype = match ext {
+        Some("csv") => "text/csv; charset=utf-8",
+        Some("rrd") => "application/octet-stream",
+        _ => "application/json",
+    };
+    let mut resp = (StatusCode::OK, [(header::CONTENT_TYPE, ctype)], Body::from(data)).into_response();
+    if let Some(e) = ext {
+        let disp = format!("attachment; filename=\"{stem}.{e}\"");
+        resp.headers_mut().insert(header::CONTENT_DISPOSITION, disp.parse().expect("ascii header"));
+    }
+    Ok(resp)
+}
+
+pub async fn delete(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Json<Value>> {
+    if st.records.delete(&id) {
+        Ok(Json(json!({ "deleted": id })))
+    } else {
+        Err(ApiError::new(StatusCode::NOT_FOUND, format!("no record '{id}'")))
+    }
+}

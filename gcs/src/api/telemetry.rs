@@ -1,0 +1,184 @@
+//! Reads: vehicle state, latest messages, attitude, link statistics, and the
+//! full-rate message stream (WebSocket, or Server-Sent Events).
+
+use super::{ApiError, ApiResult, AppState};
+use crate::frame::Frame;
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::{FromRequestParts, Path, Query, State};
+use axum::http::StatusCode;
+use axum::http::request::Parts;
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use mavlink::dialects::common as m;
+use mavlink::MessageData;
+use serde_json::{Value, json};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use tokio::sync::broadcast;
+
+pub async fn vehicle(State(st): State<AppState>) -> Json<Value> {
+    let s = st.hub.state.lock().expect("vehicle state");
+    let hb = s.heartbeat.as_ref().map(|h| {
+        json!({
+            "system_id": h.system_id, "component_id": h.component_id,
+            "type": format!("{:?}", h.data.mavtype), "autopilot": format!("{:?}", h.data.autopilot),
+            "system_status": format!("{:?}", h.data.system_status),
+            "custom_mode": h.data.custom_mode, "base_mode": h.data.base_mode.bits(),
+            "heartbeat_age_s": h.at.elapsed().as_secs_f64(),
+        })
+    });
+    let ctrl = s.param("CTRL_TYPE").map(|p| p.value as usize);
+    let failsafe = s.heartbeat.as_ref().is_some_and(|h| h.data.system_status == m::MavState::MAV_STATE_CRITICAL);
+    let texts: Vec<Value> = s
+        .status_texts
+        .iter()
+        .rev()
+        .take(10)
+        .map(|(t, sev, text)| json!({"time": t.duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0), "severity": sev, "text": text}))
+        .collect();
+    Json(json!({
+        "connected": hb.is_some(),
+        "heartbeat": hb,
+        "armed": s.armed(),
+        "failsafe": failsafe,
+        "controller": ctrl.and_then(|i| common::param::controller::NAMES.get(i)),
+        "params": { "received": s.params.len(), "count": s.param_count },
+        "status_texts": texts,
+        "link": st.link.as_str(),
+    }))
+}
+
+pub async fn messages(State(st): State<AppState>) -> Json<Value> {
+    Json(json!({ "messages": st.hub.store.all().await }))
+}
+
+pub async fn message(State(st): State<AppState>, Path(name): Path<String>) -> ApiResult<Json<Value>> {
+    let v = st.hub.store.by_name(&name).await;
+    if v.is_empty() {
+        return Err(ApiError::new(StatusCode::NOT_FOUND, format!("no {name} message received")));
+    }
+    Ok(Json(json!({ "messages": v })))
+}
+
+pub async fn attitude(State(st): State<AppState>) -> ApiResult<Json<Value>> {
+    let att = st.hub.store.latest(m::ATTITUDE_DATA::ID).await;
+    let target = st.hub.store.latest(m::ATTITUDE_TARGET_DATA::ID).await;
+    let Some(Some(m::MavMessage::ATTITUDE(a))) = att.as_ref().map(|f| &f.message) else {
+        return Err(ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "no ATTITUDE received from the vehicle yet"));
+    };
+    let sp = target.as_ref().and_then(|f| match &f.message {
+        Some(m::MavMessage::ATTITUDE_TARGET(t)) => {
+            let e = common::frame::Quat::from_array(t.q).to_euler();
+            Some(json!({"roll_deg": e.roll_rad.to_degrees(), "pitch_deg": e.pitch_rad.to_degrees(), "yaw_deg": e.yaw_rad.to_degrees(), "thrust": t.thrust,
+                "roll_rate_deg_s": t.body_roll_rate.to_degrees(), "pitch_rate_deg_s": t.body_pitch_rate.to_degrees(), "yaw_rate_deg_s": t.body_yaw_rate.to_degrees()}))
+        }
+        _ => None,
+    });
+    Ok(Json(json!({
+        "time_boot_ms": a.time_boot_ms,
+        "roll_deg": a.roll.to_degrees(), "pitch_deg": a.pitch.to_degrees(), "yaw_deg": a.yaw.to_degrees(),
+        "roll_rate_deg_s": a.rollspeed.to_degrees(), "pitch_rate_deg_s": a.pitchspeed.to_degrees(), "yaw_rate_deg_s": a.yawspeed.to_degrees(),
+        "setpoint": sp,
+    })))
+}
+
+pub async fn link(State(st): State<AppState>) -> Json<Value> {
+    let eps: Vec<Value> = st
+        .endpoints
+        .iter()
+        .map(|(name, s)| {
+            let mut v = s.json();
+            v["name"] = json!(name);
+            v
+        })
+        .collect();
+    let vehicle = &st.endpoints[0].1;
+    Json(json!({
+        "vehicle_link": st.link.as_str(),
+        "rx_frames": vehicle.rx_frames.load(Ordering::Relaxed),
+        "crc_errors": vehicle.crc_errors.load(Ordering::Relaxed),
+        "sequence_gaps": vehicle.seq_gaps.load(Ordering::Relaxed),
+        "endpoints": eps,
+    }))
+}
+
+#[derive(Debug, serde::Deserialize)]
+pub struct StreamQuery {
+    filter: Option<String>,
+}
+
+/// The stream's JSON form of a frame.
+pub fn frame_json(f: &Frame) -> Value {
+    json!({
+        "time": f.received.duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0),
+        "system_id": f.system_id, "component_id": f.component_id, "sequence": f.sequence,
+        "name": f.name(), "id": f.message_id,
+        "message": f.message.as_ref().map(|m| serde_json::to_value(m).unwrap_or(Value::Null)),
+    })
+}
+
+/// WebSocket when asked for an upgrade, Server-Sent Events otherwise.
+pub async fn stream(State(st): State<AppState>, Query(q): Query<StreamQuery>, parts: Parts) -> Response {
+    let filter = match q.filter.as_deref().map(regex::Regex::new).transpose() {
+        Ok(f) => f,
+        Err(e) => return ApiError::new(StatusCode::BAD_REQUEST, format!("bad filter regex: {e}")).into_response(),
+    };
+    let rx = st.hub.subscribe();
+    let mut parts = parts;
+    match WebSocketUpgrade::from_request_parts(&mut parts, &()).await {
+        Ok(ws) => ws.on_upgrade(move |socket| ws_loop(socket, rx, filter)).into_response(),
+        Err(_) => sse(rx, filter).into_response(),
+    }
+}
+
+fn wanted(f: &Frame, filter: &Option<regex::Regex>) -> bool {
+    filter.as_ref().is_none_or(|r| r.is_match(f.name()))
+}
+
+async fn ws_loop(mut socket: WebSocket, mut rx: broadcast::Receiver<Arc<Frame>>, filter: Option<regex::Regex>) {
+    loop {
+        tokio::select! {
+            f = rx.recv() => match f {
+                Ok(f) if wanted(&f, &filter) => {
+                    if socket.send(Message::Text(frame_json(&f).to_string().into())).await.is_err() {
+                        return;
+                    }
+                }
+                Ok(_) => {}
+                Err(broadcast::error::RecvError::Lagged(n)) => {
+                    let note = json!({"lagged": n}).to_string();
+                    if socket.send(Message::Text(note.into())).await.is_err() {
+                        return;
+                    }
+                }
+                Err(broadcast::error::RecvError::Closed) => return,
+            },
+            m = socket.recv() => match m {
+                None | Some(Err(_)) | Some(Ok(Message::Close(_))) => return,
+                _ => {}
+            },
+        }
+    }
+}
+
+fn sse(
+    rx: broadcast::Receiver<Arc<Frame>>,
+    filter: Option<regex::Regex>,
+) -> Sse<impl futures_util::Stream<Item = Result<Event, std::convert::Infallible>>> {
+    let stream = futures_util::stream::unfold(rx, move |mut rx| {
+        let filter = filter.clone();
+        async move {
+            loop {
+                match rx.recv().await {
+                    Ok(f) if wanted(&f, &filter) => {
+                        return Some((Ok(Event::default().event(f.name()).data(frame_json(&f).to_string())), rx));
+                    }
+                    Ok(_) | Err(broadcast::error::RecvError::Lagged(_)) => {}
+                    Err(broadcast::error::RecvError::Closed) => return None,
+                }
+            }
+        }
+    });
+    Sse::new(stream).keep_alive(KeepAlive::default())
+}

@@ -1,0 +1,114 @@
+//! Command line and link specifications.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+/// How to reach a MAVLink peer.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum LinkSpec {
+    /// A serial device (reopened when it disappears).
+    Serial { path: String, baud: u32 },
+    /// Client of a UDP server (a vehicle such as `fc-sitl run`).
+    Udp(SocketAddr),
+    /// UDP server: peers are learned from what they send.
+    UdpIn(SocketAddr),
+    /// Fixed UDP destination (QGroundControl listens on 14550).
+    UdpOut(SocketAddr),
+    /// TCP client (reconnects).
+    Tcp(SocketAddr),
+}
+
+impl std::fmt::Display for LinkSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LinkSpec::Serial { path, baud } => write!(f, "serial:{path}:{baud}"),
+            LinkSpec::Udp(a) => write!(f, "udp:{a}"),
+            LinkSpec::UdpIn(a) => write!(f, "udpin:{a}"),
+            LinkSpec::UdpOut(a) => write!(f, "udpout:{a}"),
+            LinkSpec::Tcp(a) => write!(f, "tcp:{a}"),
+        }
+    }
+}
+
+impl std::str::FromStr for LinkSpec {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let (kind, rest) = s.split_once(':').ok_or_else(|| format!("link '{s}': expected KIND:ADDRESS"))?;
+        let addr = |r: &str| -> Result<SocketAddr, String> {
+            use std::net::ToSocketAddrs;
+            r.to_socket_addrs()
+                .map_err(|e| format!("link '{s}': bad address '{r}': {e}"))?
+                .next()
+                .ok_or_else(|| format!("link '{s}': no address for '{r}'"))
+        };
+        match kind {
+            "serial" => {
+                let (path, baud) = rest.rsplit_once(':').ok_or_else(|| format!("link '{s}': expected serial:PATH:BAUD"))?;
+                let baud = baud.parse().map_err(|_| format!("link '{s}': baud '{baud}' is not a number"))?;
+                if path.is_empty() {
+                    return Err(format!("link '{s}': empty device path"));
+                }
+                Ok(LinkSpec::Serial { path: path.into(), baud })
+            }
+            "udp" => Ok(LinkSpec::Udp(addr(rest)?)),
+            "udpin" => Ok(LinkSpec::UdpIn(addr(rest)?)),
+            "udpout" => Ok(LinkSpec::UdpOut(addr(rest)?)),
+            "tcp" => Ok(LinkSpec::Tcp(addr(rest)?)),
+            other => Err(format!("link '{s}': unknown kind '{other}' (serial, udp, udpin, udpout, tcp)")),
+        }
+    }
+}
+
+/// The daemon's options.
+#[derive(Clone, Debug, clap::Parser)]
+#[command(name = "gcs", version, about = "Vetor ground station: vehicle link, MAVLink router, web API and dashboard")]
+pub struct Config {
+    /// The vehicle link (serial:PATH:BAUD, udp:HOST:PORT, udpin:, tcp:). Without it a SITL vehicle is started in process.
+    #[arg(long)]
+    pub link: Option<LinkSpec>,
+    /// More endpoints to route to (repeatable).
+    #[arg(long = "endpoint")]
+    pub endpoints: Vec<LinkSpec>,
+    /// Leave out the default endpoints udpout:127.0.0.1:14550 (QGroundControl) and udpin:127.0.0.1:14551.
+    #[arg(long)]
+    pub no_default_endpoints: bool,
+    /// HTTP API and dashboard address.
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    pub http: SocketAddr,
+    /// Records, telemetry logs and the API token live here.
+    #[arg(long, default_value = "gcs-data")]
+    pub data_dir: PathBuf,
+    /// API token for requests that change the vehicle or delete data (default: generated and stored in the data dir).
+    #[arg(long)]
+    pub token: Option<String>,
+    /// Stream telemetry and records to a rerun viewer (e.g. rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long)]
+    pub rerun: Option<String>,
+    /// Rotate the telemetry log at this size [MiB].
+    #[arg(long, default_value_t = 64)]
+    pub tlog_rotate_mib: u64,
+    /// Forget UDP peers silent for this long [s].
+    #[arg(long, default_value_t = 10.0)]
+    pub peer_timeout_s: f64,
+    /// System id of the ground station's own messages.
+    #[arg(long, default_value_t = 254)]
+    pub system_id: u8,
+    /// Controller of the built-in SITL vehicle.
+    #[arg(long, default_value = "pole-placement")]
+    pub sitl_controller: String,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn link_specs_parse_and_print_back() {
+        for s in ["serial:/dev/ttyACM0:115200", "udp:127.0.0.1:14560", "udpin:127.0.0.1:14551", "udpout:127.0.0.1:14550", "tcp:127.0.0.1:5760"] {
+            assert_eq!(s.parse::<LinkSpec>().unwrap().to_string(), s);
+        }
+        assert!("serial:/dev/x:fast".parse::<LinkSpec>().unwrap_err().contains("not a number"));
+        assert!("carrier:pigeon".parse::<LinkSpec>().unwrap_err().contains("unknown kind"));
+        assert!("udp".parse::<LinkSpec>().unwrap_err().contains("KIND:ADDRESS"));
+    }
+}

@@ -1,0 +1,68 @@
+//! A MAVLink frame as the ground station handles it: the raw bytes (routed
+//! and logged untouched), the header, and the decoded message if the dialect
+//! knows it.
+
+use mavlink::dialects::common::MavMessage;
+use mavlink::{MavHeader, MavlinkVersion, Message};
+use std::time::SystemTime;
+
+/// A received or generated frame.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    pub raw: Vec<u8>,
+    pub version: MavlinkVersion,
+    pub sequence: u8,
+    pub system_id: u8,
+    pub component_id: u8,
+    pub message_id: u32,
+    pub message: Option<MavMessage>,
+    /// Wall-clock arrival time.
+    pub received: SystemTime,
+}
+
+impl Frame {
+    pub fn from_checked(f: &fc::link::framer::Frame<'_>) -> Self {
+        Self {
+            raw: f.raw.to_vec(),
+            version: f.version,
+            sequence: f.sequence,
+            system_id: f.system_id,
+            component_id: f.component_id,
+            message_id: f.message_id,
+            message: MavMessage::parse(f.version, f.message_id, f.payload).ok(),
+            received: SystemTime::now(),
+        }
+    }
+
+    /// Encode one of our own messages.
+    pub fn encode(system_id: u8, component_id: u8, sequence: u8, msg: MavMessage) -> Self {
+        let mut raw = Vec::with_capacity(64);
+        let header = MavHeader { system_id: system_id as _, component_id, sequence };
+        mavlink::write_v2_msg(&mut raw, header, &msg).expect("writing to a Vec cannot fail");
+        Self {
+            raw,
+            version: MavlinkVersion::V2,
+            sequence,
+            system_id,
+            component_id,
+            message_id: msg.message_id(),
+            message: Some(msg),
+            received: SystemTime::now(),
+        }
+    }
+
+    /// `(system, component)` this frame is addressed to; `None` or 0 means everyone.
+    pub fn target(&self) -> (u8, u8) {
+        match &self.message {
+            Some(m) => (m.target_system_id().unwrap_or(0), m.target_component_id().unwrap_or(0)),
+            None => (0, 0),
+        }
+    }
+
+    pub fn name(&self) -> &'static str {
+        match &self.message {
+            Some(m) => m.message_name(),
+            None => "UNKNOWN",
+        }
+    }
+}

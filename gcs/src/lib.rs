@@ -1,0 +1,19 @@
+//! Vetor's ground-station daemon.
+//!
+//! Data flows vehicle -> link ([`transport`]) -> [`router`] -> other
+//! endpoints (QGroundControl, MAVProxy, pymavlink, MAVSDK), and from the
+//! router to the ground station's own consumers: the vehicle store and
+//! state ([`vehicle`]), the HTTP API ([`api`]), flight records
+//! ([`records`]) and the telemetry log ([`tlog`]). With no link given, a
+//! SITL vehicle ([`sitl`]) runs in process.
+
+pub mod api;
+pub mod auth;
+pub mod config;
+pub mod frame;
+pub mod records;
+pub mod router;
+pub mod sitl;
+pub mod tlog;
+pub mod transport;
+pub mod vehicle;

@@ -1,0 +1,413 @@
+//! Flight records: a time series of the vehicle's attitude, setpoints and
+//! motor outputs sampled on its own clock (time_boot_ms), with optional step
+//! test, written as CSV (units in the header) plus JSON metadata.
+//!
+//! Samples sit on the grid `t0 + k * period`; a grid point with no ATTITUDE
+//! is a gap, reported and never filled in. Files are written atomically
+//! (temporary file, then rename): a failed write leaves nothing half done.
+
+use crate::api::commands::Setpoint;
+use crate::frame::Frame;
+use crate::vehicle::Hub;
+use common::record::{RecordSample, to_csv};
+use fc::sitl::metrics::{Step, axis_metrics};
+use mavlink::dialects::common as m;
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use tokio::sync::broadcast;
+
+/// What to record.
+#[derive(Clone, Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordRequest {
+    #[serde(default = "default_samples")]
+    pub samples: usize,
+    #[serde(default = "default_period")]
+    pub period_s: f64,
+    #[serde(default)]
+    pub step: Option<StepRequest>,
+}
+
+/// A step test: the ground station streams the setpoints.
+#[derive(Clone, Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StepRequest {
+    pub axis: String,
+    pub deg: f64,
+    /// When the step comes, after the record starts [s].
+    #[serde(default = "default_step_at")]
+    pub at_s: f64,
+}
+
+fn default_samples() -> usize {
+    1000
+}
+fn default_period() -> f64 {
+    0.01
+}
+fn default_step_at() -> f64 {
+    0.5
+}
+
+/// The vehicle's ATTITUDE period: records sample on its multiples.
+pub const TELEMETRY_PERIOD_S: f64 = 0.01;
+
+impl RecordRequest {
+    pub fn validate(&self) -> Result<Option<usize>, String> {
+        if !(1..=100_000).contains(&self.samples) {
+            return Err("samples must be 1..=100000".into());
+        }
+        let ratio = self.period_s / TELEMETRY_PERIOD_S;
+        if !self.period_s.is_finite() || ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 {
+            return Err(format!("period_s must be a multiple of the vehicle's ATTITUDE period ({TELEMETRY_PERIOD_S} s)"));
+        }
+        match &self.step {
+            None => Ok(None),
+            Some(s) => {
+                let axis = ["roll", "pitch", "yaw"].iter().position(|a| *a == s.axis).ok_or_else(|| format!("step axis '{}' must be roll, pitch or yaw", s.axis))?;
+                if !s.deg.is_finite() || s.deg.abs() > 45.0 {
+                    return Err("step deg must be finite and within +-45".into());
+                }
+                let duration = self.samples as f64 * self.period_s;
+                if !s.at_s.is_finite() || s.at_s < 0.0 || s.at_s >= duration {
+                    return Err(format!("step at_s must be within the record (0..{duration} s)"));
+                }
+                Ok(Some(axis))
+            }
+        }
+    }
+}
+
+/// The record store and the one record being taken.
+#[derive(Clone, Debug)]
+pub struct Records {
+    dir: PathBuf,
+    active: Arc<Mutex<Option<Value>>>,
+    link: String,
+    airframe: String,
+}
+
+fn now_unix() -> f64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
+}
+
+/// `YYYYMMDD-HHMMSS` in UTC.
+pub fn utc_stamp(unix: f64) -> String {
+    let secs = unix as i64;
+    let (days, rem) = (secs.div_euclid(86400), secs.rem_euclid(86400));
+    // Civil from days (H. Hinnant).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let mo = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(mo <= 2);
+    format!("{y:04}{mo:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem % 3600 / 60, rem % 60)
+}
+
+/// Write `data` to `path` atomically.
+pub fn write_atomic(path: &Path, data: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(data)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+/// Where the latest messages stand while sampling.
+#[derive(Default)]
+struct Latest {
+    target: Option<m::ATTITUDE_TARGET_DATA>,
+    servo: Option<m::SERVO_OUTPUT_RAW_DATA>,
+}
+
+impl Records {
+    pub fn new(dir: PathBuf, link: String, airframe: String) -> std::io::Result<Self> {
+        std::fs::create_dir_all(&dir)?;
+        Ok(Self { dir, active: Default::default(), link, airframe })
+    }
+
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The record in progress, if any.
+    pub fn active(&self) -> Option<Value> {
+        self.active.lock().expect("records").clone()
+    }
+
+    /// Metadata of every stored record, newest first.
+    pub fn list(&self) -> Vec<Value> {
+        let mut v: Vec<Value> = std::fs::read_dir(&self.dir)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
+            .filter_map(|e| std::fs::read(e.path()).ok())
+            .filter_map(|b| serde_json::from_slice(&b).ok())
+            .collect();
+        v.sort_by(|a: &Value, b: &Value| b["created_unix"].as_f64().partial_cmp(&a["created_unix"].as_f64()).unwrap_or(std::cmp::Ordering::Equal));
+        v
+    }
+
+    /// A record id is ours only if it names a file in our directory.
+    pub fn path(&self, id: &str, ext: &str) -> Option<PathBuf> {
+        if id.is_empty() || !id.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+            return None;
+        }
+        let p = self.dir.join(format!("{id}.{ext}"));
+        p.exists().then_some(p)
+    }
+
+    pub fn delete(&self, id: &str) -> bool {
+        let mut any = false;
+        for ext in ["csv", "json", "rrd"] {
+            if let Some(p) = self.path(id, ext) {
+                any |= std::fs::remove_file(p).is_ok();
+            }
+        }
+        any
+    }
+
+    /// Start a record; it runs in the background.
+    pub fn start(&self, hub: Hub, req: RecordRequest) -> Result<Value, (u16, String)> {
+        let step_axis = req.validate().map_err(|e| (422, e))?;
+        let Some((sys, comp)) = hub.vehicle_id() else { return Err((503, "no vehicle connected".into())) };
+        let armed = hub.state.lock().expect("vehicle state").armed();
+        if step_axis.is_some() && !armed {
+            return Err((409, "a step test needs the vehicle armed and flying".into()));
+        }
+        let created = now_unix();
+        let id = format!("rec-{}-{:03}", utc_stamp(created), ((created.fract()) * 1000.0) as u32);
+        let info = json!({"id": id, "status": "recording", "samples": req.samples, "period_s": req.period_s,
+            "expected_duration_s": req.samples as f64 * req.period_s, "step": req.step.as_ref().map(|s| json!({"axis": s.axis, "deg": s.deg, "at_s": s.at_s}))});
+        {
+            let mut a = self.active.lock().expect("records");
+            if a.is_some() {
+                return Err((409, "a record is already being taken".into()));
+            }
+            *a = Some(info.clone());
+        }
+        let this = self.clone();
+        let rx = hub.subscribe();
+        tokio::spawn(async move {
+            let outcome = this.take(hub, rx, (sys, comp), req, step_axis, &id, created).await;
+            let mut a = this.active.lock().expect("records");
+            *a = None;
+            if let Err(e) = outcome {
+                eprintln!("gcs: record {id} failed: {e}");
+                let _ = std::fs::write(this.dir.join(format!("{id}.error")), e);
+            }
+        });
+        Ok(info)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    async fn take(
+        &self,
+        hub: Hub,
+        mut rx: broadcast::Receiver<Arc<Frame>>,
+        (sys, comp): (u8, u8),
+        req: RecordRequest,
+        step_axis: Option<usize>,
+        id: &str,
+        created: f64,
+    ) -> Result<(), String> {
+        let hover = hub.state.lock().expect("vehicle state").param("THR_HOVER").map(|p| p.value as f64).unwrap_or(0.2749);
+        let period_ms = (req.period_s * 1000.0).round() as i64;
+        let mut samples: Vec<Option<RecordSample>> = vec![None; req.samples];
+        let mut latest = Latest::default();
+        let mut t0: Option<i64> = None;
+        let mut last_seq: Option<u8> = None;
+        let mut seq_gaps = 0u64;
+        let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(req.samples as f64 * req.period_s * 1.5 + 5.0);
+        let mut setpoint_tick = tokio::time::interval(Duration::from_millis(20));
+        let started = tokio::time::Instant::now();
+        loop {
+            tokio::select! {
+                _ = tokio::time::sleep_until(deadline) => break,
+                _ = setpoint_tick.tick(), if step_axis.is_some() => {
+                    let st = req.step.as_ref().expect("step");
+                    let mut sp = Setpoint { roll_deg: 0.0, pitch_deg: 0.0, yaw_deg: 0.0, thrust: hover };
+                    if started.elapsed().as_secs_f64() >= st.at_s {
+                        match step_axis { Some(0) => sp.roll_deg = st.deg, Some(1) => sp.pitch_deg = st.deg, _ => sp.yaw_deg = st.deg }
+                        if step_axis != Some(2) {
+                            sp.thrust = hover / st.deg.to_radians().cos();
+                        }
+                    }
+                    hub.send(sp.message(sys, comp)).await;
+                }
+                f = rx.recv() => {
+                    let f = match f {
+                        Ok(f) => f,
+                        Err(broadcast::error::RecvError::Lagged(n)) => { seq_gaps += n; continue }
+                        Err(_) => break,
+                    };
+                    if f.system_id != sys { continue }
+                    match &f.message {
+                        Some(m::MavMessage::ATTITUDE_TARGET(t)) => latest.target = Some(t.clone()),
+                        Some(m::MavMessage::SERVO_OUTPUT_RAW(s)) => latest.servo = Some(s.clone()),
+                        Some(m::MavMessage::ATTITUDE(a)) => {
+                            if let Some(prev) = last_seq {
+                                let gap = f.sequence.wrapping_sub(prev).wrapping_sub(1) as u64;
+                                if gap < 128 { seq_gaps += gap; }
+                            }
+                            last_seq = Some(f.sequence);
+                            let t = a.time_boot_ms as i64;
+                            let start = *t0.get_or_insert(t);
+                            let off = t - start;
+                            if off < 0 { continue }
+                            let k = ((off as f64) / period_ms as f64).round() as i64;
+                            if (off - k * period_ms).abs() * 4 > period_ms { continue }
+                            let k = k as usize;
+                            if k >= req.samples { break }
+                            if samples[k].is_none() {
+                                samples[k] = Some(sample(k as f64 * req.period_s, a, &latest));
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+            }
+        }
+        // Back to level when a step test ends.
+        if step_axis.is_some() {
+            hub.send(Setpoint { roll_deg: 0.0, pitch_deg: 0.0, yaw_deg: 0.0, thrust: hover }.message(sys, comp)).await;
+        }
+        let mut gaps = Vec::new();
+        let mut k = 0;
+        while k < samples.len() {
+            if samples[k].is_none() {
+                let from = k;
+                while k < samples.len() && samples[k].is_none() {
+                    k += 1;
+                }
+                gaps.push(json!({"from_index": from, "to_index": k - 1, "missing": k - from,
+                    "from_s": from as f64 * req.period_s, "to_s": (k - 1) as f64 * req.period_s}));
+            } else {
+                k += 1;
+            }
+        }
+        let rows: Vec<RecordSample> = samples.into_iter().flatten().collect();
+        if rows.is_empty() {
+            return Err("no ATTITUDE arrived from the vehicle".into());
+        }
+        let metrics = match (step_axis, &req.step) {
+            (Some(axis), Some(st)) => {
+                let m = axis_metrics(&rows, axis, Some(Step { at_s: st.at_s, from_rad: 0.0, to_rad: st.deg.to_radians() }));
+                Some(json!({"axis": st.axis, "rise_time_s": m.rise_time_s, "overshoot_pct": m.overshoot_pct,
+                    "settling_time_s": m.settling_time_s, "steady_state_error_deg": m.steady_state_error_rad.to_degrees(),
+                    "rms_error_deg": m.rms_error_rad.to_degrees(), "peak_effort": null}))
+            }
+            _ => None,
+        };
+        let (controller, gains) = {
+            let st = hub.state.lock().expect("vehicle state");
+            let ctrl = st.param("CTRL_TYPE").map(|p| p.value as usize).and_then(|i| common::param::controller::NAMES.get(i).copied());
+            let gains: serde_json::Map<String, Value> = common::param::PARAMS
+                .iter()
+                .filter(|p| ["control", "pole placement", "lqr", "pid", "estimator"].contains(&p.group))
+                .filter_map(|p| st.param(p.name).map(|e| (p.name.to_string(), json!(e.value))))
+                .collect();
+            (ctrl, gains)
+        };
+        let meta = json!({
+            "id": id, "created_unix": created, "created_utc": utc_stamp(created),
+            "airframe": self.airframe, "controller": controller, "gains": gains, "link": self.link,
+            "vehicle": {"system_id": sys, "component_id": comp},
+            "samples_requested": req.samples, "sample_count": rows.len(), "period_s": req.period_s,
+            "start_time_boot_ms": t0, "gaps": gaps, "sequence_gaps": seq_gaps,
+            "step": req.step.as_ref().map(|s| json!({"axis": s.axis, "deg": s.deg, "at_s": s.at_s})),
+            "metrics": metrics,
+            "columns": common::record::CSV_HEADER.split(',').collect::<Vec<_>>(),
+            "files": {"csv": format!("{id}.csv"), "json": format!("{id}.json")},
+        });
+        let csv_path = self.dir.join(format!("{id}.csv"));
+        write_atomic(&csv_path, to_csv(&rows).as_bytes()).map_err(|e| format!("cannot write {}: {e}", csv_path.display()))?;
+        let json_path = self.dir.join(format!("{id}.json"));
+        if let Err(e) = write_atomic(&json_path, serde_json::to_string_pretty(&meta).expect("json").as_bytes()) {
+            let _ = std::fs::remove_file(&csv_path);
+            return Err(format!("cannot write {}: {e}", json_path.display()));
+        }
+        Ok(())
+    }
+}
+
+fn sample(t: f64, a: &m::ATTITUDE_DATA, latest: &Latest) -> RecordSample {
+    let (sp, rate_sp, thrust) = match &latest.target {
+        Some(tg) => {
+            let e = common::frame::Quat::from_array(tg.q).to_euler();
+            (
+                [e.roll_rad as f64, e.pitch_rad as f64, e.yaw_rad as f64],
+                [tg.body_roll_rate as f64, tg.body_pitch_rate as f64, tg.body_yaw_rate as f64],
+                tg.thrust as f64,
+            )
+        }
+        None => ([f64::NAN; 3], [f64::NAN; 3], f64::NAN),
+    };
+    let esc = latest
+        .servo
+        .as_ref()
+        .map(|s| [s.servo1_raw as f64, s.servo2_raw as f64, s.servo3_raw as f64, s.servo4_raw as f64])
+        .unwrap_or([f64::NAN; 4]);
+    RecordSample {
+        time_s: t,
+        setpoint_rad: sp,
+        attitude_rad: [a.roll as f64, a.pitch as f64, a.yaw as f64],
+        rate_setpoint_frd_rad_s: rate_sp,
+        rate_frd_rad_s: [a.rollspeed as f64, a.pitchspeed as f64, a.yawspeed as f64],
+        control: [f64::NAN; 3],
+        thrust,
+        esc_pulse_us: esc,
+        true_attitude_rad: [f64::NAN; 3],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utc_stamps_are_calendar_dates() {
+        assert_eq!(utc_stamp(0.0), "19700101-000000");
+        assert_eq!(utc_stamp(1_798_000_000.0), "20261223-042640");
+    }
+
+    #[test]
+    fn requests_are_checked() {
+        let r = |s: &str| serde_json::from_str::<RecordRequest>(s).unwrap().validate();
+        assert_eq!(r("{}"), Ok(None));
+        assert_eq!(r(r#"{"step": {"axis": "roll", "deg": 10}}"#), Ok(Some(0)));
+        assert!(r(r#"{"period_s": 0.005}"#).unwrap_err().contains("multiple"));
+        assert!(r(r#"{"period_s": 0.015}"#).unwrap_err().contains("multiple"));
+        assert!(r(r#"{"samples": 0}"#).is_err());
+        assert!(r(r#"{"step": {"axis": "spin", "deg": 10}}"#).unwrap_err().contains("roll, pitch or yaw"));
+        assert!(serde_json::from_str::<RecordRequest>(r#"{"sample": 5}"#).is_err());
+    }
+
+    #[test]
+    fn a_failed_write_leaves_no_file() {
+        let dir = std::env::temp_dir().join(format!("vetor-rec-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("missing-dir").join("x.csv");
+        assert!(write_atomic(&p, b"data").is_err());
+        assert!(!p.exists());
+        let ok = dir.join("x.csv");
+        write_atomic(&ok, b"data").unwrap();
+        assert_eq!(std::fs::read(&ok).unwrap(), b"data");
+        assert!(std::fs::read_dir(&dir).unwrap().flatten().all(|e| !e.path().to_string_lossy().ends_with(".tmp")));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

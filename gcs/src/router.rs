@@ -1,0 +1,253 @@
+//! The MAVLink router: every frame from one endpoint goes to the others, as
+//! mavlink-router does it. Never back to its source; a frame addressed to a
+//! system goes only where that system has been seen (everywhere if it has
+//! not been seen yet); broadcast frames go everywhere. Each frame is also
+//! published to the ground station's own subscribers (store, records, API
+//! streams, telemetry log).
+
+use crate::frame::Frame;
+use std::collections::{HashMap, HashSet};
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use tokio::sync::{broadcast, mpsc};
+
+pub type EndpointId = usize;
+
+/// The ground station's own messages enter the router from here.
+pub const INTERNAL: EndpointId = 0;
+
+/// Where a frame came from: an endpoint and, for UDP servers, the peer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Route {
+    pub endpoint: EndpointId,
+    pub peer: Option<SocketAddr>,
+}
+
+/// A frame entering the router.
+#[derive(Clone, Debug)]
+pub struct Inbound {
+    pub route: Route,
+    pub frame: Arc<Frame>,
+}
+
+/// Which peers of a multi-peer endpoint get a frame.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Peers {
+    All,
+    AllExcept(SocketAddr),
+    Only(Vec<SocketAddr>),
+}
+
+impl Peers {
+    pub fn includes(&self, p: &SocketAddr) -> bool {
+        match self {
+            Peers::All => true,
+            Peers::AllExcept(x) => x != p,
+            Peers::Only(v) => v.contains(p),
+        }
+    }
+}
+
+/// A frame leaving through an endpoint.
+#[derive(Clone, Debug)]
+pub struct Outbound {
+    pub frame: Arc<Frame>,
+    pub peers: Peers,
+}
+
+/// Counters of one endpoint, shared with its transport task and the API.
+#[derive(Debug, Default)]
+pub struct EndpointStats {
+    pub rx_frames: AtomicU64,
+    pub rx_bytes: AtomicU64,
+    pub tx_frames: AtomicU64,
+    pub tx_bytes: AtomicU64,
+    pub tx_dropped: AtomicU64,
+    pub crc_errors: AtomicU64,
+    pub unknown_messages: AtomicU64,
+    pub seq_gaps: AtomicU64,
+    pub connected: AtomicBool,
+}
+
+impl EndpointStats {
+    pub fn json(&self) -> serde_json::Value {
+        let g = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        serde_json::json!({
+            "connected": self.connected.load(Ordering::Relaxed),
+            "rx_frames": g(&self.rx_frames), "rx_bytes": g(&self.rx_bytes),
+            "tx_frames": g(&self.tx_frames), "tx_bytes": g(&self.tx_bytes), "tx_dropped": g(&self.tx_dropped),
+            "crc_errors": g(&self.crc_errors), "unknown_messages": g(&self.unknown_messages),
+            "sequence_gaps": g(&self.seq_gaps),
+        })
+    }
+}
+
+/// An endpoint as the router sees it.
+#[derive(Clone, Debug)]
+pub struct Endpoint {
+    pub id: EndpointId,
+    pub name: String,
+    pub tx: mpsc::Sender<Outbound>,
+    pub stats: Arc<EndpointStats>,
+}
+
+/// Routing state: where each system has been seen, last sequence numbers.
+#[derive(Debug, Default)]
+pub struct Table {
+    seen: HashMap<u8, HashSet<Route>>,
+    last_seq: HashMap<(EndpointId, u8, u8), u8>,
+}
+
+impl Table {
+    /// Learn from a frame; returns the sequence numbers skipped since the
+    /// source's previous frame on this endpoint.
+    pub fn learn(&mut self, route: Route, frame: &Frame) -> u64 {
+        // The ground station's own system is learned too: replies to it stay inside.
+        self.seen.entry(frame.system_id).or_default().insert(route);
+        let key = (route.endpoint, frame.system_id, frame.component_id);
+        let gap = match self.last_seq.insert(key, frame.sequence) {
+            Some(prev) => frame.sequence.wrapping_sub(prev).wrapping_sub(1) as u64,
+            None => 0,
+        };
+        // A large backwards jump is a restarted sender, not 250 lost frames.
+        if gap > 128 { 0 } else { gap }
+    }
+
+    /// Destinations of a frame from `from`: (endpoint, peers) pairs.
+    pub fn destinations(&self, from: Route, frame: &Frame, endpoints: &[EndpointId]) -> Vec<(EndpointId, Peers)> {
+        let (target_sys, _) = frame.target();
+        let targeted = if target_sys != 0 { self.seen.get(&target_sys) } else { None };
+        let mut out = Vec::new();
+        for &ep in endpoints {
+            let peers = match targeted {
+                Some(routes) => {
+                    let here: Vec<SocketAddr> = routes
+                        .iter()
+                        .filter(|r| r.endpoint == ep && *r != &from)
+                        .filter_map(|r| r.peer)
+                        .collect();
+                    let whole = routes.iter().any(|r| r.endpoint == ep && r.peer.is_none() && *r != from);
+                    if whole {
+                        Peers::All
+                    } else if !here.is_empty() {
+                        Peers::Only(here)
+                    } else {
+                        continue;
+                    }
+                }
+                None => match from.peer {
+                    Some(p) if from.endpoint == ep => Peers::AllExcept(p),
+                    _ if from.endpoint == ep => continue,
+                    _ => Peers::All,
+                },
+            };
+            if ep == from.endpoint && from.peer.is_none() {
+                continue;
+            }
+            out.push((ep, peers));
+        }
+        out
+    }
+}
+
+/// Run the router until every sender is gone.
+pub async fn run(
+    mut rx: mpsc::Receiver<Inbound>,
+    endpoints: Vec<Endpoint>,
+    events: broadcast::Sender<Arc<Frame>>,
+    taps: Vec<mpsc::UnboundedSender<Arc<Frame>>>,
+) {
+    let mut table = Table::default();
+    let ids: Vec<EndpointId> = endpoints.iter().map(|e| e.id).collect();
+    while let Some(Inbound { route, frame }) = rx.recv().await {
+        let gap = table.learn(route, &frame);
+        if let Some(ep) = endpoints.iter().find(|e| e.id == route.endpoint) {
+            ep.stats.seq_gaps.fetch_add(gap, Ordering::Relaxed);
+        }
+        for (ep, peers) in table.destinations(route, &frame, &ids) {
+            let e = &endpoints[ids.iter().position(|&i| i == ep).expect("known endpoint")];
+            if e.tx.try_send(Outbound { frame: frame.clone(), peers }).is_err() {
+                e.stats.tx_dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        for t in &taps {
+            let _ = t.send(frame.clone());
+        }
+        let _ = events.send(frame);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::common as m;
+
+    fn frame(sys: u8, msg: m::MavMessage) -> Frame {
+        Frame::encode(sys, 1, 0, msg)
+    }
+
+    fn addr(p: u16) -> SocketAddr {
+        SocketAddr::from(([127, 0, 0, 1], p))
+    }
+
+    #[test]
+    fn broadcasts_go_everywhere_but_back() {
+        let mut t = Table::default();
+        let vehicle = Route { endpoint: 1, peer: None };
+        let hb = frame(1, m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA::default()));
+        t.learn(vehicle, &hb);
+        let d = t.destinations(vehicle, &hb, &[1, 2, 3]);
+        assert_eq!(d, vec![(2, Peers::All), (3, Peers::All)]);
+        // From a peer of a UDP server: the other peers of that server get it.
+        let client = Route { endpoint: 3, peer: Some(addr(5000)) };
+        let d = t.destinations(client, &hb, &[1, 2, 3]);
+        assert_eq!(d, vec![(1, Peers::All), (2, Peers::All), (3, Peers::AllExcept(addr(5000)))]);
+    }
+
+    #[test]
+    fn targeted_frames_go_only_where_the_target_was_seen() {
+        let mut t = Table::default();
+        let vehicle = Route { endpoint: 1, peer: None };
+        t.learn(vehicle, &frame(1, m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA::default())));
+        let set = frame(
+            255,
+            m::MavMessage::PARAM_REQUEST_LIST(m::PARAM_REQUEST_LIST_DATA { target_system: 1, target_component: 1 }),
+        );
+        let from = Route { endpoint: 3, peer: Some(addr(5000)) };
+        t.learn(from, &set);
+        assert_eq!(t.destinations(from, &set, &[1, 2, 3]), vec![(1, Peers::All)]);
+        // A reply targeted at the client's system goes to that client only.
+        let reply = frame(
+            1,
+            m::MavMessage::COMMAND_ACK(m::COMMAND_ACK_DATA { command: m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ..Default::default() }),
+        );
+        let mut reply_to = reply.clone();
+        reply_to.message = Some(m::MavMessage::PARAM_REQUEST_LIST(m::PARAM_REQUEST_LIST_DATA {
+            target_system: 255,
+            target_component: 0,
+        }));
+        assert_eq!(t.destinations(vehicle, &reply_to, &[1, 2, 3]), vec![(3, Peers::Only(vec![addr(5000)]))]);
+        // Unknown target: everywhere else.
+        let mut unknown = set.clone();
+        unknown.message = Some(m::MavMessage::PARAM_REQUEST_LIST(m::PARAM_REQUEST_LIST_DATA {
+            target_system: 42,
+            target_component: 0,
+        }));
+        assert_eq!(t.destinations(from, &unknown, &[1, 2, 3]).len(), 3);
+    }
+
+    #[test]
+    fn sequence_gaps_are_counted_per_source() {
+        let mut t = Table::default();
+        let r = Route { endpoint: 1, peer: None };
+        let mut f = frame(1, m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA::default()));
+        assert_eq!(t.learn(r, &f), 0);
+        f.sequence = 1;
+        assert_eq!(t.learn(r, &f), 0);
+        f.sequence = 5;
+        assert_eq!(t.learn(r, &f), 3);
+        f.sequence = 4; // restarted sender
+        assert_eq!(t.learn(r, &f), 0);
+    }
+}

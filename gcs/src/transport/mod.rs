@@ -1,0 +1,68 @@
+//! Transports: each endpoint is a task that turns bytes into checked frames
+//! for the router and writes the router's frames out. Frames are decoded by
+//! the flight controller's own decoder (resynchronising, counting errors).
+
+pub mod serial;
+pub mod tcp;
+pub mod udp;
+
+use crate::config::LinkSpec;
+use crate::frame::Frame;
+use crate::router::{EndpointId, EndpointStats, Inbound, Outbound, Route};
+use fc::link::framer::Decoder;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use tokio::sync::mpsc;
+
+/// What every transport task gets.
+#[derive(Clone, Debug)]
+pub struct Wiring {
+    pub id: EndpointId,
+    pub to_router: mpsc::Sender<Inbound>,
+    pub stats: Arc<EndpointStats>,
+    pub peer_timeout: std::time::Duration,
+}
+
+impl Wiring {
+    /// Decode bytes and hand every frame to the router.
+    pub async fn ingest(&self, decoder: &mut Decoder, peer: Option<SocketAddr>, bytes: &[u8]) {
+        let before = decoder.stats();
+        let mut frames = Vec::new();
+        decoder.push(bytes, |f| frames.push(Arc::new(Frame::from_checked(&f))));
+        let after = decoder.stats();
+        let s = &self.stats;
+        s.rx_bytes.fetch_add(bytes.len() as u64, Ordering::Relaxed);
+        s.rx_frames.fetch_add(frames.len() as u64, Ordering::Relaxed);
+        s.crc_errors.fetch_add((after.crc_errors - before.crc_errors) as u64, Ordering::Relaxed);
+        s.unknown_messages.fetch_add((after.unknown_messages - before.unknown_messages) as u64, Ordering::Relaxed);
+        for frame in frames {
+            let route = Route { endpoint: self.id, peer };
+            if self.to_router.send(Inbound { route, frame }).await.is_err() {
+                return;
+            }
+        }
+    }
+
+    pub fn sent(&self, bytes: usize) {
+        self.stats.tx_frames.fetch_add(1, Ordering::Relaxed);
+        self.stats.tx_bytes.fetch_add(bytes as u64, Ordering::Relaxed);
+    }
+}
+
+/// Start the task of one endpoint.
+pub fn spawn(spec: &LinkSpec, wiring: Wiring, rx: mpsc::Receiver<Outbound>) -> std::io::Result<()> {
+    match spec.clone() {
+        LinkSpec::Udp(addr) => udp::spawn_client(addr, wiring, rx),
+        LinkSpec::UdpOut(addr) => udp::spawn_client(addr, wiring, rx),
+        LinkSpec::UdpIn(addr) => udp::spawn_server(addr, wiring, rx),
+        LinkSpec::Tcp(addr) => {
+            tokio::spawn(tcp::run(addr, wiring, rx));
+            Ok(())
+        }
+        LinkSpec::Serial { path, baud } => {
+            serial::spawn(path, baud, wiring, rx);
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,185 @@
+//! What the ground station knows of the vehicle and how it talks to it.
+//!
+//! [`Hub`] is the handle the API and the recorder share: it sends the
+//! ground station's own messages through the router, subscribes to
+//! everything the router sees, and holds the vehicle's state (identity,
+//! heartbeat, parameter cache, status texts) kept by one task.
+
+pub mod commands;
+pub mod params;
+pub mod store;
+
+use crate::frame::Frame;
+use crate::router::{INTERNAL, Inbound, Route};
+use mavlink::dialects::common as m;
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime};
+use store::Store;
+use tokio::sync::{broadcast, mpsc};
+
+/// Component id of the ground station's messages (MAV_COMP_ID_MISSIONPLANNER).
+pub const GCS_COMPONENT: u8 = 190;
+
+/// A parameter as the vehicle last reported it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParamEntry {
+    pub value: f32,
+    pub param_type: m::MavParamType,
+    pub index: u16,
+    pub updated: SystemTime,
+}
+
+/// The vehicle's last heartbeat.
+#[derive(Clone, Debug)]
+pub struct Heartbeat {
+    pub system_id: u8,
+    pub component_id: u8,
+    pub data: m::HEARTBEAT_DATA,
+    pub at: Instant,
+}
+
+/// State kept from the vehicle's messages.
+#[derive(Debug, Default)]
+pub struct VehicleState {
+    pub heartbeat: Option<Heartbeat>,
+    pub params: BTreeMap<String, ParamEntry>,
+    pub param_count: Option<u16>,
+    pub status_texts: VecDeque<(SystemTime, u8, String)>,
+}
+
+impl VehicleState {
+    pub fn armed(&self) -> bool {
+        self.heartbeat.as_ref().is_some_and(|h| h.data.base_mode.contains(m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED))
+    }
+
+    pub fn param(&self, name: &str) -> Option<&ParamEntry> {
+        self.params.get(name)
+    }
+
+    fn update(&mut self, f: &Frame) {
+        let Some(msg) = &f.message else { return };
+        match msg {
+            m::MavMessage::HEARTBEAT(h)
+                if h.mavtype != m::MavType::MAV_TYPE_GCS && h.autopilot != m::MavAutopilot::MAV_AUTOPILOT_INVALID =>
+            {
+                self.heartbeat =
+                    Some(Heartbeat { system_id: f.system_id, component_id: f.component_id, data: h.clone(), at: Instant::now() });
+            }
+            m::MavMessage::PARAM_VALUE(p) if self.is_vehicle(f) => {
+                let name = p.param_id.to_str().unwrap_or("").to_string();
+                self.param_count = Some(p.param_count);
+                self.params.insert(
+                    name,
+                    ParamEntry { value: p.param_value, param_type: p.param_type, index: p.param_index, updated: SystemTime::now() },
+                );
+            }
+            m::MavMessage::STATUSTEXT(s) if self.is_vehicle(f) => {
+                if self.status_texts.len() == 64 {
+                    self.status_texts.pop_front();
+                }
+                let text = s.text.to_str().unwrap_or("").to_string();
+                self.status_texts.push_back((SystemTime::now(), s.severity as u8, text));
+            }
+            _ => {}
+        }
+    }
+
+    fn is_vehicle(&self, f: &Frame) -> bool {
+        self.heartbeat.as_ref().is_none_or(|h| h.system_id == f.system_id)
+    }
+}
+
+/// Shared handle to the vehicle side of the ground station.
+#[derive(Clone, Debug)]
+pub struct Hub {
+    to_router: mpsc::Sender<Inbound>,
+    events: broadcast::Sender<Arc<Frame>>,
+    pub store: Store,
+    pub state: Arc<Mutex<VehicleState>>,
+    system_id: u8,
+    sequence: Arc<AtomicU8>,
+}
+
+impl Hub {
+    pub fn new(to_router: mpsc::Sender<Inbound>, events: broadcast::Sender<Arc<Frame>>, store: Store, system_id: u8) -> Self {
+        let hub = Self {
+            to_router,
+            events,
+            store,
+            state: Default::default(),
+            system_id,
+            sequence: Default::default(),
+        };
+        let (state, mut rx) = (hub.state.clone(), hub.subscribe());
+        tokio::spawn(async move {
+            loop {
+                match rx.recv().await {
+                    Ok(f) => state.lock().expect("vehicle state").update(&f),
+                    Err(broadcast::error::RecvError::Lagged(_)) => continue,
+                    Err(broadcast::error::RecvError::Closed) => return,
+                }
+            }
+        });
+        hub
+    }
+
+    pub fn subscribe(&self) -> broadcast::Receiver<Arc<Frame>> {
+        self.events.subscribe()
+    }
+
+    /// Send one of the ground station's messages through the router.
+    pub async fn send(&self, msg: m::MavMessage) {
+        let seq = self.sequence.fetch_add(1, Ordering::Relaxed);
+        let frame = Arc::new(Frame::encode(self.system_id, GCS_COMPONENT, seq, msg));
+        let _ = self.to_router.send(Inbound { route: Route { endpoint: INTERNAL, peer: None }, frame }).await;
+    }
+
+    /// The vehicle's (system, component), once a heartbeat was seen.
+    pub fn vehicle_id(&self) -> Option<(u8, u8)> {
+        self.state.lock().expect("vehicle state").heartbeat.as_ref().map(|h| (h.system_id, h.component_id))
+    }
+
+    /// Wait until a frame matches `pred`, or `timeout` passes.
+    pub async fn wait_for<T>(
+        rx: &mut broadcast::Receiver<Arc<Frame>>,
+        timeout: Duration,
+        mut pred: impl FnMut(&Frame) -> Option<T>,
+    ) -> Option<T> {
+        let deadline = tokio::time::Instant::now() + timeout;
+        loop {
+            match tokio::time::timeout_at(deadline, rx.recv()).await {
+                Err(_) => return None,
+                Ok(Ok(f)) => {
+                    if let Some(t) = pred(&f) {
+                        return Some(t);
+                    }
+                }
+                Ok(Err(broadcast::error::RecvError::Lagged(_))) => {}
+                Ok(Err(broadcast::error::RecvError::Closed)) => return None,
+            }
+        }
+    }
+
+    /// The ground station's 1 Hz HEARTBEAT, which the vehicle's link-loss
+    /// failsafe watches.
+    pub fn spawn_heartbeat(&self) {
+        let hub = self.clone();
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(Duration::from_secs(1));
+            loop {
+                tick.tick().await;
+                hub.send(m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA {
+                    custom_mode: 0,
+                    mavtype: m::MavType::MAV_TYPE_GCS,
+                    autopilot: m::MavAutopilot::MAV_AUTOPILOT_INVALID,
+                    base_mode: m::MavModeFlag::empty(),
+                    system_status: m::MavState::MAV_STATE_ACTIVE,
+                    mavlink_version: 3,
+                }))
+                .await;
+            }
+        });
+    }
+}

@@ -1,0 +1,246 @@
+//! Parameters: the vehicle's values joined to `common`'s table, changed by
+//! PARAM_SET and confirmed only by the vehicle's matching PARAM_VALUE.
+//! Values are checked against the table before anything is sent.
+
+use super::{Hub, ParamEntry};
+use common::param::{PARAMS, ParamError, ParamMeta, ParamType, find};
+use mavlink::dialects::common as m;
+use serde_json::{Value, json};
+use std::time::Duration;
+
+/// Why a change was not made.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SetError {
+    UnknownName(String),
+    /// The JSON value is not a number (what it is).
+    WrongType(String),
+    Invalid(ParamError),
+    NoVehicle,
+    /// The vehicle answered with another value (its reason, if it gave one).
+    Rejected { current: f32, reason: Option<String> },
+    Timeout,
+}
+
+impl std::fmt::Display for SetError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SetError::UnknownName(n) => write!(f, "unknown parameter '{n}'"),
+            SetError::WrongType(t) => write!(f, "value must be a number, got {t}"),
+            SetError::Invalid(e) => write!(f, "{e}"),
+            SetError::NoVehicle => write!(f, "no vehicle connected"),
+            SetError::Rejected { current, reason } => match reason {
+                Some(r) => write!(f, "the vehicle refused the value and kept {current}: {r}"),
+                None => write!(f, "the vehicle refused the value and kept {current}"),
+            },
+            SetError::Timeout => write!(f, "the vehicle did not confirm the value"),
+        }
+    }
+}
+
+pub const ATTEMPTS: u32 = 3;
+pub const ATTEMPT_TIMEOUT: Duration = Duration::from_millis(1000);
+
+fn meta(name: &str) -> Result<&'static ParamMeta, SetError> {
+    find(name).map(|id| &PARAMS[id.0]).ok_or_else(|| SetError::UnknownName(name.into()))
+}
+
+fn json_type(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}
+
+/// Check a value against the table without sending anything.
+pub fn validate(name: &str, value: &Value) -> Result<(&'static ParamMeta, f32), SetError> {
+    let meta = meta(name)?;
+    let v = match value {
+        Value::Number(n) => n.as_f64().ok_or_else(|| SetError::WrongType("a number out of range".into()))?,
+        // JSON has no NaN or infinity; accept them spelled out so that they are refused by name.
+        Value::String(s) if ["nan", "inf", "-inf", "infinity", "-infinity"].contains(&s.to_ascii_lowercase().as_str()) => {
+            s.parse::<f64>().unwrap_or(f64::NAN)
+        }
+        other => return Err(SetError::WrongType(json_type(other).into())),
+    };
+    if v.is_finite() && v.abs() > f32::MAX as f64 {
+        return Err(SetError::Invalid(ParamError::OutOfRange { min: meta.min, max: meta.max }));
+    }
+    meta.check(v as f32).map_err(SetError::Invalid)?;
+    Ok((meta, v as f32))
+}
+
+fn mav_type(meta: &ParamMeta) -> m::MavParamType {
+    match meta.ty {
+        ParamType::Real32 => m::MavParamType::MAV_PARAM_TYPE_REAL32,
+        ParamType::Int32 => m::MavParamType::MAV_PARAM_TYPE_INT32,
+    }
+}
+
+/// Set a parameter and wait for the vehicle to confirm it.
+pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, SetError> {
+    let (meta, v) = validate(name, value)?;
+    let (sys, comp) = hub.vehicle_id().ok_or(SetError::NoVehicle)?;
+    let ty = mav_type(meta);
+    let mut rx = hub.subscribe();
+    for _ in 0..ATTEMPTS {
+        hub.send(m::MavMessage::PARAM_SET(m::PARAM_SET_DATA {
+            param_value: v,
+            target_system: sys,
+            target_component: comp,
+            param_id: meta.name.into(),
+            param_type: ty,
+        }))
+        .await;
+        let echo = Hub::wait_for(&mut rx, ATTEMPT_TIMEOUT, |f| match &f.message {
+            Some(m::MavMessage::PARAM_VALUE(p)) if f.system_id == sys && p.param_id.to_str() == Ok(meta.name) => {
+                Some(p.clone())
+            }
+            _ => None,
+        })
+        .await;
+        let Some(p) = echo else { continue };
+        let entry = ParamEntry { value: p.param_value, param_type: p.param_type, index: p.param_index, updated: std::time::SystemTime::now() };
+        if p.param_type == ty && (p.param_value - v).abs() <= 1e-6 * v.abs().max(1.0) {
+            return Ok(entry);
+        }
+        let reason = {
+            let st = hub.state.lock().expect("vehicle state");
+            st.status_texts.iter().rev().take(8).find(|(_, _, t)| t.contains(meta.name)).map(|(_, _, t)| t.clone())
+        };
+        return Err(SetError::Rejected { current: p.param_value, reason });
+    }
+    Err(SetError::Timeout)
+}
+
+/// Every parameter of the table, joined to the vehicle's values.
+pub fn list(hub: &Hub) -> Value {
+    let st = hub.state.lock().expect("vehicle state");
+    let rows: Vec<Value> = PARAMS
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let live = st.param(p.name);
+            json!({
+                "name": p.name, "index": i, "type": p.ty.name(),
+                "value": live.map(|e| e.value), "default": p.default, "min": p.min, "max": p.max,
+                "unit": p.unit, "group": p.group, "doc": p.doc,
+                "synced": live.is_some(),
+            })
+        })
+        .collect();
+    json!({ "count": PARAMS.len(), "received": st.params.len(), "vehicle_count": st.param_count, "params": rows })
+}
+
+/// QGroundControl's `.params` text of the cached values.
+pub fn export(hub: &Hub) -> String {
+    let st = hub.state.lock().expect("vehicle state");
+    let (sys, comp) = st.heartbeat.as_ref().map(|h| (h.system_id, h.component_id)).unwrap_or((1, 1));
+    let mut s = format!(
+        "# Onboard parameters for Vehicle {sys}\n#\n# Stack: Vetor\n# Vehicle: Multi-Rotor\n#\n# Vehicle-Id Component-Id Name Value Type\n"
+    );
+    for (name, e) in &st.params {
+        s += &format!("{sys}\t{comp}\t{name}\t{:.18}\t{}\n", e.value, e.param_type as u32);
+    }
+    s
+}
+
+/// Parse a `.params` file into (name, value) pairs, checking every line
+/// against the table before anything is sent.
+pub fn parse_params_file(text: &str) -> Result<Vec<(String, f32)>, Vec<String>> {
+    let mut out = Vec::new();
+    let mut errors = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let cols: Vec<&str> = line.split(['\t', ' ']).filter(|c| !c.is_empty()).collect();
+        if cols.len() != 5 {
+            errors.push(format!("line {}: expected 5 columns (vehicle, component, name, value, type)", n + 1));
+            continue;
+        }
+        let (name, value) = (cols[2], cols[3]);
+        match value.parse::<f64>() {
+            Err(_) => errors.push(format!("line {}: {name}: '{value}' is not a number", n + 1)),
+            Ok(v) => match validate(name, &json!(v)) {
+                Ok((meta, v)) => out.push((meta.name.to_string(), v)),
+                Err(e) => errors.push(format!("line {}: {name}: {e}", n + 1)),
+            },
+        }
+    }
+    if errors.is_empty() { Ok(out) } else { Err(errors) }
+}
+
+/// Keep the cache complete: request the list, then any index still missing.
+pub fn spawn_fetcher(hub: Hub) {
+    tokio::spawn(async move {
+        let mut tick = tokio::time::interval(Duration::from_millis(1000));
+        let mut last_list: Option<std::time::Instant> = None;
+        loop {
+            tick.tick().await;
+            let Some((sys, comp)) = hub.vehicle_id() else { continue };
+            let (count, missing, quiet) = {
+                let st = hub.state.lock().expect("vehicle state");
+                let have: std::collections::HashSet<u16> = st.params.values().map(|e| e.index).collect();
+                let missing: Vec<u16> = match st.param_count {
+                    Some(n) => (0..n).filter(|i| !have.contains(i)).take(10).collect(),
+                    None => Vec::new(),
+                };
+                let newest = st.params.values().map(|e| e.updated).max();
+                let quiet = newest.is_none_or(|t| t.elapsed().unwrap_or_default() > Duration::from_secs(1));
+                (st.param_count, missing, quiet)
+            };
+            if count.is_none() {
+                if last_list.is_none_or(|t| t.elapsed() > Duration::from_secs(3)) {
+                    hub.send(m::MavMessage::PARAM_REQUEST_LIST(m::PARAM_REQUEST_LIST_DATA {
+                        target_system: sys,
+                        target_component: comp,
+                    }))
+                    .await;
+                    last_list = Some(std::time::Instant::now());
+                }
+            } else if quiet {
+                for i in missing {
+                    hub.send(m::MavMessage::PARAM_REQUEST_READ(m::PARAM_REQUEST_READ_DATA {
+                        param_index: i as i16,
+                        target_system: sys,
+                        target_component: comp,
+                        param_id: "".into(),
+                    }))
+                    .await;
+                }
+            }
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn values_are_checked_before_anything_is_sent() {
+        assert!(validate("PP_OMEGA_N", &json!(12.0)).is_ok());
+        assert_eq!(validate("NOPE", &json!(1)).unwrap_err(), SetError::UnknownName("NOPE".into()));
+        assert_eq!(validate("PP_OMEGA_N", &json!("12")).unwrap_err(), SetError::WrongType("a string".into()));
+        assert_eq!(validate("PP_OMEGA_N", &json!(true)).unwrap_err(), SetError::WrongType("a boolean".into()));
+        assert_eq!(validate("PP_OMEGA_N", &json!("NaN")).unwrap_err(), SetError::Invalid(ParamError::NotFinite));
+        assert!(matches!(validate("PP_OMEGA_N", &json!(1e300)), Err(SetError::Invalid(ParamError::OutOfRange { .. }))));
+        assert_eq!(validate("CTRL_TYPE", &json!(1.5)).unwrap_err(), SetError::Invalid(ParamError::NotAnInteger));
+        assert_eq!(validate("pp_zeta", &json!(0.7)).unwrap().0.name, "PP_ZETA");
+    }
+
+    #[test]
+    fn params_files_are_checked_line_by_line() {
+        let good = "# comment\n1\t1\tPP_OMEGA_N\t12.5\t9\n1\t1\tCTRL_TYPE\t2\t6\n";
+        assert_eq!(parse_params_file(good).unwrap(), vec![("PP_OMEGA_N".into(), 12.5), ("CTRL_TYPE".into(), 2.0)]);
+        let bad = "1\t1\tPP_OMEGA_N\t99\t9\n1\t1\tNOPE\t1\t9\n1 1 PP_ZETA x 9\nshort line\n";
+        let errs = parse_params_file(bad).unwrap_err();
+        assert_eq!(errs.len(), 4, "{errs:?}");
+        assert!(errs[0].contains("out of range") && errs[1].contains("unknown parameter") && errs[2].contains("not a number"));
+    }
+}

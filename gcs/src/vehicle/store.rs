@@ -1,0 +1,129 @@
+//! The vehicle store: the latest message of each type per (system,
+//! component), with its count and measured rate. One task owns it and
+//! answers queries (an actor), so the router never waits on readers.
+
+use crate::frame::Frame;
+use serde_json::{Value, json};
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::sync::{mpsc, oneshot};
+
+/// Arrival times kept per message type for the rate.
+const RATE_WINDOW: usize = 256;
+const RATE_SPAN: Duration = Duration::from_secs(2);
+
+#[derive(Debug)]
+struct Entry {
+    latest: Arc<Frame>,
+    count: u64,
+    arrivals: VecDeque<Instant>,
+}
+
+impl Entry {
+    fn rate_hz(&self, now: Instant) -> f64 {
+        let recent: Vec<&Instant> = self.arrivals.iter().filter(|t| now.duration_since(**t) < RATE_SPAN).collect();
+        match (recent.first(), recent.last()) {
+            (Some(a), Some(b)) if recent.len() >= 2 => {
+                let span = b.duration_since(**a).as_secs_f64();
+                if span > 0.0 { (recent.len() - 1) as f64 / span } else { 0.0 }
+            }
+            _ => 0.0,
+        }
+    }
+
+    fn json(&self, now: Instant) -> Value {
+        json!({
+            "name": self.latest.name(),
+            "id": self.latest.message_id,
+            "system_id": self.latest.system_id,
+            "component_id": self.latest.component_id,
+            "count": self.count,
+            "rate_hz": (self.rate_hz(now) * 100.0).round() / 100.0,
+            "age_s": self.arrivals.back().map(|t| now.duration_since(*t).as_secs_f64()).unwrap_or(0.0),
+            "latest": self.latest.message.as_ref().map(|m| serde_json::to_value(m).unwrap_or(Value::Null)),
+        })
+    }
+}
+
+enum Query {
+    All(oneshot::Sender<Vec<Value>>),
+    ByName(String, oneshot::Sender<Vec<Value>>),
+    Latest(u32, oneshot::Sender<Option<Arc<Frame>>>),
+}
+
+/// A handle to the store task.
+#[derive(Clone, Debug)]
+pub struct Store {
+    queries: mpsc::Sender<Query>,
+}
+
+impl std::fmt::Debug for Query {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Query")
+    }
+}
+
+impl Store {
+    /// Start the task; it reads frames from `frames`.
+    pub fn spawn(mut frames: mpsc::UnboundedReceiver<Arc<Frame>>) -> Self {
+        let (tx, mut queries) = mpsc::channel::<Query>(64);
+        tokio::spawn(async move {
+            let mut map: BTreeMap<(u8, u8, u32), Entry> = BTreeMap::new();
+            loop {
+                tokio::select! {
+                    f = frames.recv() => {
+                        let Some(f) = f else { return };
+                        let now = Instant::now();
+                        let e = map.entry((f.system_id, f.component_id, f.message_id)).or_insert_with(|| Entry {
+                            latest: f.clone(),
+                            count: 0,
+                            arrivals: VecDeque::with_capacity(RATE_WINDOW),
+                        });
+                        e.latest = f;
+                        e.count += 1;
+                        if e.arrivals.len() == RATE_WINDOW {
+                            e.arrivals.pop_front();
+                        }
+                        e.arrivals.push_back(now);
+                    }
+                    q = queries.recv() => {
+                        let Some(q) = q else { return };
+                        let now = Instant::now();
+                        match q {
+                            Query::All(reply) => { let _ = reply.send(map.values().map(|e| e.json(now)).collect()); }
+                            Query::ByName(name, reply) => {
+                                let v = map.values().filter(|e| e.latest.name().eq_ignore_ascii_case(&name)).map(|e| e.json(now)).collect();
+                                let _ = reply.send(v);
+                            }
+                            Query::Latest(id, reply) => {
+                                let f = map.values().filter(|e| e.latest.message_id == id).max_by_key(|e| e.arrivals.back().copied()).map(|e| e.latest.clone());
+                                let _ = reply.send(f);
+                            }
+                        }
+                    }
+                }
+            }
+        });
+        Self { queries: tx }
+    }
+
+    pub async fn all(&self) -> Vec<Value> {
+        let (tx, rx) = oneshot::channel();
+        let _ = self.queries.send(Query::All(tx)).await;
+        rx.await.unwrap_or_default()
+    }
+
+    pub async fn by_name(&self, name: &str) -> Vec<Value> {
+        let (tx, rx) = oneshot::channel();
+        let _ = self.queries.send(Query::ByName(name.into(), tx)).await;
+        rx.await.unwrap_or_default()
+    }
+
+    /// The newest frame of a message id from any source.
+    pub async fn latest(&self, id: u32) -> Option<Arc<Frame>> {
+        let (tx, rx) = oneshot::channel();
+        let _ = self.queries.send(Query::Latest(id, tx)).await;
+        rx.await.ok().flatten()
+    }
+}
