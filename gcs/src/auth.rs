@@ -10,7 +10,10 @@ pub const TOKEN_FILE: &str = "api-token";
 pub fn token(data_dir: &Path, given: Option<&str>) -> std::io::Result<(String, bool)> {
     if let Some(t) = given {
         if t.len() < 8 || !t.chars().all(|c| c.is_ascii_graphic()) {
-            return Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "--token must be at least 8 printable characters"));
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                "--token must be at least 8 printable characters",
+            ));
         }
         return Ok((t.to_string(), false));
     }

@@ -43,7 +43,8 @@ impl std::str::FromStr for LinkSpec {
         };
         match kind {
             "serial" => {
-                let (path, baud) = rest.rsplit_once(':').ok_or_else(|| format!("link '{s}': expected serial:PATH:BAUD"))?;
+                let (path, baud) =
+                    rest.rsplit_once(':').ok_or_else(|| format!("link '{s}': expected serial:PATH:BAUD"))?;
                 let baud = baud.parse().map_err(|_| format!("link '{s}': baud '{baud}' is not a number"))?;
                 if path.is_empty() {
                     return Err(format!("link '{s}': empty device path"));
@@ -104,7 +105,13 @@ mod tests {
 
     #[test]
     fn link_specs_parse_and_print_back() {
-        for s in ["serial:/dev/ttyACM0:115200", "udp:127.0.0.1:14560", "udpin:127.0.0.1:14551", "udpout:127.0.0.1:14550", "tcp:127.0.0.1:5760"] {
+        for s in [
+            "serial:/dev/ttyACM0:115200",
+            "udp:127.0.0.1:14560",
+            "udpin:127.0.0.1:14551",
+            "udpout:127.0.0.1:14550",
+            "tcp:127.0.0.1:5760",
+        ] {
             assert_eq!(s.parse::<LinkSpec>().unwrap().to_string(), s);
         }
         assert!("serial:/dev/x:fast".parse::<LinkSpec>().unwrap_err().contains("not a number"));

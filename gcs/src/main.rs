@@ -59,19 +59,39 @@ async fn run(cfg: Config) -> Result<(), String> {
     }
     let (store_tx, store_rx) = mpsc::unbounded_channel();
     let (tlog_tx, tlog_rx) = mpsc::unbounded_channel();
-    let started = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
-    gcs::tlog::spawn(cfg.data_dir.join("tlogs"), format!("session-{}", utc_stamp(started)), cfg.tlog_rotate_mib << 20, tlog_rx);
-    let stats: Vec<(String, Arc<EndpointStats>)> = endpoints.iter().map(|e| (e.name.clone(), e.stats.clone())).collect();
+    let started =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
+    gcs::tlog::spawn(
+        cfg.data_dir.join("tlogs"),
+        format!("session-{}", utc_stamp(started)),
+        cfg.tlog_rotate_mib << 20,
+        tlog_rx,
+    );
+    let stats: Vec<(String, Arc<EndpointStats>)> =
+        endpoints.iter().map(|e| (e.name.clone(), e.stats.clone())).collect();
     tokio::spawn(router::run(router_rx, endpoints, events.clone(), vec![store_tx, tlog_tx]));
     let hub = Hub::new(to_router, events, Store::spawn(store_rx), cfg.system_id);
     hub.spawn_heartbeat();
     params::spawn_fetcher(hub.clone());
-    let records = Records::new(cfg.data_dir.join("records"), vehicle_link.to_string(), airframe).map_err(|e| format!("records: {e}"))?;
-    let state = AppState { hub, token: Arc::new(token), endpoints: Arc::new(stats), records, link: Arc::new(vehicle_link.to_string()) };
+    let records = Records::new(cfg.data_dir.join("records"), vehicle_link.to_string(), airframe)
+        .map_err(|e| format!("records: {e}"))?;
+    let state = AppState {
+        hub,
+        token: Arc::new(token),
+        endpoints: Arc::new(stats),
+        records,
+        link: Arc::new(vehicle_link.to_string()),
+    };
     let app = api::router(state);
     let listener = tokio::net::TcpListener::bind(cfg.http).await.map_err(|e| format!("HTTP {}: {e}", cfg.http))?;
-    println!("gcs: vehicle link {vehicle_link}; routing to {}", specs[1..].iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "));
-    println!("gcs: dashboard and API on http://{}/ (API under /api/v1)", listener.local_addr().map_err(|e| e.to_string())?);
+    println!(
+        "gcs: vehicle link {vehicle_link}; routing to {}",
+        specs[1..].iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
+    );
+    println!(
+        "gcs: dashboard and API on http://{}/ (API under /api/v1)",
+        listener.local_addr().map_err(|e| e.to_string())?
+    );
     axum::serve(listener, app)
         .with_graceful_shutdown(async {
             let _ = tokio::signal::ctrl_c().await;

@@ -61,12 +61,17 @@ impl RecordRequest {
         }
         let ratio = self.period_s / TELEMETRY_PERIOD_S;
         if !self.period_s.is_finite() || ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 {
-            return Err(format!("period_s must be a multiple of the vehicle's ATTITUDE period ({TELEMETRY_PERIOD_S} s)"));
+            return Err(format!(
+                "period_s must be a multiple of the vehicle's ATTITUDE period ({TELEMETRY_PERIOD_S} s)"
+            ));
         }
         match &self.step {
             None => Ok(None),
             Some(s) => {
-                let axis = ["roll", "pitch", "yaw"].iter().position(|a| *a == s.axis).ok_or_else(|| format!("step axis '{}' must be roll, pitch or yaw", s.axis))?;
+                let axis = ["roll", "pitch", "yaw"]
+                    .iter()
+                    .position(|a| *a == s.axis)
+                    .ok_or_else(|| format!("step axis '{}' must be roll, pitch or yaw", s.axis))?;
                 if !s.deg.is_finite() || s.deg.abs() > 45.0 {
                     return Err("step deg must be finite and within +-45".into());
                 }
@@ -158,7 +163,9 @@ impl Records {
             .filter_map(|e| std::fs::read(e.path()).ok())
             .filter_map(|b| serde_json::from_slice(&b).ok())
             .collect();
-        v.sort_by(|a: &Value, b: &Value| b["created_unix"].as_f64().partial_cmp(&a["created_unix"].as_f64()).unwrap_or(std::cmp::Ordering::Equal));
+        v.sort_by(|a: &Value, b: &Value| {
+            b["created_unix"].as_f64().partial_cmp(&a["created_unix"].as_f64()).unwrap_or(std::cmp::Ordering::Equal)
+        });
         v
     }
 
@@ -225,14 +232,16 @@ impl Records {
         id: &str,
         created: f64,
     ) -> Result<(), String> {
-        let hover = hub.state.lock().expect("vehicle state").param("THR_HOVER").map(|p| p.value as f64).unwrap_or(0.2749);
+        let hover =
+            hub.state.lock().expect("vehicle state").param("THR_HOVER").map(|p| p.value as f64).unwrap_or(0.2749);
         let period_ms = (req.period_s * 1000.0).round() as i64;
         let mut samples: Vec<Option<RecordSample>> = vec![None; req.samples];
         let mut latest = Latest::default();
         let mut t0: Option<i64> = None;
         let mut last_seq: Option<u8> = None;
         let mut seq_gaps = 0u64;
-        let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(req.samples as f64 * req.period_s * 1.5 + 5.0);
+        let deadline =
+            tokio::time::Instant::now() + Duration::from_secs_f64(req.samples as f64 * req.period_s * 1.5 + 5.0);
         let mut setpoint_tick = tokio::time::interval(Duration::from_millis(20));
         let started = tokio::time::Instant::now();
         loop {
@@ -306,7 +315,8 @@ impl Records {
         }
         let metrics = match (step_axis, &req.step) {
             (Some(axis), Some(st)) => {
-                let m = axis_metrics(&rows, axis, Some(Step { at_s: st.at_s, from_rad: 0.0, to_rad: st.deg.to_radians() }));
+                let m =
+                    axis_metrics(&rows, axis, Some(Step { at_s: st.at_s, from_rad: 0.0, to_rad: st.deg.to_radians() }));
                 Some(json!({"axis": st.axis, "rise_time_s": m.rise_time_s, "overshoot_pct": m.overshoot_pct,
                     "settling_time_s": m.settling_time_s, "steady_state_error_deg": m.steady_state_error_rad.to_degrees(),
                     "rms_error_deg": m.rms_error_rad.to_degrees(), "peak_effort": null}))
@@ -315,7 +325,10 @@ impl Records {
         };
         let (controller, gains) = {
             let st = hub.state.lock().expect("vehicle state");
-            let ctrl = st.param("CTRL_TYPE").map(|p| p.value as usize).and_then(|i| common::param::controller::NAMES.get(i).copied());
+            let ctrl = st
+                .param("CTRL_TYPE")
+                .map(|p| p.value as usize)
+                .and_then(|i| common::param::controller::NAMES.get(i).copied());
             let gains: serde_json::Map<String, Value> = common::param::PARAMS
                 .iter()
                 .filter(|p| ["control", "pole placement", "lqr", "pid", "estimator"].contains(&p.group))
@@ -335,7 +348,8 @@ impl Records {
             "files": {"csv": format!("{id}.csv"), "json": format!("{id}.json")},
         });
         let csv_path = self.dir.join(format!("{id}.csv"));
-        write_atomic(&csv_path, to_csv(&rows).as_bytes()).map_err(|e| format!("cannot write {}: {e}", csv_path.display()))?;
+        write_atomic(&csv_path, to_csv(&rows).as_bytes())
+            .map_err(|e| format!("cannot write {}: {e}", csv_path.display()))?;
         let json_path = self.dir.join(format!("{id}.json"));
         if let Err(e) = write_atomic(&json_path, serde_json::to_string_pretty(&meta).expect("json").as_bytes()) {
             let _ = std::fs::remove_file(&csv_path);

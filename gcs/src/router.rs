@@ -122,11 +122,8 @@ impl Table {
         for &ep in endpoints {
             let peers = match targeted {
                 Some(routes) => {
-                    let here: Vec<SocketAddr> = routes
-                        .iter()
-                        .filter(|r| r.endpoint == ep && *r != &from)
-                        .filter_map(|r| r.peer)
-                        .collect();
+                    let here: Vec<SocketAddr> =
+                        routes.iter().filter(|r| r.endpoint == ep && *r != &from).filter_map(|r| r.peer).collect();
                     let whole = routes.iter().any(|r| r.endpoint == ep && r.peer.is_none() && *r != from);
                     if whole {
                         Peers::All
@@ -220,7 +217,10 @@ mod tests {
         // A reply targeted at the client's system goes to that client only.
         let reply = frame(
             1,
-            m::MavMessage::COMMAND_ACK(m::COMMAND_ACK_DATA { command: m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, ..Default::default() }),
+            m::MavMessage::COMMAND_ACK(m::COMMAND_ACK_DATA {
+                command: m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                ..Default::default()
+            }),
         );
         let mut reply_to = reply.clone();
         reply_to.message = Some(m::MavMessage::PARAM_REQUEST_LIST(m::PARAM_REQUEST_LIST_DATA {

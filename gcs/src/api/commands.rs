@@ -2,10 +2,10 @@
 
 use super::{ApiError, ApiResult, AppState, body};
 use crate::vehicle::commands::{CommandError, command};
+use axum::Json;
 use axum::body::Bytes;
 use axum::extract::State;
 use axum::http::StatusCode;
-use axum::Json;
 use common::frame::{Euler, Quat};
 use mavlink::dialects::common as m;
 use serde_json::{Value, json};
@@ -26,7 +26,9 @@ async fn arm_disarm(st: &AppState, arm: bool, force: bool) -> ApiResult<Json<Val
             if accepted { Ok(Json(v)) } else { Err(ApiError::new(StatusCode::CONFLICT, v.to_string())) }
         }
         Err(CommandError::NoVehicle) => Err(ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "no vehicle connected")),
-        Err(CommandError::Timeout) => Err(ApiError::new(StatusCode::GATEWAY_TIMEOUT, "the vehicle did not acknowledge the command")),
+        Err(CommandError::Timeout) => {
+            Err(ApiError::new(StatusCode::GATEWAY_TIMEOUT, "the vehicle did not acknowledge the command"))
+        }
     }
 }
 
@@ -98,7 +100,8 @@ impl Setpoint {
 pub async fn setpoint(State(st): State<AppState>, raw: Bytes) -> ApiResult<Json<Value>> {
     let sp: Setpoint = body(&raw)?;
     sp.validate().map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e))?;
-    let (sys, comp) = st.hub.vehicle_id().ok_or_else(|| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "no vehicle connected"))?;
+    let (sys, comp) =
+        st.hub.vehicle_id().ok_or_else(|| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "no vehicle connected"))?;
     let mut rx = st.hub.subscribe();
     st.hub.send(sp.message(sys, comp)).await;
     let taken = crate::vehicle::Hub::wait_for(&mut rx, Duration::from_millis(1000), |f| match &f.message {
@@ -114,6 +117,8 @@ pub async fn setpoint(State(st): State<AppState>, raw: Bytes) -> ApiResult<Json<
             Ok(Json(json!({ "accepted": true, "attitude_target": {
                 "roll_deg": e.roll_rad.to_degrees(), "pitch_deg": e.pitch_rad.to_degrees(), "yaw_deg": e.yaw_rad.to_degrees(), "thrust": t.thrust }})))
         }
-        None => Err(ApiError::new(StatusCode::GATEWAY_TIMEOUT, "the vehicle's ATTITUDE_TARGET did not show the setpoint")),
+        None => {
+            Err(ApiError::new(StatusCode::GATEWAY_TIMEOUT, "the vehicle's ATTITUDE_TARGET did not show the setpoint"))
+        }
     }
 }

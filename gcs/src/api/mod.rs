@@ -68,12 +68,20 @@ async fn guard(State(st): State<AppState>, req: Request, next: Next) -> Response
     let writes = !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
     if writes {
         if !same_origin(req.headers()) {
-            return ApiError::new(StatusCode::FORBIDDEN, "cross-origin requests may not change anything").into_response();
-        }
-        let token = req.headers().get(header::AUTHORIZATION).and_then(|v| v.to_str().ok()).and_then(|v| v.strip_prefix("Bearer "));
-        if token != Some(st.token.as_str()) {
-            return ApiError::new(StatusCode::UNAUTHORIZED, "this request needs 'Authorization: Bearer TOKEN' (see the data directory's token file)")
+            return ApiError::new(StatusCode::FORBIDDEN, "cross-origin requests may not change anything")
                 .into_response();
+        }
+        let token = req
+            .headers()
+            .get(header::AUTHORIZATION)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "));
+        if token != Some(st.token.as_str()) {
+            return ApiError::new(
+                StatusCode::UNAUTHORIZED,
+                "this request needs 'Authorization: Bearer TOKEN' (see the data directory's token file)",
+            )
+            .into_response();
         }
     }
     next.run(req).await

@@ -3,11 +3,11 @@
 
 use super::{ApiError, ApiResult, AppState, body};
 use crate::vehicle::params::{self as vp, SetError};
+use axum::Json;
 use axum::body::Bytes;
 use axum::extract::{Path, State};
 use axum::http::{StatusCode, header};
 use axum::response::IntoResponse;
-use axum::Json;
 use serde_json::{Value, json};
 
 pub async fn list(State(st): State<AppState>) -> Json<Value> {
@@ -49,7 +49,10 @@ pub async fn set(State(st): State<AppState>, Path(name): Path<String>, raw: Byte
 
 pub async fn export(State(st): State<AppState>) -> impl IntoResponse {
     (
-        [(header::CONTENT_TYPE, "text/plain; charset=utf-8"), (header::CONTENT_DISPOSITION, "attachment; filename=\"vetor.params\"")],
+        [
+            (header::CONTENT_TYPE, "text/plain; charset=utf-8"),
+            (header::CONTENT_DISPOSITION, "attachment; filename=\"vetor.params\""),
+        ],
         vp::export(&st.hub),
     )
 }
@@ -57,9 +60,11 @@ pub async fn export(State(st): State<AppState>) -> impl IntoResponse {
 /// Import a `.params` file: every line is checked first; nothing is sent
 /// unless all are valid. Then each is set and confirmed in turn.
 pub async fn import(State(st): State<AppState>, raw: Bytes) -> ApiResult<Json<Value>> {
-    let text = std::str::from_utf8(&raw).map_err(|_| ApiError::new(StatusCode::BAD_REQUEST, "a .params file is UTF-8 text"))?;
-    let pairs = vp::parse_params_file(text)
-        .map_err(|errs| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, format!("nothing imported: {}", errs.join("; "))))?;
+    let text = std::str::from_utf8(&raw)
+        .map_err(|_| ApiError::new(StatusCode::BAD_REQUEST, "a .params file is UTF-8 text"))?;
+    let pairs = vp::parse_params_file(text).map_err(|errs| {
+        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, format!("nothing imported: {}", errs.join("; ")))
+    })?;
     let mut applied = Vec::new();
     let mut failed = Vec::new();
     for (name, value) in pairs {

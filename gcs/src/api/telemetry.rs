@@ -3,15 +3,15 @@
 
 use super::{ApiError, ApiResult, AppState};
 use crate::frame::Frame;
+use axum::Json;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{FromRequestParts, Path, Query, State};
 use axum::http::StatusCode;
 use axum::http::request::Parts;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
-use axum::Json;
-use mavlink::dialects::common as m;
 use mavlink::MessageData;
+use mavlink::dialects::common as m;
 use serde_json::{Value, json};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;

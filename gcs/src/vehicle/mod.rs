@@ -64,15 +64,24 @@ impl VehicleState {
             m::MavMessage::HEARTBEAT(h)
                 if h.mavtype != m::MavType::MAV_TYPE_GCS && h.autopilot != m::MavAutopilot::MAV_AUTOPILOT_INVALID =>
             {
-                self.heartbeat =
-                    Some(Heartbeat { system_id: f.system_id, component_id: f.component_id, data: h.clone(), at: Instant::now() });
+                self.heartbeat = Some(Heartbeat {
+                    system_id: f.system_id,
+                    component_id: f.component_id,
+                    data: h.clone(),
+                    at: Instant::now(),
+                });
             }
             m::MavMessage::PARAM_VALUE(p) if self.is_vehicle(f) => {
                 let name = p.param_id.to_str().unwrap_or("").to_string();
                 self.param_count = Some(p.param_count);
                 self.params.insert(
                     name,
-                    ParamEntry { value: p.param_value, param_type: p.param_type, index: p.param_index, updated: SystemTime::now() },
+                    ParamEntry {
+                        value: p.param_value,
+                        param_type: p.param_type,
+                        index: p.param_index,
+                        updated: SystemTime::now(),
+                    },
                 );
             }
             m::MavMessage::STATUSTEXT(s) if self.is_vehicle(f) => {
@@ -103,15 +112,13 @@ pub struct Hub {
 }
 
 impl Hub {
-    pub fn new(to_router: mpsc::Sender<Inbound>, events: broadcast::Sender<Arc<Frame>>, store: Store, system_id: u8) -> Self {
-        let hub = Self {
-            to_router,
-            events,
-            store,
-            state: Default::default(),
-            system_id,
-            sequence: Default::default(),
-        };
+    pub fn new(
+        to_router: mpsc::Sender<Inbound>,
+        events: broadcast::Sender<Arc<Frame>>,
+        store: Store,
+        system_id: u8,
+    ) -> Self {
+        let hub = Self { to_router, events, store, state: Default::default(), system_id, sequence: Default::default() };
         let (state, mut rx) = (hub.state.clone(), hub.subscribe());
         tokio::spawn(async move {
             loop {

@@ -17,7 +17,10 @@ pub enum SetError {
     Invalid(ParamError),
     NoVehicle,
     /// The vehicle answered with another value (its reason, if it gave one).
-    Rejected { current: f32, reason: Option<String> },
+    Rejected {
+        current: f32,
+        reason: Option<String>,
+    },
     Timeout,
 }
 
@@ -61,7 +64,9 @@ pub fn validate(name: &str, value: &Value) -> Result<(&'static ParamMeta, f32), 
     let v = match value {
         Value::Number(n) => n.as_f64().ok_or_else(|| SetError::WrongType("a number out of range".into()))?,
         // JSON has no NaN or infinity; accept them spelled out so that they are refused by name.
-        Value::String(s) if ["nan", "inf", "-inf", "infinity", "-infinity"].contains(&s.to_ascii_lowercase().as_str()) => {
+        Value::String(s)
+            if ["nan", "inf", "-inf", "infinity", "-infinity"].contains(&s.to_ascii_lowercase().as_str()) =>
+        {
             s.parse::<f64>().unwrap_or(f64::NAN)
         }
         other => return Err(SetError::WrongType(json_type(other).into())),
@@ -103,7 +108,12 @@ pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, Set
         })
         .await;
         let Some(p) = echo else { continue };
-        let entry = ParamEntry { value: p.param_value, param_type: p.param_type, index: p.param_index, updated: std::time::SystemTime::now() };
+        let entry = ParamEntry {
+            value: p.param_value,
+            param_type: p.param_type,
+            index: p.param_index,
+            updated: std::time::SystemTime::now(),
+        };
         if p.param_type == ty && (p.param_value - v).abs() <= 1e-6 * v.abs().max(1.0) {
             return Ok(entry);
         }
@@ -241,6 +251,10 @@ mod tests {
         let bad = "1\t1\tPP_OMEGA_N\t99\t9\n1\t1\tNOPE\t1\t9\n1 1 PP_ZETA x 9\nshort line\n";
         let errs = parse_params_file(bad).unwrap_err();
         assert_eq!(errs.len(), 4, "{errs:?}");
-        assert!(errs[0].contains("out of range") && errs[1].contains("unknown parameter") && errs[2].contains("not a number"));
+        assert!(
+            errs[0].contains("out of range")
+                && errs[1].contains("unknown parameter")
+                && errs[2].contains("not a number")
+        );
     }
 }
