@@ -4,7 +4,7 @@
 //! endpoints (QGroundControl, MAVProxy, pymavlink, MAVSDK), and from the
 //! router to the ground station's own consumers: the vehicle store and
 //! state ([`vehicle`]), the HTTP API ([`api`]), flight records
-//! ([`records`]) and the telemetry log ([`tlog`]). With no link given, a
+//! ([`records`]) and the telemetry log ([`tlog`]); [`web`] is the dashboard. With no link given, a
 //! SITL vehicle ([`sitl`]) runs in process.
 
 pub mod api;
@@ -17,3 +17,4 @@ pub mod sitl;
 pub mod tlog;
 pub mod transport;
 pub mod vehicle;
+pub mod web;

@@ -180,7 +180,7 @@ impl Records {
 
     pub fn delete(&self, id: &str) -> bool {
         let mut any = false;
-        for ext in ["csv", "json", "rrd"] {
+        for ext in ["csv", "json", "tlog", "rrd", "error"] {
             if let Some(p) = self.path(id, ext) {
                 any |= std::fs::remove_file(p).is_ok();
             }
@@ -242,6 +242,7 @@ impl Records {
         let mut seq_gaps = 0u64;
         let deadline =
             tokio::time::Instant::now() + Duration::from_secs_f64(req.samples as f64 * req.period_s * 1.5 + 5.0);
+        let mut tlog = Vec::new();
         let mut setpoint_tick = tokio::time::interval(Duration::from_millis(20));
         let started = tokio::time::Instant::now();
         loop {
@@ -265,6 +266,9 @@ impl Records {
                         Err(_) => break,
                     };
                     if f.system_id != sys { continue }
+                    if t0.is_some() {
+                        crate::tlog::record(&f, &mut tlog);
+                    }
                     match &f.message {
                         Some(m::MavMessage::ATTITUDE_TARGET(t)) => latest.target = Some(t.clone()),
                         Some(m::MavMessage::SERVO_OUTPUT_RAW(s)) => latest.servo = Some(s.clone()),
@@ -345,14 +349,20 @@ impl Records {
             "step": req.step.as_ref().map(|s| json!({"axis": s.axis, "deg": s.deg, "at_s": s.at_s})),
             "metrics": metrics,
             "columns": common::record::CSV_HEADER.split(',').collect::<Vec<_>>(),
-            "files": {"csv": format!("{id}.csv"), "json": format!("{id}.json")},
+            "files": {"csv": format!("{id}.csv"), "json": format!("{id}.json"), "tlog": format!("{id}.tlog")},
         });
         let csv_path = self.dir.join(format!("{id}.csv"));
         write_atomic(&csv_path, to_csv(&rows).as_bytes())
             .map_err(|e| format!("cannot write {}: {e}", csv_path.display()))?;
+        let tlog_path = self.dir.join(format!("{id}.tlog"));
+        if let Err(e) = write_atomic(&tlog_path, &tlog) {
+            let _ = std::fs::remove_file(&csv_path);
+            return Err(format!("cannot write {}: {e}", tlog_path.display()));
+        }
         let json_path = self.dir.join(format!("{id}.json"));
         if let Err(e) = write_atomic(&json_path, serde_json::to_string_pretty(&meta).expect("json").as_bytes()) {
             let _ = std::fs::remove_file(&csv_path);
+            let _ = std::fs::remove_file(&tlog_path);
             return Err(format!("cannot write {}: {e}", json_path.display()));
         }
         Ok(())

@@ -114,5 +114,5 @@ pub fn router(state: AppState) -> Router {
         .fallback(not_found)
         .layer(middleware::from_fn_with_state(state.clone(), guard))
         .layer(DefaultBodyLimit::max(BODY_LIMIT));
-    Router::new().nest("/api/v1", api).with_state(state)
+    Router::new().nest("/api/v1", api).merge(crate::web::router()).with_state(state)
 }

@@ -1,4 +1,5 @@
-//! Flight records: start, list, get (metadata or a file), delete.
+//! Flight records: start, list, get (metadata or a file: .csv, .json, .tlog,
+//! .rrd), delete.
 
 use super::{ApiError, ApiResult, AppState, body};
 use crate::records::RecordRequest;
@@ -24,7 +25,7 @@ pub async fn list(State(st): State<AppState>) -> Json<Value> {
 /// `GET /records/{id}` is the metadata; `{id}.csv`, `{id}.json`, `{id}.rrd` the files.
 pub async fn get(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
     let (stem, ext) = match id.rsplit_once('.') {
-        Some((s, e)) if ["csv", "json", "rrd"].contains(&e) => (s.to_string(), Some(e)),
+        Some((s, e)) if ["csv", "json", "tlog", "rrd"].contains(&e) => (s.to_string(), Some(e)),
         _ => (id.clone(), None),
     };
     let not_found = || ApiError::new(StatusCode::NOT_FOUND, format!("no record '{stem}'"));
@@ -32,7 +33,7 @@ pub async fn get(State(st): State<AppState>, Path(id): Path<String>) -> ApiResul
     let data = tokio::fs::read(&path).await.map_err(|_| not_found())?;
     let ctype = match ext {
         Some("csv") => "text/csv; charset=utf-8",
-        Some("rrd") => "application/octet-stream",
+        Some("rrd") | Some("tlog") => "application/octet-stream",
         _ => "application/json",
     };
     let mut resp = (StatusCode::OK, [(header::CONTENT_TYPE, ctype)], Body::from(data)).into_response();
