@@ -82,14 +82,20 @@ async fn bad_values_are_refused_before_anything_is_sent() {
         (r#"{"val": 12}"#, StatusCode::BAD_REQUEST, "unknown field"),
     ] {
         let (app, mut rx) = app();
-        let req = put("/api/v1/params/PP_OMEGA_N").header("authorization", format!("Bearer {TOKEN}")).body(Body::from(body)).unwrap();
+        let req = put("/api/v1/params/PP_OMEGA_N")
+            .header("authorization", format!("Bearer {TOKEN}"))
+            .body(Body::from(body))
+            .unwrap();
         let (s, v) = call(app, req).await;
         assert_eq!(s, status, "{body}: {v}");
         assert!(v["error"].as_str().unwrap().contains(needle), "{body}: {v}");
         assert!(rx.try_recv().is_err(), "{body}: nothing sent");
     }
     let (app, _rx) = app();
-    let req = put("/api/v1/params/NO_SUCH").header("authorization", format!("Bearer {TOKEN}")).body(Body::from(r#"{"value": 1}"#)).unwrap();
+    let req = put("/api/v1/params/NO_SUCH")
+        .header("authorization", format!("Bearer {TOKEN}"))
+        .body(Body::from(r#"{"value": 1}"#))
+        .unwrap();
     assert_eq!(call(app, req).await.0, StatusCode::NOT_FOUND);
 }
 
@@ -97,7 +103,10 @@ async fn bad_values_are_refused_before_anything_is_sent() {
 async fn oversized_bodies_are_refused() {
     let (app, _rx) = app();
     let big = format!(r#"{{"value": 1, "pad": "{}"}}"#, "x".repeat(300 * 1024));
-    let req = put("/api/v1/params/PP_OMEGA_N").header("authorization", format!("Bearer {TOKEN}")).body(Body::from(big)).unwrap();
+    let req = put("/api/v1/params/PP_OMEGA_N")
+        .header("authorization", format!("Bearer {TOKEN}"))
+        .body(Body::from(big))
+        .unwrap();
     assert_eq!(call(app, req).await.0, StatusCode::PAYLOAD_TOO_LARGE);
 }
 
@@ -142,5 +151,8 @@ async fn reads_are_open_and_the_api_is_described() {
     assert_eq!(s, StatusCode::NOT_FOUND);
     assert!(v["error"].as_str().unwrap().contains("openapi"));
     let (app, _rx) = self::app();
-    assert_eq!(call(app, Request::get("/api/v1/attitude").body(Body::empty()).unwrap()).await.0, StatusCode::SERVICE_UNAVAILABLE);
+    assert_eq!(
+        call(app, Request::get("/api/v1/attitude").body(Body::empty()).unwrap()).await.0,
+        StatusCode::SERVICE_UNAVAILABLE
+    );
 }

@@ -16,6 +16,7 @@ const ui = {
   windowS: 10,
   previousStep: null,
   thrustSp: 0,
+  climbing: false,
 };
 
 // ---- API ------------------------------------------------------------------
@@ -140,9 +141,10 @@ const plotDefs = [
   { title: 'Motors [us]', series: [['m1', 'ESC 1', '#4dabf7'], ['m2', 'ESC 2', '#69db7c'], ['m3', 'ESC 3', '#ffa94d'], ['m4', 'ESC 4', '#f783ac']] },
 ];
 const plots = [];
+const allPlots = []; // live, step and record plots: all follow the window size
 
 function plotWidth(el) {
-  return Math.max(260, Math.floor(el.getBoundingClientRect().width) - 4);
+  return Math.max(200, Math.floor(el.getBoundingClientRect().width) - 4);
 }
 
 function makePlot(parent, title, series, height) {
@@ -159,14 +161,16 @@ function makePlot(parent, title, series, height) {
     legend: { live: false },
   };
   const u = new uPlot(opts, [[]].concat(series.map(() => [])), div);
-  return { u, div };
+  const p = { u, div, height: opts.height };
+  allPlots.push(p);
+  return p;
 }
 
 function setupPlots() {
   const box = $('plots');
   for (const d of plotDefs) plots.push({ ...makePlot(box, d.title, d.series), keys: d.series.map((s) => s[0]) });
   window.addEventListener('resize', () => {
-    for (const p of plots) p.u.setSize({ width: plotWidth(p.div), height: 180 });
+    for (const p of allPlots) if (p.div.isConnected) p.u.setSize({ width: plotWidth(p.div), height: p.height });
   });
 }
 
@@ -376,6 +380,7 @@ function stepGate() {
   if ((v.heartbeat ? v.heartbeat.heartbeat_age_s : Infinity) > 3) return 'The vehicle link is down.';
   if (v.failsafe) return 'A failsafe is active.';
   if (!v.armed) return 'Arm and take off first: a step test needs the vehicle flying.';
+  if (ui.climbing) return 'Climbing: wait for the hover.';
   if (ui.thrustSp < 0.15) return 'The vehicle is not flying (thrust setpoint below 0.15): use "Climb & hover".';
   return '';
 }
@@ -522,9 +527,16 @@ function wire() {
   $('disarm').addEventListener('click', () => { if (confirm('Disarm the vehicle?')) act('Disarm', () => api('POST', '/disarm')); });
   $('takeoff').addEventListener('click', () => act('Climb & hover', async () => {
     const hover = (ui.params.get('THR_HOVER') || {}).value || 0.2749;
-    await api('POST', '/setpoint', { thrust: Math.min(1, hover * 1.2) });
-    await new Promise((r) => setTimeout(r, 1500));
-    return api('POST', '/setpoint', { thrust: hover });
+    ui.climbing = true;
+    updateStepGate();
+    try {
+      await api('POST', '/setpoint', { thrust: Math.min(1, hover * 1.2) });
+      await new Promise((r) => setTimeout(r, 1500));
+      return await api('POST', '/setpoint', { thrust: hover });
+    } finally {
+      ui.climbing = false;
+      updateStepGate();
+    }
   }));
   $('land').addEventListener('click', () => act('Cut thrust', () => api('POST', '/setpoint', { thrust: 0 })));
   $('controller').addEventListener('change', async () => {

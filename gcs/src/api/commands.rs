@@ -103,14 +103,23 @@ pub async fn setpoint(State(st): State<AppState>, raw: Bytes) -> ApiResult<Json<
     let (sys, comp) =
         st.hub.vehicle_id().ok_or_else(|| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "no vehicle connected"))?;
     let mut rx = st.hub.subscribe();
-    st.hub.send(sp.message(sys, comp)).await;
-    let taken = crate::vehicle::Hub::wait_for(&mut rx, Duration::from_millis(1000), |f| match &f.message {
-        Some(m::MavMessage::ATTITUDE_TARGET(t)) if f.system_id == sys && (t.thrust as f64 - sp.thrust).abs() < 1e-3 => {
-            Some(t.clone())
+    // Setpoints are a stream in MAVLink: send again until the vehicle shows it.
+    let mut taken = None;
+    for _ in 0..4 {
+        st.hub.send(sp.message(sys, comp)).await;
+        taken = crate::vehicle::Hub::wait_for(&mut rx, Duration::from_millis(500), |f| match &f.message {
+            Some(m::MavMessage::ATTITUDE_TARGET(t))
+                if f.system_id == sys && (t.thrust as f64 - sp.thrust).abs() < 1e-3 =>
+            {
+                Some(t.clone())
+            }
+            _ => None,
+        })
+        .await;
+        if taken.is_some() {
+            break;
         }
-        _ => None,
-    })
-    .await;
+    }
     match taken {
         Some(t) => {
             let e = Quat::from_array(t.q).to_euler();

@@ -91,6 +91,8 @@ pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, Set
     let (sys, comp) = hub.vehicle_id().ok_or(SetError::NoVehicle)?;
     let ty = mav_type(meta);
     let mut rx = hub.subscribe();
+    // The vehicle says why it refuses in a STATUSTEXT just before its PARAM_VALUE.
+    let mut reason: Option<String> = None;
     for _ in 0..ATTEMPTS {
         hub.send(m::MavMessage::PARAM_SET(m::PARAM_SET_DATA {
             param_value: v,
@@ -103,6 +105,14 @@ pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, Set
         let echo = Hub::wait_for(&mut rx, ATTEMPT_TIMEOUT, |f| match &f.message {
             Some(m::MavMessage::PARAM_VALUE(p)) if f.system_id == sys && p.param_id.to_str() == Ok(meta.name) => {
                 Some(p.clone())
+            }
+            Some(m::MavMessage::STATUSTEXT(t)) if f.system_id == sys => {
+                let text = t.text.to_str().unwrap_or("");
+                if text.contains(meta.name) {
+                    let why = text.strip_prefix(meta.name).map(|r| r.trim_start_matches([':', ' '])).unwrap_or(text);
+                    reason = Some(why.to_string());
+                }
+                None
             }
             _ => None,
         })
@@ -117,10 +127,6 @@ pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, Set
         if p.param_type == ty && (p.param_value - v).abs() <= 1e-6 * v.abs().max(1.0) {
             return Ok(entry);
         }
-        let reason = {
-            let st = hub.state.lock().expect("vehicle state");
-            st.status_texts.iter().rev().take(8).find(|(_, _, t)| t.contains(meta.name)).map(|(_, _, t)| t.clone())
-        };
         return Err(SetError::Rejected { current: p.param_value, reason });
     }
     Err(SetError::Timeout)
