@@ -12,6 +12,8 @@ pub mod auth;
 pub mod config;
 pub mod frame;
 pub mod records;
+#[cfg(feature = "rerun")]
+pub mod rerun_sink;
 pub mod router;
 pub mod sitl;
 pub mod tlog;

@@ -19,6 +19,14 @@ async fn main() {
     }
 }
 
+async fn shutdown() {
+    let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).expect("SIGTERM handler");
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        _ = term.recv() => {}
+    }
+}
+
 async fn run(cfg: Config) -> Result<(), String> {
     std::fs::create_dir_all(&cfg.data_dir).map_err(|e| format!("data dir {}: {e}", cfg.data_dir.display()))?;
     let (token, new) = gcs::auth::token(&cfg.data_dir, cfg.token.as_deref()).map_err(|e| format!("API token: {e}"))?;
@@ -59,6 +67,17 @@ async fn run(cfg: Config) -> Result<(), String> {
     }
     let (store_tx, store_rx) = mpsc::unbounded_channel();
     let (tlog_tx, tlog_rx) = mpsc::unbounded_channel();
+    let mut taps = vec![store_tx, tlog_tx];
+    if let Some(url) = &cfg.rerun {
+        #[cfg(feature = "rerun")]
+        {
+            let (tx, rx) = mpsc::unbounded_channel();
+            gcs::rerun_sink::spawn_live(url, rx)?;
+            taps.push(tx);
+        }
+        #[cfg(not(feature = "rerun"))]
+        return Err(format!("--rerun {url}: this gcs was built without the rerun feature"));
+    }
     let started =
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
     gcs::tlog::spawn(
@@ -69,7 +88,7 @@ async fn run(cfg: Config) -> Result<(), String> {
     );
     let stats: Vec<(String, Arc<EndpointStats>)> =
         endpoints.iter().map(|e| (e.name.clone(), e.stats.clone())).collect();
-    tokio::spawn(router::run(router_rx, endpoints, events.clone(), vec![store_tx, tlog_tx]));
+    tokio::spawn(router::run(router_rx, endpoints, events.clone(), taps));
     let hub = Hub::new(to_router, events, Store::spawn(store_rx), cfg.system_id);
     hub.spawn_heartbeat();
     params::spawn_fetcher(hub.clone());
@@ -92,12 +111,11 @@ async fn run(cfg: Config) -> Result<(), String> {
         "gcs: dashboard and API on http://{}/ (API under /api/v1)",
         listener.local_addr().map_err(|e| e.to_string())?
     );
-    axum::serve(listener, app)
-        .with_graceful_shutdown(async {
-            let _ = tokio::signal::ctrl_c().await;
-        })
-        .await
-        .map_err(|e| e.to_string())?;
+    // Open event streams would hold a graceful shutdown forever: Ctrl-C ends it here.
+    tokio::select! {
+        r = axum::serve(listener, app) => r.map_err(|e| e.to_string())?,
+        _ = shutdown() => eprintln!("gcs: stopping"),
+    }
     drop(sitl);
     Ok(())
 }

@@ -92,6 +92,8 @@ pub struct Records {
     active: Arc<Mutex<Option<Value>>>,
     link: String,
     airframe: String,
+    /// rerun viewer to send each record to as well.
+    rerun_url: Option<String>,
 }
 
 fn now_unix() -> f64 {
@@ -141,7 +143,13 @@ struct Latest {
 impl Records {
     pub fn new(dir: PathBuf, link: String, airframe: String) -> std::io::Result<Self> {
         std::fs::create_dir_all(&dir)?;
-        Ok(Self { dir, active: Default::default(), link, airframe })
+        Ok(Self { dir, active: Default::default(), link, airframe, rerun_url: None })
+    }
+
+    /// Also send every record to a rerun viewer.
+    pub fn with_rerun(mut self, url: Option<String>) -> Self {
+        self.rerun_url = url;
+        self
     }
 
     pub fn dir(&self) -> &Path {
@@ -349,7 +357,8 @@ impl Records {
             "step": req.step.as_ref().map(|s| json!({"axis": s.axis, "deg": s.deg, "at_s": s.at_s})),
             "metrics": metrics,
             "columns": common::record::CSV_HEADER.split(',').collect::<Vec<_>>(),
-            "files": {"csv": format!("{id}.csv"), "json": format!("{id}.json"), "tlog": format!("{id}.tlog")},
+            "files": {"csv": format!("{id}.csv"), "json": format!("{id}.json"), "tlog": format!("{id}.tlog"),
+                "rrd": cfg!(feature = "rerun").then(|| format!("{id}.rrd"))},
         });
         let csv_path = self.dir.join(format!("{id}.csv"));
         write_atomic(&csv_path, to_csv(&rows).as_bytes())
@@ -359,10 +368,27 @@ impl Records {
             let _ = std::fs::remove_file(&csv_path);
             return Err(format!("cannot write {}: {e}", tlog_path.display()));
         }
+        #[cfg(feature = "rerun")]
+        {
+            let (path, id2, rows2, url) =
+                (self.dir.join(format!("{id}.rrd")), id.to_string(), rows.clone(), self.rerun_url.clone());
+            let t0_s = t0.unwrap_or(0) as f64 / 1000.0;
+            tokio::task::spawn_blocking(move || {
+                crate::rerun_sink::write_record(&path, &id2, &rows2, t0_s, url.as_deref())
+            })
+            .await
+            .map_err(|e| e.to_string())?
+            .map_err(|e| {
+                let _ = std::fs::remove_file(&csv_path);
+                let _ = std::fs::remove_file(&tlog_path);
+                format!("cannot write {id}.rrd: {e}")
+            })?;
+        }
         let json_path = self.dir.join(format!("{id}.json"));
         if let Err(e) = write_atomic(&json_path, serde_json::to_string_pretty(&meta).expect("json").as_bytes()) {
-            let _ = std::fs::remove_file(&csv_path);
-            let _ = std::fs::remove_file(&tlog_path);
+            for ext in ["csv", "tlog", "rrd"] {
+                let _ = std::fs::remove_file(self.dir.join(format!("{id}.{ext}")));
+            }
             return Err(format!("cannot write {}: {e}", json_path.display()));
         }
         Ok(())

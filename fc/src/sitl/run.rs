@@ -57,9 +57,9 @@ pub struct RunArgs {
     /// Also stream to this UDP address (repeatable).
     #[arg(long, value_name = "HOST:PORT")]
     pub udpout: Vec<SocketAddr>,
-    /// A serial link: serial:/dev/ttyX:BAUD.
+    /// More links: serial:/dev/ttyX:BAUD (one) or udpout:HOST:PORT (repeatable).
     #[arg(long)]
-    pub mavlink: Option<String>,
+    pub mavlink: Vec<String>,
     /// Parameter storage file.
     #[arg(long)]
     pub param_file: Option<PathBuf>,
@@ -160,7 +160,9 @@ pub fn load_params(storage: &mut FileStorage) -> ParamSet {
 }
 
 fn open_serial(spec: &str) -> Result<Box<dyn serialport::SerialPort>, String> {
-    let rest = spec.strip_prefix("serial:").ok_or_else(|| format!("--mavlink '{spec}' must be serial:PATH:BAUD"))?;
+    let rest = spec
+        .strip_prefix("serial:")
+        .ok_or_else(|| format!("--mavlink '{spec}' must be serial:PATH:BAUD or udpout:HOST:PORT"))?;
     let (path, baud) = rest.rsplit_once(':').ok_or_else(|| format!("--mavlink '{spec}' must be serial:PATH:BAUD"))?;
     let baud: u32 = baud.parse().map_err(|_| format!("--mavlink: baud '{baud}' is not a number"))?;
     serialport::new(path, baud).timeout(Duration::ZERO).open().map_err(|e| format!("cannot open {path}: {e}"))
@@ -216,13 +218,19 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
         Mode::Sim(Box::new(Sim::new(af, plant, params, cfg)?))
     };
     socket.set_nonblocking(true).map_err(|e| e.to_string())?;
-    let mut serial = match &args.mavlink {
-        Some(s) => Some((open_serial(s)?, Encoder::default())),
-        None => None,
-    };
+    let mut serial = None;
+    let mut udpout = args.udpout.clone();
+    for link in &args.mavlink {
+        if let Some(a) = link.strip_prefix("udpout:") {
+            udpout.push(a.parse().map_err(|_| format!("--mavlink {link}: expected udpout:HOST:PORT"))?);
+        } else if serial.is_some() {
+            return Err("only one serial link".into());
+        } else {
+            serial = Some((open_serial(link)?, Encoder::default()));
+        }
+    }
     let now = Instant::now();
-    let mut clients: Vec<Client> = args
-        .udpout
+    let mut clients: Vec<Client> = udpout
         .iter()
         .map(|a| Client { addr: *a, encoder: Encoder::default(), last_seen: now, permanent: true })
         .collect();
@@ -230,7 +238,7 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
         "fc-sitl: vehicle {} on udp {}{}, airframe {}, parameters in {}{}",
         args.system_id,
         socket.local_addr().map_err(|e| e.to_string())?,
-        args.mavlink.as_deref().map(|s| format!(" and {s}")).unwrap_or_default(),
+        args.mavlink.iter().map(|s| format!(" and {s}")).collect::<String>(),
         args.airframe,
         storage.path.display(),
         if args.hil { ", HIL (waiting for HIL_SENSOR)" } else { "" },

@@ -1,0 +1,139 @@
+//! Telemetry and records to rerun: live to a viewer over gRPC, and each
+//! record saved as `.rrd` beside its CSV. One entity path per quantity
+//! (`attitude/roll/measured`, `attitude/roll/setpoint`, `rates/p/measured`,
+//! `motors/1`, ...), on the `vehicle_time` timeline (the vehicle's
+//! time_boot_ms). Angles are in degrees here: this is a viewer.
+//!
+//! The SDK blocks when its queues are full, so logging runs on a thread of
+//! its own, never on the router's path.
+
+use crate::frame::Frame;
+use common::record::RecordSample;
+use mavlink::dialects::common as m;
+use rerun::{RecordingStream, RecordingStreamBuilder, Scalars, TimeColumn};
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::mpsc;
+
+const APP: &str = "vetor";
+const TIMELINE: &str = "vehicle_time";
+const AXES: [&str; 3] = ["roll", "pitch", "yaw"];
+const RATES: [&str; 3] = ["p", "q", "r"];
+
+fn log(rec: &RecordingStream, path: &str, v: f64) {
+    let _ = rec.log(path, &Scalars::single(v));
+}
+
+/// Stream live telemetry of `rx` to the viewer at `url` (checked here: a
+/// bad URL is an error at start, not a silent loss).
+pub fn spawn_live(url: &str, mut rx: mpsc::UnboundedReceiver<Arc<Frame>>) -> Result<(), String> {
+    let rec = RecordingStreamBuilder::new(APP)
+        .recording_name("live")
+        .connect_grpc_opts(url.to_string())
+        .map_err(|e| format!("--rerun {url}: {e}"))?;
+    rec.set_log_time_enabled(false);
+    std::thread::Builder::new()
+        .name("rerun".into())
+        .spawn(move || {
+            while let Some(f) = rx.blocking_recv() {
+                let Some(msg) = &f.message else { continue };
+                match msg {
+                    m::MavMessage::ATTITUDE(a) => {
+                        rec.set_time(TIMELINE, Duration::from_millis(a.time_boot_ms as u64));
+                        for (i, v) in [a.roll, a.pitch, a.yaw].into_iter().enumerate() {
+                            log(&rec, &format!("attitude/{}/measured", AXES[i]), (v as f64).to_degrees());
+                        }
+                        for (i, v) in [a.rollspeed, a.pitchspeed, a.yawspeed].into_iter().enumerate() {
+                            log(&rec, &format!("rates/{}/measured", RATES[i]), (v as f64).to_degrees());
+                        }
+                    }
+                    m::MavMessage::ATTITUDE_TARGET(t) => {
+                        rec.set_time(TIMELINE, Duration::from_millis(t.time_boot_ms as u64));
+                        let e = common::frame::Quat::from_array(t.q).to_euler();
+                        for (i, v) in [e.roll_rad, e.pitch_rad, e.yaw_rad].into_iter().enumerate() {
+                            log(&rec, &format!("attitude/{}/setpoint", AXES[i]), (v as f64).to_degrees());
+                        }
+                        for (i, v) in [t.body_roll_rate, t.body_pitch_rate, t.body_yaw_rate].into_iter().enumerate() {
+                            log(&rec, &format!("rates/{}/setpoint", RATES[i]), (v as f64).to_degrees());
+                        }
+                        log(&rec, "thrust/setpoint", t.thrust as f64);
+                    }
+                    m::MavMessage::SERVO_OUTPUT_RAW(s) => {
+                        rec.set_time(TIMELINE, Duration::from_micros(s.time_usec as u64));
+                        for (i, p) in [s.servo1_raw, s.servo2_raw, s.servo3_raw, s.servo4_raw].into_iter().enumerate() {
+                            log(&rec, &format!("motors/{}", i + 1), p as f64);
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        })
+        .map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// The columns of a record: (entity path, values), all on the same times.
+pub fn record_columns(rows: &[RecordSample]) -> Vec<(String, Vec<f64>)> {
+    let mut cols = Vec::new();
+    let col = |f: &dyn Fn(&RecordSample) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+    for i in 0..3 {
+        cols.push((format!("attitude/{}/measured", AXES[i]), col(&|r| r.attitude_rad[i].to_degrees())));
+        cols.push((format!("attitude/{}/setpoint", AXES[i]), col(&|r| r.setpoint_rad[i].to_degrees())));
+        cols.push((format!("rates/{}/measured", RATES[i]), col(&|r| r.rate_frd_rad_s[i].to_degrees())));
+        cols.push((format!("rates/{}/setpoint", RATES[i]), col(&|r| r.rate_setpoint_frd_rad_s[i].to_degrees())));
+    }
+    cols.push(("thrust/setpoint".into(), col(&|r| r.thrust)));
+    for k in 0..4 {
+        cols.push((format!("motors/{}", k + 1), col(&|r| r.esc_pulse_us[k])));
+    }
+    cols
+}
+
+fn send_record(rec: &RecordingStream, rows: &[RecordSample], t0_s: f64) -> Result<(), String> {
+    let times: Vec<f64> = rows.iter().map(|r| t0_s + r.time_s).collect();
+    for (path, values) in record_columns(rows) {
+        // Unknown values (NaN) are left out rather than drawn as zeros.
+        let (t, v): (Vec<f64>, Vec<f64>) =
+            times.iter().zip(&values).filter(|(_, v)| v.is_finite()).map(|(t, v)| (*t, *v)).unzip();
+        if t.is_empty() {
+            continue;
+        }
+        let columns = Scalars::new(v).columns_of_unit_batches().map_err(|e| e.to_string())?;
+        rec.send_columns(path.as_str(), [TimeColumn::new_duration_secs(TIMELINE, t)], columns)
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// Write a record as `.rrd` (atomically: a temporary file, then rename), and
+/// send it to the viewer at `live_url` too if one is set. Blocks: call it
+/// off the async runtime.
+pub fn write_record(
+    path: &Path,
+    id: &str,
+    rows: &[RecordSample],
+    t0_s: f64,
+    live_url: Option<&str>,
+) -> Result<(), String> {
+    let tmp = path.with_extension("rrd.tmp");
+    let result = (|| {
+        let rec = RecordingStreamBuilder::new(APP).recording_name(id).save(&tmp).map_err(|e| e.to_string())?;
+        send_record(&rec, rows, t0_s)?;
+        rec.flush_with_timeout(Duration::from_secs(10)).map_err(|e| e.to_string())?;
+        drop(rec);
+        std::fs::rename(&tmp, path).map_err(|e| e.to_string())
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result?;
+    if let Some(url) = live_url
+        && let Ok(rec) = RecordingStreamBuilder::new(APP).recording_name(id).connect_grpc_opts(url.to_string())
+    {
+        send_record(&rec, rows, t0_s)?;
+        // A viewer that is not there must not hold the record back for long.
+        let _ = rec.flush_with_timeout(Duration::from_secs(3));
+    }
+    Ok(())
+}
