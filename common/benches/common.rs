@@ -4,31 +4,12 @@
 //! batches (a plain harness: no statistics crate to compile).
 
 use common::airframe::Airframe;
+use common::bench::report as bench;
 use common::design::attitude::{AttitudeParams, LqrWeights, TvLqr};
 use common::design::riccati::dare;
 use common::design::zoh::zoh;
 use common::plant::{GustSpec, Plant, PlantConfig};
 use std::hint::black_box;
-use std::time::Instant;
-
-/// Median nanoseconds per call of `f` over 31 batches of `batch` calls.
-fn bench(name: &str, batch: u32, mut f: impl FnMut()) {
-    for _ in 0..batch {
-        f();
-    }
-    let mut per_call: Vec<f64> = (0..31)
-        .map(|_| {
-            let t = Instant::now();
-            for _ in 0..batch {
-                f();
-            }
-            t.elapsed().as_nanos() as f64 / batch as f64
-        })
-        .collect();
-    per_call.sort_by(f64::total_cmp);
-    let (lo, med, hi) = (per_call[3], per_call[15], per_call[27]);
-    println!("{name:<44} median {med:>9.1} ns   (10%-90%: {lo:.1}-{hi:.1} ns)");
-}
 
 fn main() {
     let af = Airframe::quad_plus();

@@ -14,6 +14,8 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 
 pub mod airframe;
+#[cfg(feature = "std")]
+pub mod bench;
 pub mod design;
 pub mod frame;
 pub mod matrix;

@@ -19,23 +19,6 @@ use fc::vehicle::VehicleConfig;
 use std::hint::black_box;
 use std::time::Instant;
 
-fn median_ns(batch: u32, mut f: impl FnMut()) -> f64 {
-    for _ in 0..batch {
-        f();
-    }
-    let mut v: Vec<f64> = (0..21)
-        .map(|_| {
-            let t = Instant::now();
-            for _ in 0..batch {
-                f();
-            }
-            t.elapsed().as_nanos() as f64 / batch as f64
-        })
-        .collect();
-    v.sort_by(f64::total_cmp);
-    v[10]
-}
-
 fn main() {
     let af = Airframe::quad_plus();
     for (i, name) in param::controller::NAMES.iter().enumerate() {
@@ -45,7 +28,7 @@ fn main() {
         core.start_in_flight(0, Euler::default(), [0.0; 3], 0.2749);
         let sp = AttitudeSetpoint { euler_rad: [0.17, 0.0, 0.0], rate_frd_rad_s: [0.0; 3], thrust: 0.28 };
         let mut t = 0u64;
-        let ns = median_ns(20_000, || {
+        let (_, ns, _) = common::bench::per_call_ns(20_000, || {
             t += 10_000;
             core.set_setpoint(t, sp);
             let imu = ImuReading { gyro_frd_rad_s: [0.01, -0.02, 0.005], accel_frd_m_s2: [0.0, 0.0, -9.81] };
