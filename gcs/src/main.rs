@@ -11,7 +11,9 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::{broadcast, mpsc};
 
-#[tokio::main]
+// One thread for all the sockets and the API: at tens of thousands of frames a
+// second, hops between worker threads cost more than the work.
+#[tokio::main(flavor = "current_thread")]
 async fn main() {
     if let Err(e) = run(Config::parse()).await {
         eprintln!("gcs: {e}");
@@ -50,11 +52,11 @@ async fn run(cfg: Config) -> Result<(), String> {
     }
     specs.extend(cfg.endpoints.iter().cloned());
 
-    let (to_router, router_rx) = mpsc::channel(8192);
+    let (to_router, router_rx) = mpsc::channel(16384);
     let (events, _) = broadcast::channel(8192);
     let mut endpoints = Vec::new();
     for (i, spec) in specs.iter().enumerate() {
-        let (tx, rx) = mpsc::channel(4096);
+        let (tx, rx) = mpsc::channel(16384);
         let stats = Arc::new(EndpointStats::default());
         let wiring = Wiring {
             id: i + 1,

@@ -283,7 +283,7 @@ impl Records {
                         Some(m::MavMessage::ATTITUDE(a)) => {
                             if let Some(prev) = last_seq {
                                 let gap = f.sequence.wrapping_sub(prev).wrapping_sub(1) as u64;
-                                if gap < 128 { seq_gaps += gap; }
+                                seq_gaps += gap;
                             }
                             last_seq = Some(f.sequence);
                             let t = a.time_boot_ms as i64;

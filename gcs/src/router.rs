@@ -106,12 +106,12 @@ impl Table {
         // The ground station's own system is learned too: replies to it stay inside.
         self.seen.entry(frame.system_id).or_default().insert(route);
         let key = (route.endpoint, frame.system_id, frame.component_id);
-        let gap = match self.last_seq.insert(key, frame.sequence) {
+        // Frames skipped, modulo 256: a restarted sender may count once as a
+        // gap, a loss of 256 or more in a row is undercounted (rx counts tell).
+        match self.last_seq.insert(key, frame.sequence) {
             Some(prev) => frame.sequence.wrapping_sub(prev).wrapping_sub(1) as u64,
             None => 0,
-        };
-        // A large backwards jump is a restarted sender, not 250 lost frames.
-        if gap > 128 { 0 } else { gap }
+        }
     }
 
     /// Destinations of a frame from `from`: (endpoint, peers) pairs.
@@ -157,21 +157,25 @@ pub async fn run(
 ) {
     let mut table = Table::default();
     let ids: Vec<EndpointId> = endpoints.iter().map(|e| e.id).collect();
-    while let Some(Inbound { route, frame }) = rx.recv().await {
-        let gap = table.learn(route, &frame);
-        if let Some(ep) = endpoints.iter().find(|e| e.id == route.endpoint) {
-            ep.stats.seq_gaps.fetch_add(gap, Ordering::Relaxed);
-        }
-        for (ep, peers) in table.destinations(route, &frame, &ids) {
-            let e = &endpoints[ids.iter().position(|&i| i == ep).expect("known endpoint")];
-            if e.tx.try_send(Outbound { frame: frame.clone(), peers }).is_err() {
-                e.stats.tx_dropped.fetch_add(1, Ordering::Relaxed);
+    let mut batch = Vec::with_capacity(256);
+    // Take whatever is waiting at each wake-up: one wake-up per burst, not per frame.
+    while rx.recv_many(&mut batch, 256).await > 0 {
+        for Inbound { route, frame } in batch.drain(..) {
+            let gap = table.learn(route, &frame);
+            if let Some(ep) = endpoints.iter().find(|e| e.id == route.endpoint) {
+                ep.stats.seq_gaps.fetch_add(gap, Ordering::Relaxed);
             }
+            for (ep, peers) in table.destinations(route, &frame, &ids) {
+                let e = &endpoints[ids.iter().position(|&i| i == ep).expect("known endpoint")];
+                if e.tx.try_send(Outbound { frame: frame.clone(), peers }).is_err() {
+                    e.stats.tx_dropped.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+            for t in &taps {
+                let _ = t.send(frame.clone());
+            }
+            let _ = events.send(frame);
         }
-        for t in &taps {
-            let _ = t.send(frame.clone());
-        }
-        let _ = events.send(frame);
     }
 }
 
@@ -247,7 +251,7 @@ mod tests {
         assert_eq!(t.learn(r, &f), 0);
         f.sequence = 5;
         assert_eq!(t.learn(r, &f), 3);
-        f.sequence = 4; // restarted sender
-        assert_eq!(t.learn(r, &f), 0);
+        f.sequence = 4; // a wrap: 254 skipped
+        assert_eq!(t.learn(r, &f), 254);
     }
 }

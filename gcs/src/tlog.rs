@@ -26,6 +26,7 @@ pub fn spawn(dir: PathBuf, stem: String, rotate_bytes: u64, mut rx: mpsc::Unboun
             let mut file: Option<std::io::BufWriter<std::fs::File>> = None;
             let mut failing = false;
             let mut buf = Vec::with_capacity(512);
+            let mut last_flush = std::time::Instant::now();
             while let Some(f) = rx.blocking_recv() {
                 if file.is_none() || written >= rotate_bytes {
                     if let Some(mut old) = file.take() {
@@ -61,8 +62,11 @@ pub fn spawn(dir: PathBuf, stem: String, rotate_bytes: u64, mut rx: mpsc::Unboun
                     continue;
                 }
                 written += buf.len() as u64;
-                if rx.is_empty() {
+                // Flushed a few times a second, not per frame: at high rates a
+                // write per frame would cost a system call each.
+                if rx.is_empty() && last_flush.elapsed() > std::time::Duration::from_millis(200) {
                     let _ = fh.flush();
+                    last_flush = std::time::Instant::now();
                 }
             }
             if let Some(mut fh) = file {

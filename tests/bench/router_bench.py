@@ -1,10 +1,19 @@
 #!/usr/bin/env python3
 """Routing benchmark of the `gcs` daemon beside MAVProxy and a plain socat relay.
 
-Run (from the repository root, after `cargo build --release -p gcs`):
+Run (from the repository root, after `cargo build --release -p gcs`; needs
+socat, `apt-get install socat`, and the .venv of tests/python/requirements.txt,
+nothing more):
 
     .venv/bin/python tests/bench/router_bench.py --gcs target/release/gcs \
-        [--rates 3000,10000,30000] [--seconds 5] [--routers gcs,mavproxy,socat] [--json FILE]
+        [--rates 3000,10000,30000] [--seconds 5] [--routers gcs,gcs-udp,mavproxy,socat] \
+        [--wait-idle 1200 --retries 2] [--catchup-ms 2] [--json FILE] [--keep]
+
+It prints two Markdown tables: one row per (router, rate, receiver) with the
+achieved send rate, the share delivered, losses, duplicates, out-of-order
+arrivals, p50/p99/max latency and the router's CPU in cores; and one row per
+trial with what is needed to judge it (harness CPU, other load, CPU stolen by
+the VM host, sender stalls, kernel drop counters, gcs's own link counters).
 
 What is measured
 ----------------
@@ -18,15 +27,22 @@ The frames are encoded before the run; the sender takes
 Pacing follows an absolute schedule (frame i is due at t0 + i/rate): the
 sender sleeps while the next frame is more than 20 us away (timer slack set to
 1 us) and spins otherwise; frames that fell due while it slept go out back to
-back, so it sends in small bursts (the largest burst is reported).
+back, so it sends in small bursts. After a stall (the sender preempted, or the
+VM's vCPU taken by the host) it sends at most --catchup-ms (2 ms) of backlog
+back to back and moves its schedule on by the rest, as a vehicle link with a
+fixed bandwidth would; the achieved rate, the largest burst, the longest gap
+and the total schedule slip are reported. With --catchup-ms 1e9 the whole
+backlog goes out at once, which punishes routers with small socket buffers.
 
 Receivers run in their own processes, so the sender is not slowed by them:
-  * gcs: two UDP clients, each first sends a HEARTBEAT (MAV_TYPE_GCS) to its
-    `udpin:` endpoint so that the daemon learns it (and again every second,
+  * gcs: two UDP clients, each first sends a HEARTBEAT (MAV_TYPE_GCS) to
+    its `udpin:` endpoint so that the daemon learns it (and again every second,
     as a ground station does, so the 10 s peer timeout never strikes), and
     one WebSocket client on /api/v1/stream?filter=^TIMESYNC$ (a minimal
     RFC 6455 client from the standard library; every text message is JSON
     with "name" and "message"; the daemon's {"lagged": n} notes are counted).
+  * gcs-udp: the same daemon with the two UDP clients and no WebSocket, to
+    show what the WebSocket stream costs.
   * MAVProxy 1.8.75: `--master=udpin:VP --out=udpout:C1 --out=udpout:C2
     --daemon --non-interactive`, its default modules and its telemetry log
     (gcs writes its tlog too). The two UDP receivers are bound to C1 and C2.
@@ -61,7 +77,13 @@ descendants (all threads), sampled every 20 ms; "cores" is the CPU time
 between the start of the stream and the first sample after the last frame
 arrived anywhere, divided by that wall time. A router that falls behind and
 drains a backlog afterwards is charged for it. "harness cores" is the same
-for the sender and receiver processes together.
+for the sender, the receivers and the harness's own main process together
+(it polls every 20 ms); "other load cores" is the
+rest of the machine's busy time (/proc/stat) over the trial: other processes
+and kernel threads. "CPU stolen by the VM host" is /proc/stat's steal time.
+CPU per frame and context switches per frame (all threads,
+/proc/PID/task/*/status) are the router's totals divided by frames sent; the
+per-thread split is in the --json output.
 
 For gcs, GET /api/v1/link is read before and after the stream: the deltas of
 the vehicle link's rx_frames and sequence_gaps, and each endpoint's
@@ -73,6 +95,17 @@ after the other, interleaved by rate, in the same invocation.
 
 Caveats
 -------
+Run it on an otherwise idle machine: a build next to it shows as "other load
+cores" and disturbs everything. --wait-idle waits for quiet first; a trial
+during which other processes used more than 0.25 cores is marked
+"(disturbed)", and with --retries run again (after waiting) keeping the least
+disturbed attempt. On the project's VMs the host also takes the vCPUs away
+now and then for tens of milliseconds (little of it shows as steal time, but
+the sender sees gaps of 50-130 ms on an idle machine); frames in flight then
+wait, so the max and often the p99 are the VM's, for every router and for
+socat alike, and each such stall also costs the sender schedule (hence
+achieved rates some percent below the target even at 3000 msg/s).
+
 Everything runs on one machine over loopback: the routers, the Python sender
 and three Python receivers share the same cores (2 on the project's
 machines). At the higher rates the harness itself uses a good part of a core,
@@ -81,7 +114,10 @@ scheduling of the harness, which is why socat is measured in the same run.
 Loopback UDP delivers into the receiving socket inside `sendto`, so there is
 no NIC, no interrupt coalescing and no wire: this measures the routers' own
 cost, not a radio link. Python's `send` costs a few microseconds, which caps
-the achievable rate; the achieved rate is reported beside the target.
+the achievable rate; the achieved rate is reported beside the target. At
+30000 msg/s a router that needs most of a core plus the harness (about 0.7
+core) fill both cores of a 2-core machine, the sender falls behind and the
+achieved rate is lower (about 25000 msg/s with the default --catchup-ms).
 """
 
 import argparse
@@ -109,6 +145,8 @@ SPIN_NS = 20_000  # spin instead of sleeping when the next frame is closer than 
 QUIET_S = 1.0  # a stream is over when no receiver got anything for this long
 DRAIN_CAP_S = 20.0
 IDLE_S = 1.0
+QUIET_CORES = 0.15  # other processes below this count as an idle machine
+DISTURBED_CORES = 0.25  # a trial with more other load than this is marked, and retried with --retries
 SOCK_BUF = 8 << 20  # receivers ask for this much (the kernel caps it at rmem_max)
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
@@ -160,13 +198,60 @@ def cpu_seconds(pids):
     return total / CLK_TCK
 
 
-def steal_seconds():
-    """CPU time the hypervisor took from this machine's vCPUs [s] (/proc/stat)."""
+def machine_cpu():
+    """(user + nice + system, irq + softirq, steal) CPU seconds of the whole machine (/proc/stat)."""
     try:
         with open("/proc/stat") as f:
-            return int(f.readline().split()[8]) / CLK_TCK
+            v = [int(x) for x in f.readline().split()[1:9]]
+        user, nice, system, _idle, _iowait, irq, softirq, steal = v
+        return (user + nice + system) / CLK_TCK, (irq + softirq) / CLK_TCK, steal / CLK_TCK
     except (OSError, IndexError, ValueError):
-        return None
+        return None, None, None
+
+
+def busy_processes(seconds=1.0, skip=()):
+    """Processes that used more than 1 % of a core over `seconds`: [(cores, pid, name)]."""
+    def snap():
+        out = {}
+        for d in os.listdir("/proc"):
+            if d.isdigit() and int(d) not in skip:
+                try:
+                    with open(f"/proc/{d}/stat") as f:
+                        text = f.read()
+                    fields = text.rsplit(")", 1)[1].split()
+                    out[int(d)] = (text[text.index("(") + 1:text.rindex(")")], int(fields[11]) + int(fields[12]))
+                except (OSError, ValueError, IndexError):
+                    pass
+        return out
+    a = snap()
+    time.sleep(seconds)
+    b = snap()
+    busy = [((t - a[p][1]) / CLK_TCK / seconds, p, name) for p, (name, t) in b.items() if p in a]
+    return sorted((x for x in busy if x[0] > 0.01), reverse=True)
+
+
+def thread_cpu(pid):
+    """{thread name: [CPU seconds, context switches]} of one process (threads of a name summed)."""
+    out = {}
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return out
+    for tid in tids:
+        try:
+            with open(f"/proc/{pid}/task/{tid}/stat") as f:
+                text = f.read()
+            with open(f"/proc/{pid}/task/{tid}/status") as f:
+                # voluntary_ctxt_switches + nonvoluntary_ctxt_switches
+                switches = sum(int(line.split()[1]) for line in f if "ctxt_switches:" in line)
+            name = text[text.index("(") + 1:text.rindex(")")]
+            fields = text.rsplit(")", 1)[1].split()
+            e = out.setdefault(name, [0.0, 0])
+            e[0] += (int(fields[11]) + int(fields[12])) / CLK_TCK
+            e[1] += switches
+        except (OSError, ValueError, IndexError):
+            pass
+    return out
 
 
 def udp_drops(port):
@@ -221,8 +306,9 @@ def encode_stream(n):
 
 # ---------------------------------------------------------------- processes
 
-def sender_main(frames, n, rate, port, probing, go, abort, conn):
-    """Probe until `probing` is cleared, wait for `go`, send n frames at `rate`."""
+def sender_main(frames, n, rate, catchup_ns, port, probing, go, abort, stop, conn):
+    """Probe until `probing` is cleared, wait for `go`, send n frames at `rate`, report, and
+    stay (so that the parent can read its CPU time) until `stop`."""
     set_timer_slack()
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SOCK_BUF)
@@ -252,10 +338,17 @@ def sender_main(frames, n, rate, port, probing, go, abort, conn):
     cpu0 = time.process_time()
     t0 = mono() + 2_000_000
     i = 0
+    slipped = 0
     while i < n:
         now = mono()
         due = t0 + int(i * period)
         if due <= now:
+            if now - due > catchup_ns:
+                # Stalled (preempted, or the VM's vCPU was taken): do not dump the
+                # whole backlog at once, as no vehicle link would; move the
+                # schedule on instead. The achieved rate shows what was lost.
+                slipped += now - due - catchup_ns
+                t0 += now - due - catchup_ns
             if now - due > 1_000_000:
                 late_1ms += 1
             stamps[i] = now
@@ -275,8 +368,9 @@ def sender_main(frames, n, rate, port, probing, go, abort, conn):
     max_burst = max(max_burst, burst)
     cpu = time.process_time() - cpu0
     conn.send({"stamps": stamps.tobytes(), "errors": errors, "max_burst": max_burst,
-               "late_1ms": late_1ms, "cpu": cpu, "probes": k})
+               "late_1ms": late_1ms, "cpu": cpu, "probes": k, "slipped_ms": slipped / 1e6})
     conn.close()
+    stop.wait(DRAIN_CAP_S + 30)
 
 
 class Tally:
@@ -500,12 +594,14 @@ class Router:
         self.hp = free_port(socket.SOCK_STREAM, taken=taken)
         self.log = open(self.tmp / f"{kind}.log", "wb")
         env = dict(os.environ)
-        if kind == "gcs":
+        if kind in ("gcs", "gcs-udp"):
             cmd = [args.gcs, "--link", f"udpin:127.0.0.1:{self.vp}", "--no-default-endpoints",
                    "--endpoint", f"udpin:127.0.0.1:{self.c1}", "--endpoint", f"udpin:127.0.0.1:{self.c2}",
                    "--data-dir", str(self.tmp / "gcs-data"), "--http", f"127.0.0.1:{self.hp}"]
             # UDP clients talk to the udpin endpoints; one WebSocket.
-            self.receivers = [("udp1", "client", self.c1), ("udp2", "client", self.c2), ("ws", "ws", self.hp)]
+            self.receivers = [("udp1", "client", self.c1), ("udp2", "client", self.c2)]
+            if kind == "gcs":
+                self.receivers.append(("ws", "ws", self.hp))
         elif kind == "mavproxy":
             cmd = [sys.executable, args.mavproxy, f"--master=udpin:127.0.0.1:{self.vp}",
                    f"--out=udpout:127.0.0.1:{self.c1}", f"--out=udpout:127.0.0.1:{self.c2}",
@@ -526,7 +622,7 @@ class Router:
         return self.proc.poll() is None
 
     def wait_up(self, timeout):
-        if self.kind != "gcs":
+        if not self.kind.startswith("gcs"):
             return True
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and self.alive():
@@ -536,7 +632,7 @@ class Router:
         return False
 
     def link_stats(self):
-        if self.kind != "gcs":
+        if not self.kind.startswith("gcs"):
             return None
         try:
             with urllib.request.urlopen(f"http://127.0.0.1:{self.hp}/api/v1/link", timeout=2) as r:
@@ -550,7 +646,7 @@ class Router:
     def stop(self):
         if self.alive():
             try:
-                os.killpg(self.proc.pid, signal.SIGINT if self.kind == "gcs" else signal.SIGTERM)
+                os.killpg(self.proc.pid, signal.SIGINT if self.kind.startswith("gcs") else signal.SIGTERM)
                 self.proc.wait(5)
             except subprocess.TimeoutExpired:
                 os.killpg(self.proc.pid, signal.SIGKILL)
@@ -616,7 +712,9 @@ def run_trial(ctx, kind, rate, args, frames):
             procs.append(p)
             rx.append((name, p, ready, last_rx, parent))
         s_parent, s_child = ctx.Pipe(duplex=False)
-        sender = ctx.Process(target=sender_main, args=(frames, n, rate, router.vp, probing, go, abort, s_child), daemon=True)
+        sender = ctx.Process(target=sender_main, daemon=True,
+                             args=(frames, n, rate, int(args.catchup_ms * 1e6), router.vp,
+                                   probing, go, abort, stop, s_child))
         sender.start()
         procs.append(sender)
         deadline = time.monotonic() + (90 if kind == "mavproxy" else 30)
@@ -633,14 +731,15 @@ def run_trial(ctx, kind, rate, args, frames):
         probing.clear()
         res["setup_s"] = time.monotonic() - t_setup
         time.sleep(0.1)
-        harness_pids = [p.pid for p in procs]
+        harness_pids = [p.pid for p in procs] + [os.getpid()]
         c_idle0, t_idle0 = router.cpu(), mono()
         time.sleep(IDLE_S)
         res["idle_cores"] = (router.cpu() - c_idle0) / ((mono() - t_idle0) / 1e9)
         before = router.link_stats()
         vp_drops0 = udp_drops(router.vp)
         h0 = cpu_seconds(harness_pids)
-        steal0 = steal_seconds()
+        busy0, irq0, steal0 = machine_cpu()
+        threads0 = thread_cpu(router.proc.pid)
         samples = [(mono(), router.cpu())]
         t_go = samples[0][0]
         go.set()
@@ -648,10 +747,10 @@ def run_trial(ctx, kind, rate, args, frames):
         while sent is None:
             if s_parent.poll(0.02):
                 sent = s_parent.recv()
-            samples.append((mono(), router.cpu()))
-            if not sender.is_alive() and not s_parent.poll(0):
-                res["error"] = "sender died"
+            elif not sender.is_alive() and not s_parent.poll(0):
+                res["error"] = f"sender died (exit code {sender.exitcode})"
                 return res
+            samples.append((mono(), router.cpu()))
         t_sent = mono()
         while True:
             now = mono()
@@ -661,11 +760,25 @@ def run_trial(ctx, kind, rate, args, frames):
                 break
             time.sleep(0.02)
         h1 = cpu_seconds(harness_pids)
-        steal1 = steal_seconds()
-        res["steal_ms"] = None if steal0 is None else (steal1 - steal0) * 1e3
+        threads1 = thread_cpu(router.proc.pid)
+        res["threads"] = {k: {"cpu_s": round(v[0] - threads0.get(k, [0, 0])[0], 3),
+                              "ctxt_switches": v[1] - threads0.get(k, [0, 0])[1]}
+                          for k, v in threads1.items() if v[0] - threads0.get(k, [0, 0])[0] > 0}
+        busy1, irq1, steal1 = machine_cpu()
+        wall = (samples[-1][0] - t_go) / 1e9
+        r_cpu = samples[-1][1] - samples[0][1]
+        if busy0 is not None:
+            res["steal_ms"] = (steal1 - steal0) * 1e3
+            # Interrupt time: loopback delivery runs in softirq, mostly in the sender's context.
+            res["irq_cores"] = (irq1 - irq0) / wall
+            # Everything else the machine did meanwhile: other processes, the kernel's own threads.
+            # Without IRQ time accounting (the usual kernel config) an interrupt's tick is charged to
+            # the task it interrupted and also counted as irq/softirq here: so add them back in.
+            res["other_cores"] = max(0.0, (busy1 - busy0) + (irq1 - irq0) - r_cpu - (h1 - h0)) / wall
         last = max(r[3].value for r in rx)
         end = next(((t, c) for t, c in samples if t >= max(last, t_sent)), samples[-1])
-        res["cores"] = (end[1] - samples[0][1]) / ((end[0] - t_go) / 1e9)
+        res["router_cpu_s"] = end[1] - samples[0][1]
+        res["cores"] = res["router_cpu_s"] / ((end[0] - t_go) / 1e9)
         res["window_s"] = (end[0] - t_go) / 1e9
         res["harness_cores"] = (h1 - h0) / ((samples[-1][0] - t_go) / 1e9)
         res["vehicle_socket_drops"] = None if vp_drops0 is None else udp_drops(router.vp) - vp_drops0
@@ -674,7 +787,7 @@ def run_trial(ctx, kind, rate, args, frames):
         stamps = array("q")
         stamps.frombytes(sent["stamps"])
         res["achieved"] = (n - 1) / ((stamps[-1] - stamps[0]) / 1e9) if n > 1 else 0
-        res["sender"] = {k: sent[k] for k in ("errors", "max_burst", "late_1ms", "cpu", "probes")}
+        res["sender"] = {k: sent[k] for k in ("errors", "max_burst", "late_1ms", "cpu", "probes", "slipped_ms")}
         res["sender"]["max_gap_ms"] = max((stamps[i + 1] - stamps[i] for i in range(n - 1)), default=0) / 1e6
         for name, p, _, _, pipe in rx:
             if not pipe.poll(10):
@@ -716,7 +829,15 @@ def delivered(r):
 
 def report(results, args):
     lines = [f"Router benchmark: {args.seconds:g} s per trial, rates {','.join(map(str, args.rates))} msg/s, "
-             f"{os.cpu_count()} CPUs, loopback; MAVLink 2 TIMESYNC, one frame per datagram.", "",
+             f"{os.cpu_count()} CPUs, loopback; MAVLink 2 TIMESYNC, one frame per datagram. "
+             f"gcs: {args.gcs} (modified {time.strftime('%Y-%m-%d %H:%M:%S', time.localtime(args.gcs_mtime))}"
+             + (", REPLACED DURING THE RUN" if os.path.getmtime(args.gcs) != args.gcs_mtime else "") + ").", "",
+             f"Other processes before the start: {args.load_before[0]:.2f} cores"
+             + ("" if args.load_before[0] < 0.15 else " (" + ", ".join(
+                 f"{name} {c:.2f}" for c, _, name in args.load_before[1]) + "): results are disturbed")
+             + ".", "",
+             f"A router marked (disturbed) ran while other processes used more than {DISTURBED_CORES} cores "
+             "(see \"other load cores\").", "",
              "| router | target msg/s | achieved msg/s | receiver | delivered % | lost | dup | out-of-order "
              "| p50 ms | p99 ms | max ms | router CPU cores |",
              "|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -729,17 +850,20 @@ def report(results, args):
                 lines.append(f"| {r['router']} | {r['target']} | {r['achieved']:.0f} | {name} | {x['error']} "
                              "| | | | | | | |")
                 continue
-            lines.append(f"| {r['router']} | {r['target']} | {r['achieved']:.0f} | {name} | {delivered(x)} "
+            mark = " (disturbed)" if r.get("other_cores", 0) > DISTURBED_CORES else ""
+            lines.append(f"| {r['router']}{mark} | {r['target']} | {r['achieved']:.0f} | {name} | {delivered(x)} "
                          f"| {x['lost']} | {x['dups']} | {x['ooo']} | {fmt(x['p50'], 3)} | {fmt(x['p99'], 3)} "
                          f"| {fmt(x['max'], 1)} | {fmt(r['cores'], 3)} |")
     lines += ["", "Diagnostics per trial:", "",
-              "| router | target | idle cores | harness cores | sender max burst | sent >1 ms late "
-              "| kernel drops: router vehicle socket | kernel drops: receivers | gcs link deltas |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+              "| router | target | idle cores | harness cores | other load cores | irq+softirq cores "
+              "| CPU stolen by the VM host ms "
+              "| sender max burst / max gap ms / schedule slipped ms | kernel drops: router vehicle socket "
+              "| kernel drops: receivers | router CPU us / ctx switches per frame | gcs /api/v1/link deltas |",
+              "|---|---:|---:|---:|---:|---:|---:|---|---:|---|---|---|"]
     for r in results:
         if r["error"]:
             lines.append(f"| {r['router']} | {r['target']} | error: "
-                         f"{r['error'].splitlines()[0]} | | | | | | |")
+                         f"{r['error'].splitlines()[0]} | | | | | | | | | |")
             continue
         rd = ", ".join(f"{k} {v.get('kernel_drops', '—')}" for k, v in r["receivers"].items() if k != "ws")
         ws = r["receivers"].get("ws")
@@ -748,16 +872,40 @@ def report(results, args):
             L = r["link"]
             eps = "; ".join(f"{name}: tx {e['tx_frames']}, tx_dropped {e['tx_dropped']}"
                             for name, e in list(L["endpoints"].items())[1:])
-            extra = (f"vehicle rx {L['vehicle_rx_frames']}, seq gaps {L['vehicle_sequence_gaps']}; {eps}")
+            extra = f"vehicle rx {L['vehicle_rx_frames']}, seq gaps {L['vehicle_sequence_gaps']}; {eps}"
             if ws:
                 extra += f"; ws lagged notes {ws.get('lag_notes')}, frames lagged {ws.get('lagged')}"
+        sd = r["sender"]
+        per = "—"
+        if r.get("router_cpu_s") is not None:
+            per = f"{r['router_cpu_s'] / r['sent'] * 1e6:.0f} us"
+            if r.get("threads"):
+                per += f" / {sum(t['ctxt_switches'] for t in r['threads'].values()) / r['sent']:.1f}"
         lines.append(f"| {r['router']} | {r['target']} | {fmt(r['idle_cores'], 3)} | {fmt(r['harness_cores'], 2)} "
-                     f"| {r['sender']['max_burst']} | {r['sender']['late_1ms']} | {r['vehicle_socket_drops']} "
-                     f"| {rd} | {extra} |")
+                     f"| {fmt(r.get('other_cores'), 2)} | {fmt(r.get('irq_cores'), 2)} | {fmt(r.get('steal_ms'), 0)} "
+                     f"| {sd['max_burst']} / {sd['max_gap_ms']:.1f} / "
+                     f"{sd['slipped_ms']:.0f} | {r['vehicle_socket_drops']} | {rd} | {per} | {extra} |")
     errs = [r for r in results if r["error"]]
     for r in errs:
         lines += ["", f"{r['router']} at {r['target']}/s failed: {r['error']}"]
     return "\n".join(lines)
+
+
+def wait_quiet(budget_s):
+    """Wait up to budget_s for other processes to use < QUIET_CORES for 6 s; return (load, top 5)."""
+    deadline = time.monotonic() + budget_s
+    quiet = 0
+    while True:
+        others = busy_processes(3.0, skip={os.getpid()})
+        load = sum(c for c, _, _ in others)
+        quiet = quiet + 1 if load < QUIET_CORES else 0
+        if quiet >= 2 or time.monotonic() >= deadline or (budget_s <= 0 and quiet):
+            return load, others[:5]
+        if load < QUIET_CORES:
+            continue
+        print(f"waiting for the machine to be idle: {load:.2f} cores busy in "
+              + ", ".join(f"{name}[{pid}] {c:.2f}" for c, pid, name in others[:5]), file=sys.stderr)
+        time.sleep(min(10.0, max(0.0, deadline - time.monotonic())))
 
 
 def main():
@@ -765,20 +913,33 @@ def main():
     ap.add_argument("--gcs", required=True, help="path of the gcs binary (target/release/gcs)")
     ap.add_argument("--rates", default="3000,10000,30000", help="comma-separated msg/s")
     ap.add_argument("--seconds", type=float, default=5.0, help="stream duration per trial")
-    ap.add_argument("--routers", default="gcs,mavproxy,socat")
+    ap.add_argument("--routers", default="gcs,gcs-udp,mavproxy,socat",
+                    help="gcs: 2 UDP clients and a WebSocket; gcs-udp: the 2 UDP clients only")
     ap.add_argument("--mavproxy", default=str(Path(sys.executable).with_name("mavproxy.py")))
     ap.add_argument("--socat", default=shutil.which("socat") or "socat")
+    ap.add_argument("--catchup-ms", type=float, default=2.0,
+                    help="the sender sends at most this much of a backlog back to back after a stall (default 2 ms)")
+    ap.add_argument("--wait-idle", type=float, default=0.0, metavar="SECONDS",
+                    help="wait up to this long in all (before starting, and before each retry) for "
+                         "other processes to go quiet (under 0.15 cores for 6 s)")
+    ap.add_argument("--retries", type=int, default=0,
+                    help=f"run a trial again (after --wait-idle) when other processes used more than "
+                         f"{DISTURBED_CORES} cores during it, keeping the least disturbed (default 0)")
     ap.add_argument("--json", help="also write the raw results here")
     ap.add_argument("--keep", action="store_true", help="keep each trial's temporary directory (logs)")
     args = ap.parse_args()
     args.rates = [int(x) for x in args.rates.split(",") if x]
     args.gcs = str(Path(args.gcs).resolve())
     routers = [x for x in args.routers.split(",") if x]
+    args.gcs_mtime = os.path.getmtime(args.gcs) if os.path.exists(args.gcs) else 0
     if args.seconds <= 0 or args.seconds > 60 or any(r <= 0 or r > 200_000 for r in args.rates):
         ap.error("rates must be in (0, 200000] msg/s and --seconds in (0, 60]")
-    for kind, path in (("gcs", args.gcs), ("mavproxy", args.mavproxy), ("socat", args.socat)):
+    for kind, path in (("gcs", args.gcs), ("gcs-udp", args.gcs), ("mavproxy", args.mavproxy),
+                       ("socat", args.socat)):
         if kind in routers and not (os.access(path, os.X_OK) or (kind == "mavproxy" and os.path.exists(path))):
             ap.error(f"{kind}: {path} not found or not executable")
+    wait_until = time.monotonic() + args.wait_idle  # one budget for all the waiting of the run
+    args.load_before = wait_quiet(args.wait_idle)
     ctx = mp.get_context("fork")
     t = time.monotonic()
     frames = encode_stream(int(max(args.rates) * args.seconds))
@@ -787,7 +948,20 @@ def main():
     for rate in args.rates:
         for kind in routers:
             t = time.monotonic()
-            r = run_trial(ctx, kind, rate, args, frames)
+            best = None
+            for attempt in range(args.retries + 1):
+                if attempt:
+                    print(f"{kind} @ {rate}/s: {best.get('other_cores', 0):.2f} cores of other load, "
+                          f"trying again ({attempt}/{args.retries})", file=sys.stderr)
+                    wait_quiet(max(0.0, wait_until - time.monotonic()))
+                r = run_trial(ctx, kind, rate, args, frames)
+                r["attempts"] = attempt + 1
+                if best is None or (not r["error"] and (best["error"] or r.get("other_cores", 0)
+                                                        < best.get("other_cores", 0))):
+                    best = r
+                if not r["error"] and r.get("other_cores", 0) <= DISTURBED_CORES:
+                    break
+            r = best
             results.append(r)
             summary = r["error"].splitlines()[0] if r["error"] else ", ".join(
                 f"{k} {v.get('delivered_pct', 0):.2f}%" for k, v in r["receivers"].items())

@@ -58,9 +58,12 @@ pub fn spawn_client(remote: SocketAddr, w: Wiring, mut rx: mpsc::Receiver<Outbou
         }
     });
     tokio::spawn(async move {
-        while let Some(out) = rx.recv().await {
-            if ws.send_to(&out.frame.raw, remote).await.is_ok() {
-                w.sent(out.frame.raw.len());
+        let mut batch = Vec::with_capacity(256);
+        while rx.recv_many(&mut batch, 256).await > 0 {
+            for out in batch.drain(..) {
+                if ws.send_to(&out.frame.raw, remote).await.is_ok() {
+                    w.sent(out.frame.raw.len());
+                }
             }
         }
     });
@@ -92,15 +95,19 @@ pub fn spawn_server(bind: SocketAddr, w: Wiring, mut rx: mpsc::Receiver<Outbound
     });
     let timeout = w.peer_timeout;
     tokio::spawn(async move {
-        while let Some(out) = rx.recv().await {
-            let targets: Vec<SocketAddr> = {
+        let mut batch = Vec::with_capacity(256);
+        while rx.recv_many(&mut batch, 256).await > 0 {
+            // The live peers once per burst, not per frame.
+            let live: Vec<SocketAddr> = {
                 let mut p = wp.lock().expect("peer table");
                 p.retain(|_, seen| seen.elapsed() < timeout);
-                p.keys().copied().filter(|a| out.peers.includes(a)).collect()
+                p.keys().copied().collect()
             };
-            for a in targets {
-                if ws.send_to(&out.frame.raw, a).await.is_ok() {
-                    w.sent(out.frame.raw.len());
+            for out in batch.drain(..) {
+                for a in live.iter().filter(|a| out.peers.includes(a)) {
+                    if ws.send_to(&out.frame.raw, *a).await.is_ok() {
+                        w.sent(out.frame.raw.len());
+                    }
                 }
             }
         }
