@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # All of Vetor's tests: formatting, lints, the firmware-target builds, the
-# Rust unit and integration tests, and the Python end-to-end tests against
-# the SITL vehicle.
+# Rust unit and integration tests, then the end-to-end tests with real
+# processes and clients: Python (pymavlink, MAVProxy, MAVSDK, rerun-sdk)
+# against fc-sitl and gcs, and the dashboard in headless Chromium.
+# Needs Debian's socat and chromium (.ci/run installs them).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -16,8 +18,11 @@ cargo build -p common --target thumbv7m-none-eabi
 cargo build -p fc --no-default-features --target thumbv7m-none-eabi
 step "unit and integration tests"
 cargo test --workspace
-step "end-to-end tests against fc-sitl (Python: pymavlink, MAVProxy)"
-cargo build --release -p fc --bin fc-sitl
+# The end-to-end tests use the same (debug) binaries: no second build.
+cargo build --workspace --bins
+export FC_SITL="$PWD/target/debug/fc-sitl" GCS="$PWD/target/debug/gcs"
+
+step "Python venv with the pinned clients (tests/python/requirements.txt)"
 requirements=tests/python/requirements.txt
 want=$(sha256sum "$requirements" | cut -d' ' -f1)
 if [[ ! -x .venv/bin/python || "$(cat .venv/requirements.sha256 2>/dev/null)" != "$want" ]]; then
@@ -25,4 +30,9 @@ if [[ ! -x .venv/bin/python || "$(cat .venv/requirements.sha256 2>/dev/null)" !=
     .venv/bin/pip install --quiet -r "$requirements"
     echo "$want" >.venv/requirements.sha256
 fi
-FC_SITL="$PWD/target/release/fc-sitl" .venv/bin/python -m pytest -q tests/python
+step "end-to-end tests against fc-sitl and gcs (pymavlink, MAVProxy, MAVSDK, rerun, socat)"
+.venv/bin/python -m pytest -q tests/python
+
+step "the dashboard in headless Chromium (playwright-core)"
+(cd tests/browser && npm ci --no-audit --no-fund --silent)
+PYTHON="$PWD/.venv/bin/python" node --test tests/browser/dashboard.test.mjs

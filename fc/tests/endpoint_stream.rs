@@ -25,7 +25,11 @@ fn client_stream() -> Vec<u8> {
             target_component: 1,
             ..Default::default()
         }),
-        m::MavMessage::MISSION_REQUEST_LIST(m::MISSION_REQUEST_LIST_DATA { target_system: 1, target_component: 1 }),
+        m::MavMessage::MISSION_REQUEST_LIST(m::MISSION_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+            ..Default::default()
+        }),
         m::MavMessage::PARAM_REQUEST_READ(m::PARAM_REQUEST_READ_DATA {
             param_index: -1,
             target_system: 0,

@@ -28,14 +28,23 @@ fn log(rec: &RecordingStream, path: &str, v: f64) {
 /// Stream live telemetry of `rx` to the viewer at `url` (checked here: a
 /// bad URL is an error at start, not a silent loss).
 pub fn spawn_live(url: &str, mut rx: mpsc::UnboundedReceiver<Arc<Frame>>) -> Result<(), String> {
-    let rec = RecordingStreamBuilder::new(APP)
-        .recording_name("live")
-        .connect_grpc_opts(url.to_string())
-        .map_err(|e| format!("--rerun {url}: {e}"))?;
-    rec.set_log_time_enabled(false);
+    // The SDK blocks inside its connect: build the stream on the logging thread.
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let url = url.to_string();
     std::thread::Builder::new()
         .name("rerun".into())
         .spawn(move || {
+            let rec = match RecordingStreamBuilder::new(APP).recording_name("live").connect_grpc_opts(url.clone()) {
+                Ok(rec) => {
+                    let _ = ready_tx.send(Ok(()));
+                    rec
+                }
+                Err(e) => {
+                    let _ = ready_tx.send(Err(format!("--rerun {url}: {e}")));
+                    return;
+                }
+            };
+            rec.set_log_time_enabled(false);
             while let Some(f) = rx.blocking_recv() {
                 let Some(msg) = &f.message else { continue };
                 match msg {
@@ -70,7 +79,7 @@ pub fn spawn_live(url: &str, mut rx: mpsc::UnboundedReceiver<Arc<Frame>>) -> Res
             }
         })
         .map_err(|e| e.to_string())?;
-    Ok(())
+    ready_rx.recv().map_err(|_| "the rerun thread stopped".to_string())?
 }
 
 /// The columns of a record: (entity path, values), all on the same times.

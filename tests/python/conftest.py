@@ -1,15 +1,23 @@
 """Fixtures for the end-to-end tests of fc-sitl: the vehicle process, its
-parameter table, and a MAVLink 2 ground-station link to it."""
+parameter table, and a MAVLink 2 ground-station link to it; and for those of
+gcs, the ground-station daemon: the daemon process with its HTTP API, and a
+socat pty pair standing in for a serial cable."""
 
 import os
 
 os.environ["MAVLINK20"] = "1"  # pymavlink picks its wire protocol at import
 
+import http.client
 import json
+import queue
+import re
+import shutil
+import signal
 import socket
 import subprocess
 import threading
 import time
+from types import SimpleNamespace
 
 import pytest
 from pymavlink import mavutil
@@ -38,18 +46,19 @@ class Sitl:
     """One fc-sitl vehicle on a loopback UDP port; restartable with the same
     parameter file."""
 
-    def __init__(self, exe, tmp_path):
+    def __init__(self, exe, tmp_path, extra_args=()):
         self.exe = exe
         self.port = free_udp_port()
         self.param_file = tmp_path / "params.bin"
         self.log_path = tmp_path / "fc-sitl.log"
+        self.extra_args = list(extra_args)  # e.g. a serial link: ["--mavlink", "serial:PATH:BAUD"]
         self.proc = None
 
     def start(self):
         self.log = open(self.log_path, "ab")
         self.proc = subprocess.Popen(
             [self.exe, "run", "--listen", f"127.0.0.1:{self.port}",
-             "--param-file", str(self.param_file)],
+             "--param-file", str(self.param_file), *self.extra_args],
             stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT)
         self.started_at = time.time()  # the clock of pymavlink's message _timestamp
 
@@ -83,10 +92,10 @@ class Link:
     while it was waiting for something else (pass `since=link.mark()` taken
     before sending the request)."""
 
-    def __init__(self, sitl, heartbeat=True):
+    def __init__(self, sitl, heartbeat=True, source_system=255):
         self.sitl = sitl
         self.conn = mavutil.mavlink_connection(
-            f"udpout:127.0.0.1:{sitl.port}", source_system=255, source_component=190)
+            f"udpout:127.0.0.1:{sitl.port}", source_system=source_system, source_component=190)
         self.mav = self.conn.mav
         self.received = []
         self._send_lock = threading.Lock()  # the heartbeat thread sends too
@@ -254,3 +263,356 @@ def silent_mav(sitl):
     link.wait_until_talking()
     yield link
     link.close()
+
+
+# --- the ground-station daemon (gcs) ----------------------------------------
+
+def gcs_path():
+    path = os.environ.get("GCS")
+    if not path:
+        pytest.fail("GCS is not set: export GCS=/abs/path/to/gcs (cargo build --release -p gcs)", pytrace=False)
+    if not os.access(path, os.X_OK):
+        pytest.fail(f"GCS={path} is not an executable file", pytrace=False)
+    return path
+
+
+def free_tcp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Response:
+    def __init__(self, status, headers, body):
+        self.status, self.headers, self.body = status, headers, body
+
+    def json(self):
+        return json.loads(self.body)
+
+    @property
+    def text(self):
+        return self.body.decode(errors="replace")
+
+    def __repr__(self):
+        return f"HTTP {self.status}: {self.text[:300]}"
+
+
+class Gcs:
+    """One gcs daemon with its HTTP API on a free loopback port and its
+    MAVLink endpoints on free loopback UDP ports (`udpin`, one per client),
+    never the default 14550/14551. Without `link` it runs its own SITL
+    vehicle. It keeps every line it prints, so a wait can look for one
+    (pass `since=gcs.mark()` taken before the event)."""
+
+    def __init__(self, exe, tmp_path, name="gcs", link=None, clients=1, token=None, data_dir=None, extra_args=()):
+        self.exe = exe
+        self.data_dir = data_dir or tmp_path / f"{name}-data"
+        self.given_token = token
+        self.log_path = tmp_path / f"{name}.log"
+        self.http_port = free_tcp_port()
+        self.udpin_ports = [free_udp_port() for _ in range(clients)]
+        self.link = link
+        self.extra_args = list(extra_args)
+        self.proc = None
+        self.lines = []
+        self._lines_changed = threading.Condition()
+
+    @property
+    def url(self):
+        return f"http://127.0.0.1:{self.http_port}"
+
+    def start(self, wait_vehicle=True, timeout=10.0):
+        args = [self.exe, "--data-dir", str(self.data_dir), "--http", f"127.0.0.1:{self.http_port}",
+                "--no-default-endpoints"]
+        for port in self.udpin_ports:
+            args += ["--endpoint", f"udpin:127.0.0.1:{port}"]
+        if self.link:
+            args += ["--link", self.link]
+        if self.given_token:
+            args += ["--token", self.given_token]
+        self.proc = subprocess.Popen(args + self.extra_args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True, errors="replace")
+        self.started_at = time.time()
+        self._reader = threading.Thread(target=self._read, args=(self.proc.stdout,), daemon=True)
+        self._reader.start()
+        ready = self.wait_line(r"gcs: dashboard and API on (http://\S+/)", timeout, since=0)
+        assert ready.match[1] == f"{self.url}/", ready.text
+        self.token = self.given_token or (self.data_dir / "api-token").read_text().strip()
+        if wait_vehicle:
+            self.wait_vehicle()
+
+    def _read(self, out):
+        with open(self.log_path, "a") as log:
+            for line in out:
+                log.write(line)
+                log.flush()
+                with self._lines_changed:
+                    self.lines.append((time.time(), line.rstrip("\n")))
+                    self._lines_changed.notify_all()
+
+    def mark(self):
+        with self._lines_changed:
+            return len(self.lines)
+
+    def wait_line(self, pattern, timeout=5.0, since=None):
+        """The first printed line matching `pattern` after mark `since`
+        (default: from now on); returns it as `.text`, `.match` and `.at`, its time."""
+        i = self.mark() if since is None else since
+        deadline = time.monotonic() + timeout
+        with self._lines_changed:
+            while True:
+                for at, line in self.lines[i:]:
+                    if m := re.search(pattern, line):
+                        return SimpleNamespace(text=line, match=m, at=at)
+                i = len(self.lines)
+                left = deadline - time.monotonic()
+                if left <= 0 or (self.proc.poll() is not None and not self._reader.is_alive()):
+                    raise AssertionError(f"gcs printed no line matching {pattern!r} within {timeout:.1f} s; "
+                                         f"gcs {self.state()}; output:\n{self.log_tail()}")
+                self._lines_changed.wait(min(left, 0.1))
+
+    def stop(self):
+        if self.proc is None:
+            return
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)  # Ctrl-C: its graceful stop
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        self._reader.join(5)
+        self.proc = None
+
+    def state(self):
+        rc = None if self.proc is None else self.proc.poll()
+        return "running" if self.proc is not None and rc is None else f"not running (exit code {rc})"
+
+    def log_tail(self, lines=40):
+        text = self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
+        return "\n".join(text.splitlines()[-lines:])
+
+    # --- HTTP API ---------------------------------------------------------
+
+    def request(self, method, path, body=None, token=True, headers=None, timeout=15.0):
+        """One HTTP request to the API (path under /api/v1); `body` is sent
+        as JSON unless it is bytes or str. Never raises for an HTTP status."""
+        hdrs = dict(headers or {})
+        if token:
+            hdrs["Authorization"] = f"Bearer {self.token if token is True else token}"
+        if body is not None and not isinstance(body, (bytes, str)):
+            body = json.dumps(body)
+            hdrs.setdefault("Content-Type", "application/json")
+        if isinstance(body, str):
+            body = body.encode()
+        conn = http.client.HTTPConnection("127.0.0.1", self.http_port, timeout=timeout)
+        try:
+            conn.request(method, f"/api/v1{path}", body=body, headers=hdrs)
+            r = conn.getresponse()
+            return Response(r.status, r.headers, r.read())
+        finally:
+            conn.close()
+
+    def get(self, path):
+        """GET that must succeed; returns the JSON."""
+        r = self.request("GET", path, token=False)
+        assert r.status == 200, f"GET {path}: {r}"
+        return r.json()
+
+    def wait_until(self, what, probe, timeout=5.0, interval=0.05):
+        """Poll `probe()` (an API read) until it returns something true; returns that."""
+        deadline = time.monotonic() + timeout
+        last = None
+        while True:
+            try:
+                last = probe()
+            except (AssertionError, KeyError, TypeError, ValueError) as e:
+                last = e
+            else:
+                if last:
+                    return last
+            if time.monotonic() > deadline:
+                raise AssertionError(f"not {what} within {timeout:.1f} s (last: {last!r}); gcs {self.state()}; "
+                                     f"output:\n{self.log_tail(15)}")
+            time.sleep(interval)  # an HTTP read has no message to wait on
+
+    def wait_vehicle(self, timeout=10.0):
+        """Until the vehicle is connected and the parameter cache complete."""
+        def ready():
+            v = self.get("/vehicle")
+            return v["connected"] and v["params"]["count"] and v["params"]["received"] == v["params"]["count"] and v
+        return self.wait_until("connected with every parameter", ready, timeout)
+
+    def tlog_path(self):
+        logs = sorted((self.data_dir / "tlogs").glob("session-*.tlog"))
+        assert len(logs) == 1, f"telemetry logs: {logs}"
+        return logs[0]
+
+
+class GcsClient:
+    """What a Link needs of the far end when it talks to one of the daemon's
+    udpin endpoints instead of the vehicle."""
+
+    def __init__(self, gcs, index=0):
+        self.gcs, self.port = gcs, gcs.udpin_ports[index]
+
+    def state(self):
+        return f"behind gcs, which is {self.gcs.state()}"
+
+
+@pytest.fixture
+def start_gcs(tmp_path):
+    """Start daemons (`start_gcs(link=..., clients=...)`); all are stopped at teardown."""
+    started = []
+
+    def start(wait_vehicle=True, **kw):
+        g = Gcs(gcs_path(), tmp_path, name=f"gcs{len(started) or ''}", **kw)
+        started.append(g)
+        g.start(wait_vehicle=wait_vehicle)
+        return g
+
+    yield start
+    for g in started:
+        state = g.state()
+        g.stop()
+        print(f"gcs was {state} at teardown; log {g.log_path}:\n{g.log_tail()}")
+
+
+@pytest.fixture
+def gcs(start_gcs):
+    """The daemon with its built-in SITL vehicle and one udpin endpoint."""
+    return start_gcs()
+
+
+@pytest.fixture
+def gcs_mav(gcs):
+    """A pymavlink ground station on the daemon's udpin endpoint."""
+    link = Link(GcsClient(gcs))
+    link.wait_until_talking()
+    yield link
+    link.close()
+
+
+class Socat:
+    """A pty pair joined by socat, as a serial cable: the links `a` and `b`
+    in the test's directory name the two ends. Restartable with the same names."""
+
+    def __init__(self, tmp_path):
+        self.a, self.b = tmp_path / "tty-a", tmp_path / "tty-b"
+        self.log_path = tmp_path / "socat.log"
+        self.proc = None
+
+    def start(self, timeout=5.0):
+        exe = shutil.which("socat")
+        if exe is None:
+            pytest.fail("socat is not installed (Debian: apt-get install socat)", pytrace=False)
+        self.proc = subprocess.Popen(
+            [exe, "-d", "-d", f"pty,raw,echo=0,link={self.a}", f"pty,raw,echo=0,link={self.b}"],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        lines = queue.Queue()
+        threading.Thread(target=self._read, args=(self.proc.stderr, lines), daemon=True).start()
+        deadline = time.monotonic() + timeout
+        # With -d -d socat says when both ptys (and their links) exist.
+        while True:
+            try:
+                line = lines.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                raise AssertionError(f"socat did not start within {timeout} s:\n{self.log_path.read_text()}")
+            if line is None:
+                raise AssertionError(f"socat exited ({self.proc.wait()}):\n{self.log_path.read_text()}")
+            if "starting data transfer loop" in line:
+                break
+        self.ready_at = time.time()
+        assert self.a.exists() and self.b.exists()
+
+    def _read(self, err, lines):
+        with open(self.log_path, "a") as log:
+            for line in err:
+                log.write(line)
+                log.flush()
+                lines.put(line)
+        lines.put(None)
+
+    def stop(self):
+        if self.proc is None:
+            return
+        self.proc.terminate()
+        try:
+            self.proc.wait(5)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(5)
+        self.proc = None
+
+
+@pytest.fixture
+def socat(tmp_path):
+    pair = Socat(tmp_path)
+    pair.start()
+    yield pair
+    pair.stop()
+
+
+@pytest.fixture
+def gcs_client():
+    """Connect pymavlink ground stations to daemons (`gcs_client(gcs)`); closed at teardown."""
+    links = []
+
+    def connect(gcs, index=0, source_system=255, heartbeat=True):
+        link = Link(GcsClient(gcs, index), heartbeat=heartbeat, source_system=source_system)
+        links.append(link)
+        link.wait_until_talking()
+        return link
+
+    yield connect
+    for link in links:
+        link.close()
+
+
+@pytest.fixture
+def serial_sitl(tmp_path, socat):
+    """fc-sitl with a serial link on end `a` of the socat cable (and UDP on a free port)."""
+    vehicle = Sitl(fc_sitl_path(), tmp_path, extra_args=["--mavlink", f"serial:{socat.a}:115200"])
+    vehicle.start()
+    yield vehicle
+    state = vehicle.state()
+    vehicle.stop()
+    print(f"fc-sitl was {state} at teardown; log {vehicle.log_path}:\n{vehicle.log_tail()}")
+
+
+class MavsdkServer:
+    """mavsdk_server (shipped by mavsdk-grpc) on a free gRPC port, linked to
+    a daemon's udpin endpoint as `udpout://`, so that it sends first."""
+
+    def __init__(self, gcs, tmp_path):
+        import mavsdk_grpc
+        self.exe = os.path.join(os.path.dirname(mavsdk_grpc.__file__), "bin", "mavsdk_server")
+        self.grpc_port = free_tcp_port()
+        self.url = f"udpout://127.0.0.1:{gcs.udpin_ports[0]}"
+        self.log_path = tmp_path / "mavsdk_server.log"
+        self.log = open(self.log_path, "ab")
+        self.proc = subprocess.Popen([self.exe, "-p", str(self.grpc_port), self.url],
+                                     stdin=subprocess.DEVNULL, stdout=self.log, stderr=subprocess.STDOUT)
+
+    def stop(self):
+        self.proc.terminate()
+        try:
+            self.proc.wait(5)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(5)
+        self.log.close()
+
+
+@pytest.fixture
+def mavsdk_server(gcs, tmp_path):
+    server = MavsdkServer(gcs, tmp_path)
+    yield server
+    server.stop()
+    log = server.log_path.read_text(errors="replace").splitlines()
+    print(f"mavsdk_server log {server.log_path}:\n" + "\n".join(log[-30:]))
+
+
+@pytest.fixture
+def gcs_exe():
+    return gcs_path()

@@ -219,6 +219,8 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
     };
     socket.set_nonblocking(true).map_err(|e| e.to_string())?;
     let mut serial = None;
+    let mut serial_spec: Option<String> = None;
+    let mut serial_retry: Option<Instant> = None;
     let mut udpout = args.udpout.clone();
     for link in &args.mavlink {
         if let Some(a) = link.strip_prefix("udpout:") {
@@ -227,6 +229,7 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
             return Err("only one serial link".into());
         } else {
             serial = Some((open_serial(link)?, Encoder::default()));
+            serial_spec = Some(link.clone());
         }
     }
     let now = Instant::now();
@@ -286,7 +289,23 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
                 }
                 Ok(_) => {}
                 Err(e) if matches!(e.kind(), std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock) => {}
-                Err(e) => return Err(format!("serial link failed: {e}")),
+                Err(e) => {
+                    // The device went away (a cable, a pty): keep flying, reopen it when it is back.
+                    eprintln!("fc-sitl: serial link lost ({e}); reopening");
+                    serial = None;
+                    serial_retry = Some(Instant::now());
+                }
+            }
+        } else if let (Some(spec), Some(t)) = (&serial_spec, serial_retry)
+            && t.elapsed() > Duration::from_millis(500)
+        {
+            match open_serial(spec) {
+                Ok(p) => {
+                    eprintln!("fc-sitl: serial link {spec} reopened");
+                    serial = Some((p, Encoder::default()));
+                    serial_retry = None;
+                }
+                Err(_) => serial_retry = Some(Instant::now()),
             }
         }
         // One control sample.

@@ -14,16 +14,13 @@ use std::time::Duration;
 async fn arm_disarm(st: &AppState, arm: bool, force: bool) -> ApiResult<Json<Value>> {
     let p = [if arm { 1.0 } else { 0.0 }, if force { 21196.0 } else { 0.0 }, 0.0, 0.0, 0.0, 0.0, 0.0];
     match command(&st.hub, m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, p).await {
-        Ok(r) => {
-            let accepted = r == m::MavResult::MAV_RESULT_ACCEPTED;
-            let reason = if accepted {
-                None
+        Ok((r, reason)) => {
+            if r == m::MavResult::MAV_RESULT_ACCEPTED {
+                Ok(Json(json!({ "result": format!("{r:?}"), "accepted": true })))
             } else {
-                let s = st.hub.state.lock().expect("vehicle state");
-                s.status_texts.back().map(|(_, _, t)| t.clone())
-            };
-            let v = json!({ "result": format!("{r:?}"), "accepted": accepted, "reason": reason });
-            if accepted { Ok(Json(v)) } else { Err(ApiError::new(StatusCode::CONFLICT, v.to_string())) }
+                let why = reason.map(|t| format!(": {t}")).unwrap_or_default();
+                Err(ApiError::new(StatusCode::CONFLICT, format!("the vehicle answered {r:?}{why}")))
+            }
         }
         Err(CommandError::NoVehicle) => Err(ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "no vehicle connected")),
         Err(CommandError::Timeout) => {
@@ -92,6 +89,7 @@ impl Setpoint {
             target_component: comp,
             // Ignore body rates: attitude and thrust only.
             type_mask: m::AttitudeTargetTypemask::from_bits_truncate(0x07),
+            ..Default::default()
         })
     }
 }

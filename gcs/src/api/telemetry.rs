@@ -38,7 +38,8 @@ pub async fn vehicle(State(st): State<AppState>) -> Json<Value> {
         .map(|(t, sev, text)| json!({"time": t.duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0), "severity": sev, "text": text}))
         .collect();
     Json(json!({
-        "connected": hb.is_some(),
+        // Connected while heartbeats keep coming (MAVLink's link-loss rule of thumb: 3 s).
+        "connected": s.heartbeat.as_ref().is_some_and(|h| h.at.elapsed().as_secs_f64() < 3.0),
         "heartbeat": hb,
         "armed": s.armed(),
         "failsafe": failsafe,

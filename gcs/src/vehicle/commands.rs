@@ -14,7 +14,12 @@ pub enum CommandError {
 
 /// Send a command and wait for its acknowledgement (3 tries, 1 s each,
 /// with the `confirmation` counter raised on each retry as the protocol asks).
-pub async fn command(hub: &Hub, command: m::MavCmd, params: [f32; 7]) -> Result<m::MavResult, CommandError> {
+/// A refusal comes with the vehicle's STATUSTEXT, which follows its ACK.
+pub async fn command(
+    hub: &Hub,
+    command: m::MavCmd,
+    params: [f32; 7],
+) -> Result<(m::MavResult, Option<String>), CommandError> {
     let (sys, comp) = hub.vehicle_id().ok_or(CommandError::NoVehicle)?;
     let mut rx = hub.subscribe();
     for confirmation in 0..3u8 {
@@ -32,13 +37,27 @@ pub async fn command(hub: &Hub, command: m::MavCmd, params: [f32; 7]) -> Result<
             confirmation,
         }))
         .await;
+        let me = hub.system_id();
         let ack = Hub::wait_for(&mut rx, Duration::from_secs(1), |f| match &f.message {
-            Some(m::MavMessage::COMMAND_ACK(a)) if f.system_id == sys && a.command == command => Some(a.result),
+            // Only the answer to us: an ACK addressed to another client is not ours.
+            Some(m::MavMessage::COMMAND_ACK(a))
+                if f.system_id == sys && a.command == command && (a.target_system == 0 || a.target_system == me) =>
+            {
+                Some(a.result)
+            }
             _ => None,
         })
         .await;
         if let Some(r) = ack {
-            return Ok(r);
+            if r == m::MavResult::MAV_RESULT_ACCEPTED {
+                return Ok((r, None));
+            }
+            let why = Hub::wait_for(&mut rx, Duration::from_millis(300), |f| match &f.message {
+                Some(m::MavMessage::STATUSTEXT(t)) if f.system_id == sys => t.text.to_str().ok().map(str::to_string),
+                _ => None,
+            })
+            .await;
+            return Ok((r, why));
         }
     }
     Err(CommandError::Timeout)

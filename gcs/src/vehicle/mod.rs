@@ -143,6 +143,11 @@ impl Hub {
         let _ = self.to_router.send(Inbound { route: Route { endpoint: INTERNAL, peer: None }, frame }).await;
     }
 
+    /// The ground station's own system id.
+    pub fn system_id(&self) -> u8 {
+        self.system_id
+    }
+
     /// The vehicle's (system, component), once a heartbeat was seen.
     pub fn vehicle_id(&self) -> Option<(u8, u8)> {
         self.state.lock().expect("vehicle state").heartbeat.as_ref().map(|h| (h.system_id, h.component_id))
