@@ -20,7 +20,8 @@ step "unit and integration tests"
 cargo test --workspace
 # The end-to-end tests use the same (debug) binaries: no second build.
 cargo build --workspace --bins
-export FC_SITL="$PWD/target/debug/fc-sitl" GCS="$PWD/target/debug/gcs"
+target="${CARGO_TARGET_DIR:-$PWD/target}"
+export FC_SITL="$target/debug/fc-sitl" GCS="$target/debug/gcs"
 
 step "Python venv with the pinned clients (tests/python/requirements.txt)"
 requirements=tests/python/requirements.txt
