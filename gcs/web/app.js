@@ -266,7 +266,7 @@ function paramRow(p) {
   input.setAttribute('aria-label', p.name);
   const unit = document.createElement('span');
   unit.className = 'unit';
-  unit.textContent = (p.unit ? p.unit + ' ' : '') + '[' + p.min + ', ' + p.max + ']';
+  unit.textContent = (p.unit ? p.unit + ' ' : '') + '[' + fmt(p.min) + ', ' + fmt(p.max) + ']';
   const minus = document.createElement('button');
   minus.textContent = '−5%';
   const plus = document.createElement('button');
