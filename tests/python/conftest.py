@@ -26,14 +26,18 @@ mavlink = mavutil.mavlink
 VEHICLE = (1, 1)  # system, component
 
 
-def fc_sitl_path():
-    path = os.environ.get("FC_SITL")
+def binary_path(var, build):
+    """The executable named by environment variable `var` (tests/run.sh sets it)."""
+    path = os.environ.get(var)
     if not path:
-        pytest.fail("FC_SITL is not set: export FC_SITL=/abs/path/to/fc-sitl "
-                    "(cargo build --release -p fc --bin fc-sitl)", pytrace=False)
+        pytest.fail(f"{var} is not set: export {var}=/abs/path/to/the/binary ({build})", pytrace=False)
     if not os.access(path, os.X_OK):
-        pytest.fail(f"FC_SITL={path} is not an executable file", pytrace=False)
+        pytest.fail(f"{var}={path} is not an executable file", pytrace=False)
     return path
+
+
+def fc_sitl_path():
+    return binary_path("FC_SITL", "cargo build -p fc --bin fc-sitl")
 
 
 def free_udp_port():
@@ -268,12 +272,7 @@ def silent_mav(sitl):
 # --- the ground-station daemon (gcs) ----------------------------------------
 
 def gcs_path():
-    path = os.environ.get("GCS")
-    if not path:
-        pytest.fail("GCS is not set: export GCS=/abs/path/to/gcs (cargo build --release -p gcs)", pytrace=False)
-    if not os.access(path, os.X_OK):
-        pytest.fail(f"GCS={path} is not an executable file", pytrace=False)
-    return path
+    return binary_path("GCS", "cargo build -p gcs")
 
 
 def free_tcp_port():
