@@ -68,12 +68,39 @@ pub struct EndpointStats {
     pub unknown_messages: AtomicU64,
     pub seq_gaps: AtomicU64,
     pub connected: AtomicBool,
+    rate_mark: std::sync::Mutex<Option<RateMark>>,
 }
 
+/// (when, rx frames, tx frames, rx rate, tx rate) at the last rate reading.
+type RateMark = (std::time::Instant, u64, u64, f64, f64);
+
 impl EndpointStats {
+    /// Frames per second in and out since the previous reading (readings
+    /// closer than 0.5 s apart return the previous rates).
+    pub fn rates(&self) -> (f64, f64) {
+        let (rx, tx) = (self.rx_frames.load(Ordering::Relaxed), self.tx_frames.load(Ordering::Relaxed));
+        let now = std::time::Instant::now();
+        let mut mark = self.rate_mark.lock().expect("rate mark");
+        match *mark {
+            Some((t, _, _, rr, tr)) if now.duration_since(t).as_secs_f64() < 0.5 => (rr, tr),
+            Some((t, r0, t0, _, _)) => {
+                let dt = now.duration_since(t).as_secs_f64();
+                let rates = ((rx - r0) as f64 / dt, (tx - t0) as f64 / dt);
+                *mark = Some((now, rx, tx, rates.0, rates.1));
+                rates
+            }
+            None => {
+                *mark = Some((now, rx, tx, 0.0, 0.0));
+                (0.0, 0.0)
+            }
+        }
+    }
+
     pub fn json(&self) -> serde_json::Value {
         let g = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        let (rx_rate, tx_rate) = self.rates();
         serde_json::json!({
+            "rx_rate_hz": (rx_rate * 10.0).round() / 10.0, "tx_rate_hz": (tx_rate * 10.0).round() / 10.0,
             "connected": self.connected.load(Ordering::Relaxed),
             "rx_frames": g(&self.rx_frames), "rx_bytes": g(&self.rx_bytes),
             "tx_frames": g(&self.tx_frames), "tx_bytes": g(&self.tx_bytes), "tx_dropped": g(&self.tx_dropped),

@@ -215,7 +215,7 @@ async function pollStatus() {
       return li;
     }));
     const l = await api('GET', '/link');
-    badge('rates', 'rx ' + l.rx_frames + ' · seq gaps ' + l.sequence_gaps + ' · crc errors ' + l.crc_errors);
+    badge('rates', 'rx ' + Math.round(l.rx_rate_hz) + ' msg/s · drops (seq gaps) ' + l.sequence_gaps + ' · crc errors ' + l.crc_errors);
     updateStepGate();
   } catch (e) {
     badge('link-state', 'ground station unreachable', 'bad');

@@ -97,6 +97,7 @@ pub async fn link(State(st): State<AppState>) -> Json<Value> {
     let vehicle = &st.endpoints[0].1;
     Json(json!({
         "vehicle_link": st.link.as_str(),
+        "rx_rate_hz": eps[0]["rx_rate_hz"],
         "rx_frames": vehicle.rx_frames.load(Ordering::Relaxed),
         "crc_errors": vehicle.crc_errors.load(Ordering::Relaxed),
         "sequence_gaps": vehicle.seq_gaps.load(Ordering::Relaxed),
