@@ -76,6 +76,8 @@ pub enum ParamError {
     Locked(&'static str),
     /// The value is in range but the design it feeds has no solution.
     DesignFailed,
+    /// The value is in range but contradicts another parameter (which).
+    Inconsistent(&'static str),
 }
 
 impl core::fmt::Display for ParamError {
@@ -88,6 +90,7 @@ impl core::fmt::Display for ParamError {
             ParamError::WrongType => write!(f, "wrong parameter type"),
             ParamError::Locked(why) => write!(f, "{why}"),
             ParamError::DesignFailed => write!(f, "no controller design for this value"),
+            ParamError::Inconsistent(why) => write!(f, "{why}"),
         }
     }
 }
@@ -197,6 +200,35 @@ params! {
     SCHED_MARGIN: Real32 = 0.05, [0.0, 1.0], "", "scheduled lqr", "Gain scheduling: how much lower (eq 30's index) a gain set must be than the active one to take over (0: the document's rule).";
     SCHED_DWELL: Int32 = 10.0, [1.0, 100.0], "samples", "scheduled lqr", "Gain scheduling: samples a better set must stay better before it takes over (1: the document's rule).";
     SCHED_RHO2: Real32 = 0.5, [0.0, 10.0], "", "scheduled lqr", "Gain scheduling: weight of the reference's distance in eq 30's index (document: 0.5).";
+    COM_OF_LOSS_T: Real32 = 1.0, [0.1, 60.0], "s", "failsafe", "Offboard setpoint loss failsafe delay: SET_ATTITUDE_TARGET and MANUAL_CONTROL time out after this even while heartbeats continue (PX4's COM_OF_LOSS_T).";
+    COM_DISARM_PRFLT: Real32 = 10.0, [1.0, 60.0], "s", "commander", "Disarm when armed on the ground this long without taking off (PX4's COM_DISARM_PRFLT, ArduPilot's DISARM_DELAY).";
+    COM_DISARM_LAND: Real32 = 2.0, [0.1, 20.0], "s", "commander", "Disarm when landed this long after a flight: thrust setpoint low and the IMU at rest under gravity (PX4's COM_DISARM_LAND).";
+}
+
+/// Whether a parameter is locked while armed: what decides how the vehicle
+/// reacts to a fault or to the sticks (RC mapping and calibration, failsafe
+/// enables and timeouts, arming limits) and the controller type. Gains and
+/// setpoint limits stay tunable in flight.
+pub fn locked_while_armed(id: ParamId) -> bool {
+    id == CTRL_TYPE || matches!(PARAMS[id.0].group, "rc" | "failsafe" | "commander")
+}
+
+/// Usable RC stick travel each side of centre beyond the dead band [us].
+pub const RC_MIN_TRAVEL_US: f32 = 100.0;
+
+/// Checks across parameters that a range per parameter cannot express.
+pub fn check_consistency(ps: &ParamSet) -> Result<(), ParamError> {
+    let map = [ps.i32(RC_MAP_ROLL), ps.i32(RC_MAP_PITCH), ps.i32(RC_MAP_THR), ps.i32(RC_MAP_YAW)];
+    for i in 0..4 {
+        if map[i + 1..].contains(&map[i]) {
+            return Err(ParamError::Inconsistent("two RC functions on one channel"));
+        }
+    }
+    let half_travel = 0.5 * (ps.f32(RC_MAX_US) - ps.f32(RC_MIN_US)) - ps.f32(RC_DZ_US);
+    if !(half_travel >= RC_MIN_TRAVEL_US) {
+        return Err(ParamError::Inconsistent("RC (MAX-MIN)/2 - DZ must be >= 100 us"));
+    }
+    Ok(())
 }
 
 /// Case-insensitive lookup by name (MAVProxy upper-cases names).
@@ -403,6 +435,9 @@ mod tests {
         "SCHED_MARGIN",
         "SCHED_DWELL",
         "SCHED_RHO2",
+        "COM_OF_LOSS_T",
+        "COM_DISARM_PRFLT",
+        "COM_DISARM_LAND",
     ];
 
     #[test]

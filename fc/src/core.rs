@@ -13,7 +13,8 @@
 
 use crate::commander::Source;
 use crate::commander::arming::{self, ArmInputs, ArmRefusal, Gesture, StickGesture};
-use crate::commander::failsafe::{Failsafe, FailsafeReason, age_s};
+use crate::commander::failsafe::{AutoDisarm, Failsafe, FailsafeReason, age_s};
+use crate::commander::rc::{RcCalibration, VALID_PULSE_US};
 use crate::control::pid::{AxisPid, CascadedPid, PidConfig};
 use crate::control::scheduled::{self, ScheduledLqr, Switching};
 use crate::control::state_feedback::{
@@ -34,6 +35,15 @@ const DEG: f32 = core::f32::consts::PI / 180.0;
 
 /// Consecutive failed IMU reads (10 ms each) before the IMU counts as failed.
 const IMU_FAULT_SAMPLES: u32 = 10;
+
+/// On the ground: the thrust setpoint below this fraction of hover (in the
+/// air that much less thrust than weight is a fall, and the accelerometer
+/// reads well under 1 g), the specific force within this band of 1 g, and
+/// the body rates below this.
+const LANDED_THRUST_PER_HOVER: f32 = 0.5;
+const LANDED_ACCEL_BAND_M_S2: f32 = 2.0;
+const LANDED_RATE_MAX_RAD_S: f32 = 0.5;
+const G_M_S2: f32 = 9.80665;
 
 /// One step's inputs.
 #[derive(Clone, Copy, Debug)]
@@ -57,10 +67,11 @@ struct Tuning {
     fs_gcs_enable: bool,
     fs_descent_thrust: f32,
     fs_descent_time_s: f32,
+    offboard_loss_s: f32,
+    disarm_preflight_s: f32,
+    disarm_land_s: f32,
     rc_map: [usize; 4],
-    rc_min_us: f32,
-    rc_max_us: f32,
-    rc_deadband_us: f32,
+    rc: RcCalibration,
     est_kp: f32,
     est_kp_ground: f32,
     est_ki: f32,
@@ -120,6 +131,7 @@ pub enum CoreEvent {
     Disarmed,
     FailsafeEntered(FailsafeReason),
     FailsafeCleared,
+    AutoDisarmed(AutoDisarm),
     ImuFault,
     ArmRefused(ArmRefusal),
 }
@@ -172,7 +184,14 @@ pub struct FlightCore {
     last_rc_us: Option<u64>,
     last_gcs_heartbeat_us: Option<u64>,
     rc_gesture: StickGesture,
+    /// The newest RC_CHANNELS_OVERRIDE frame, taken at the next sample.
+    rc_override: Option<RcFrame>,
     armed: bool,
+    armed_us: u64,
+    /// Whether the vehicle has left the ground since it armed.
+    took_off: bool,
+    /// Since when the vehicle has been on the ground, at rest.
+    landed_since_us: Option<u64>,
     failsafe: Option<Failsafe>,
     imu_fail_count: u32,
     imu_faults: u32,
@@ -193,10 +212,15 @@ fn tuning_from(ps: &ParamSet) -> Tuning {
         fs_gcs_enable: ps.i32(p::FS_GCS_ENABLE) != 0,
         fs_descent_thrust: ps.f32(p::FS_DESC_THR) * ps.f32(p::THR_HOVER),
         fs_descent_time_s: ps.f32(p::FS_DESC_TIME),
+        offboard_loss_s: ps.f32(p::COM_OF_LOSS_T),
+        disarm_preflight_s: ps.f32(p::COM_DISARM_PRFLT),
+        disarm_land_s: ps.f32(p::COM_DISARM_LAND),
         rc_map: [ch(p::RC_MAP_ROLL), ch(p::RC_MAP_PITCH), ch(p::RC_MAP_THR), ch(p::RC_MAP_YAW)],
-        rc_min_us: ps.f32(p::RC_MIN_US),
-        rc_max_us: ps.f32(p::RC_MAX_US),
-        rc_deadband_us: ps.f32(p::RC_DZ_US),
+        rc: RcCalibration {
+            min_us: ps.f32(p::RC_MIN_US),
+            max_us: ps.f32(p::RC_MAX_US),
+            deadband_us: ps.f32(p::RC_DZ_US),
+        },
         est_kp: ps.f32(p::EST_KP),
         est_kp_ground: ps.f32(p::EST_KP_GND),
         est_ki: ps.f32(p::EST_KI),
@@ -251,7 +275,11 @@ impl FlightCore {
             last_rc_us: None,
             last_gcs_heartbeat_us: None,
             rc_gesture: StickGesture::default(),
+            rc_override: None,
             armed: false,
+            armed_us: 0,
+            took_off: false,
+            landed_since_us: None,
             failsafe: None,
             imu_fail_count: 0,
             imu_faults: 0,
@@ -281,6 +309,7 @@ impl FlightCore {
         if self.armed && self.ctrl_type >= 0 && ctrl_type != self.ctrl_type {
             return Err(ParamError::Locked("CTRL_TYPE changes only while disarmed"));
         }
+        p::check_consistency(ps)?;
         let ap = match (&self.craft, ctrl_type) {
             (Craft::Tilt { .. }, controller::SCHEDULED) => {
                 return Ok(Prepared { ctrl_type, law: Law::Scheduled(switching_from(ps)), tuning: tuning_from(ps) });
@@ -391,6 +420,8 @@ impl FlightCore {
             return Err(r);
         }
         self.armed = true;
+        self.armed_us = now_us;
+        self.took_off = false;
         self.setpoint.euler_rad = [0.0, 0.0, e.yaw_rad];
         self.setpoint.rate_frd_rad_s = [0.0; 3];
         self.reset_controller();
@@ -418,6 +449,11 @@ impl FlightCore {
             Craft::Plus { controller: Controller::Pid(c), .. } => c.reset(),
             Craft::Tilt { controller, .. } => controller.reset(),
         }
+    }
+
+    fn auto_disarm(&mut self, why: AutoDisarm) {
+        self.push_event(CoreEvent::AutoDisarmed(why));
+        let _ = self.disarm(true);
     }
 
     pub fn gcs_heartbeat(&mut self, now_us: u64) {
@@ -470,28 +506,38 @@ impl FlightCore {
         self.setpoint.thrust = throttle;
     }
 
-    /// An RC frame (receiver or RC_CHANNELS_OVERRIDE). Returns false if a
-    /// mapped channel has no pulse.
-    pub fn rc_frame(&mut self, now_us: u64, frame: &RcFrame) -> bool {
-        let t = self.tuning;
+    /// RC_CHANNELS_OVERRIDE: checked now, taken at the next sample (the
+    /// newest of those that arrive between two samples), as a receiver's
+    /// frame is. Returns false if a mapped channel has no valid pulse.
+    pub fn rc_override(&mut self, frame: &RcFrame) -> bool {
+        if self.sticks(frame).is_none() {
+            return false;
+        }
+        self.rc_override = Some(*frame);
+        true
+    }
+
+    /// The frame's sticks (roll, pitch, throttle, yaw) through the mapping
+    /// and calibration; `None` if a mapped channel has no valid pulse.
+    fn sticks(&self, frame: &RcFrame) -> Option<[f32; 4]> {
+        let t = &self.tuning;
         let mut sticks = [0.0f32; 4];
         for (k, &ch) in t.rc_map.iter().enumerate() {
             let pulse = frame.pulses_us[ch] as f32;
-            if !(800.0..=2200.0).contains(&pulse) {
-                return false;
+            if !VALID_PULSE_US.contains(&pulse) {
+                return None;
             }
-            let (lo, hi) = (t.rc_min_us, t.rc_max_us);
-            sticks[k] = if k == 2 {
-                ((pulse - lo) / (hi - lo)).clamp(0.0, 1.0)
-            } else {
-                let mid = 0.5 * (lo + hi);
-                let d = pulse - mid;
-                let d = if d.abs() <= t.rc_deadband_us { 0.0 } else { d - t.rc_deadband_us * d.signum() };
-                (d / (0.5 * (hi - lo) - t.rc_deadband_us)).clamp(-1.0, 1.0)
-            };
+            sticks[k] = if k == 2 { t.rc.throttle(pulse) } else { t.rc.stick(pulse) };
         }
+        Some(sticks)
+    }
+
+    /// One RC frame, once per sample at most.
+    fn rc_frame(&mut self, now_us: u64, frame: &RcFrame) {
+        let Some(sticks) = self.sticks(frame) else { return };
         self.last_rc_us = Some(now_us);
-        if let Some(g) = self.rc_gesture.update(sticks[2], sticks[3], self.sample_time_s) {
+        let max_gap_us = (self.tuning.fs_rc_timeout_s * 1e6) as u64;
+        if let Some(g) = self.rc_gesture.update(sticks[2], sticks[3], now_us, max_gap_us) {
             match g {
                 Gesture::Arm => {
                     let _ = self.arm(now_us);
@@ -503,7 +549,42 @@ impl FlightCore {
         }
         self.stick_setpoint(sticks[0], sticks[1], sticks[2], sticks[3]);
         self.take_source(Source::Rc, now_us);
-        true
+    }
+
+    /// Whether the vehicle sits on the ground: commanded well under hover,
+    /// and the IMU at rest under gravity.
+    fn on_ground(&self, imu: &Result<ImuReading, SensorFault>) -> bool {
+        let Ok(r) = imu else { return false };
+        let norm = |v: &[f32; 3]| libm::sqrtf(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+        self.setpoint.thrust < LANDED_THRUST_PER_HOVER * self.tuning.thrust_hover
+            && (norm(&r.accel_frd_m_s2) - G_M_S2).abs() < LANDED_ACCEL_BAND_M_S2
+            && norm(&r.gyro_frd_rad_s) < LANDED_RATE_MAX_RAD_S
+    }
+
+    /// The automatic disarms of a vehicle armed on the ground.
+    fn update_ground(&mut self, now_us: u64, imu: &Result<ImuReading, SensorFault>) {
+        if !self.armed {
+            self.landed_since_us = None;
+            return;
+        }
+        let t = self.tuning;
+        if self.on_ground(imu) {
+            self.landed_since_us.get_or_insert(now_us);
+        } else {
+            self.landed_since_us = None;
+            if self.setpoint.thrust >= LANDED_THRUST_PER_HOVER * t.thrust_hover {
+                self.took_off = true;
+            }
+        }
+        let landed_s = age_s(now_us, self.landed_since_us);
+        if self.failsafe.is_some() {
+            return;
+        }
+        if self.took_off && landed_s.is_finite() && landed_s >= t.disarm_land_s {
+            self.auto_disarm(AutoDisarm::Landed);
+        } else if !self.took_off && landed_s.is_finite() && landed_s >= t.disarm_preflight_s {
+            self.auto_disarm(AutoDisarm::NoTakeoff);
+        }
     }
 
     fn update_failsafe(&mut self, now_us: u64) {
@@ -512,16 +593,18 @@ impl FlightCore {
             return;
         }
         let t = self.tuning;
+        let source_age = age_s(now_us, self.source_time_us.filter(|&s| s >= self.armed_us));
+        // Flying on RC, the pilot has the vehicle whatever the ground
+        // station does; on its setpoints or none, it needs the ground station.
         let lost = match self.source {
-            Source::Rc | Source::Manual if age_s(now_us, self.source_time_us) > t.fs_rc_timeout_s => {
-                Some(FailsafeReason::RcLoss)
-            }
-            s if s.from_ground_station()
+            Source::Rc if source_age > t.fs_rc_timeout_s => Some(FailsafeReason::RcLoss),
+            s if s != Source::Rc
                 && t.fs_gcs_enable
                 && age_s(now_us, self.last_gcs_heartbeat_us) > t.fs_gcs_timeout_s =>
             {
                 Some(FailsafeReason::GcsLoss)
             }
+            s if s.from_ground_station() && source_age > t.offboard_loss_s => Some(FailsafeReason::OffboardLoss),
             _ => None,
         };
         let lost = if self.imu_fail_count >= IMU_FAULT_SAMPLES { Some(FailsafeReason::ImuFault) } else { lost };
@@ -529,6 +612,11 @@ impl FlightCore {
             (None, Some(reason)) => {
                 self.failsafe = Some(Failsafe { reason, since_us: now_us });
                 self.push_event(CoreEvent::FailsafeEntered(reason));
+                // On the ground there is nothing to descend from.
+                if self.landed_since_us.is_some() {
+                    self.auto_disarm(AutoDisarm::FailsafeOnGround);
+                    return;
+                }
             }
             // Cleared only by a fresh setpoint from a working link.
             (Some(fs), None) if self.source_time_us.is_some_and(|t| t > fs.since_us) => {
@@ -540,7 +628,7 @@ impl FlightCore {
         if let Some(fs) = self.failsafe
             && fs.descent_over(now_us, t.fs_descent_time_s)
         {
-            let _ = self.disarm(true);
+            self.auto_disarm(AutoDisarm::DescentOver);
         }
     }
 
@@ -575,8 +663,10 @@ impl FlightCore {
         }
         let now = input.time_us;
         let dt = self.sample_time_s;
-        if let Some(frame) = &input.rc {
-            self.rc_frame(now, frame);
+        // At most one RC frame per sample: the receiver's, else the newest override.
+        let override_frame = self.rc_override.take();
+        if let Some(frame) = input.rc.or(override_frame) {
+            self.rc_frame(now, &frame);
         }
         match input.imu {
             Ok(r) if r.gyro_frd_rad_s.iter().chain(&r.accel_frd_m_s2).all(|v| v.is_finite()) => {
@@ -591,6 +681,7 @@ impl FlightCore {
                 }
             }
         }
+        self.update_ground(now, &input.imu);
         self.update_failsafe(now);
         let sp = self.effective_setpoint();
         let est = *self.estimator.estimate();
@@ -664,6 +755,8 @@ impl FlightCore {
     pub fn start_in_flight(&mut self, now_us: u64, attitude: Euler<f32>, gyro_bias: [f32; 3], thrust: f32) {
         self.estimator.align_to(attitude, gyro_bias);
         self.armed = true;
+        self.armed_us = now_us;
+        self.took_off = true;
         self.failsafe = None;
         self.setpoint = AttitudeSetpoint {
             euler_rad: [attitude.roll_rad, attitude.pitch_rad, attitude.yaw_rad],

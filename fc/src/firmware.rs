@@ -159,7 +159,7 @@ impl Firmware {
 
     pub fn receive(&mut self, now_us: u64, bytes: &[u8]) {
         if let Some(v) = self.vehicle.receive(now_us, bytes).version {
-            self.encoder.version = v;
+            self.encoder.peer_spoke(v);
         }
     }
 

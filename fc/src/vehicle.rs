@@ -14,7 +14,7 @@ use crate::link::telemetry::Streams;
 use crate::mixer::Outputs;
 use common::airframe::Airframe;
 use common::frame::Quat;
-use common::param::{PARAMS, ParamError, ParamId, ParamSet, ParamType, find_bytes};
+use common::param::{PARAMS, ParamError, ParamId, ParamSet, ParamType, find_bytes, locked_while_armed};
 use core::fmt::Write as _;
 use mavlink::MavlinkVersion;
 
@@ -53,7 +53,8 @@ impl Default for VehicleConfig {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct RxInfo {
     pub frames: usize,
-    /// Version of the last frame (a client is answered in its version).
+    /// MAVLink 2 if any frame was, else MAVLink 1 if any (a client is
+    /// answered in its version: [`crate::link::outbound::Encoder::peer_spoke`]).
     pub version: Option<MavlinkVersion>,
 }
 
@@ -111,6 +112,30 @@ fn status(sev: u8, args: core::fmt::Arguments<'_>) -> Outbound {
     Outbound::StatusText { severity: sev, text: t.buf }
 }
 
+// Frames are decoded into a small batch and handled after the decoder
+// returns (no copy of the decoder per call). The shortest frame is 8 bytes,
+// so one chunk plus the decoder's buffer completes at most BATCH frames.
+const RX_CHUNK: usize = 64;
+const BATCH: usize = (2 * MAX_FRAME_LEN + RX_CHUNK) / 8 + 1;
+type Batch = [Option<(u8, u8, Inbound)>; BATCH];
+
+fn decode_chunk(decoder: &mut Decoder, chunk: &[u8], info: &mut RxInfo) -> Batch {
+    let mut batch = [None; BATCH];
+    let mut n = 0;
+    decoder.push(chunk, |f: Frame<'_>| {
+        info.frames += 1;
+        if info.version != Some(MavlinkVersion::V2) {
+            info.version = Some(f.version);
+        }
+        // BATCH bounds what one chunk can complete; never index past it.
+        if n < BATCH {
+            batch[n] = Some((f.system_id, f.component_id, decode(&f)));
+            n += 1;
+        }
+    });
+    batch
+}
+
 fn name_str(name: &[u8; 16]) -> &str {
     let end = name.iter().position(|&b| b == 0).unwrap_or(16);
     core::str::from_utf8(&name[..end]).unwrap_or("?")
@@ -123,6 +148,8 @@ pub struct Vehicle {
     core: FlightCore,
     params: ParamSet,
     decoder: Decoder,
+    /// What the decoders of other links have seen ([`Vehicle::receive_on`]).
+    links_rx: RxStats,
     queue: Queue,
     streams: Streams,
     param_cursor: Option<usize>,
@@ -149,6 +176,7 @@ impl Vehicle {
             core,
             params,
             decoder: Decoder::default(),
+            links_rx: RxStats::default(),
             queue: Queue { items: [None; QUEUE_LEN], head: 0, len: 0, dropped: 0 },
             streams: Streams::new(min_interval),
             param_cursor: None,
@@ -172,38 +200,47 @@ impl Vehicle {
         &self.params
     }
 
+    /// What the vehicle's own decoder and every link's given to
+    /// [`Vehicle::receive_on`] have seen.
     pub fn rx_stats(&self) -> RxStats {
-        self.decoder.stats()
+        let mut s = self.decoder.stats();
+        s.add(&self.links_rx);
+        s
     }
 
     pub fn queue_dropped(&self) -> u32 {
         self.queue.dropped
     }
 
-    /// Bytes from the link, at `now_us`.
+    /// Bytes from the board's link, at `now_us`.
     pub fn receive(&mut self, now_us: u64, bytes: &[u8]) -> RxInfo {
         self.now_us = now_us;
         let mut info = RxInfo::default();
-        // Frames are decoded into a small batch and handled after the
-        // decoder returns (no copy of the decoder per call). The shortest
-        // frame is 8 bytes, so one chunk plus the decoder's buffer completes
-        // at most BATCH frames.
-        const CHUNK: usize = 64;
-        const BATCH: usize = (MAX_FRAME_LEN + CHUNK) / 8 + 1;
-        for chunk in bytes.chunks(CHUNK) {
-            let mut batch = [None; BATCH];
-            let mut n = 0;
-            self.decoder.push(chunk, |f: Frame<'_>| {
-                info.frames += 1;
-                info.version = Some(f.version);
-                batch[n] = Some((f.system_id, f.component_id, decode(&f)));
-                n += 1;
-            });
-            for (sys, comp, msg) in batch.into_iter().flatten() {
-                self.handle(now_us, sys, comp, msg);
-            }
+        for chunk in bytes.chunks(RX_CHUNK) {
+            let batch = decode_chunk(&mut self.decoder, chunk, &mut info);
+            self.handle_batch(now_us, batch);
         }
         info
+    }
+
+    /// Bytes from one of several links, each with its own decoder (so a
+    /// frame split across reads of one link is not lost to another's bytes).
+    pub fn receive_on(&mut self, decoder: &mut Decoder, now_us: u64, bytes: &[u8]) -> RxInfo {
+        self.now_us = now_us;
+        let mut info = RxInfo::default();
+        let before = decoder.stats();
+        for chunk in bytes.chunks(RX_CHUNK) {
+            let batch = decode_chunk(decoder, chunk, &mut info);
+            self.handle_batch(now_us, batch);
+        }
+        self.links_rx.add(&decoder.stats().since(&before));
+        info
+    }
+
+    fn handle_batch(&mut self, now_us: u64, batch: Batch) {
+        for (sys, comp, msg) in batch.into_iter().flatten() {
+            self.handle(now_us, sys, comp, msg);
+        }
     }
 
     /// The newest HIL_SENSOR reading (HIL mode), taken once.
@@ -247,7 +284,7 @@ impl Vehicle {
                     let v = channels_us[i];
                     frame.pulses_us[i] = if v == u16::MAX { 0 } else { v };
                 }
-                self.core.rc_frame(now_us, &frame);
+                self.core.rc_override(&frame);
             }
             Inbound::ParamRequestList { target } if self.for_me(&target) => self.param_cursor = Some(0),
             Inbound::ParamRequestRead { target, index, name } if self.for_me(&target) => {
@@ -298,6 +335,9 @@ impl Vehicle {
     pub fn set_param(&mut self, id: ParamId, value: f32) -> Result<(), ParamError> {
         let mut candidate = self.params.clone();
         candidate.set(id, value)?;
+        if self.core.armed() && locked_while_armed(id) && candidate.get(id) != self.params.get(id) {
+            return Err(ParamError::Locked("changes only while disarmed"));
+        }
         let prepared = self.core.prepare(&candidate)?;
         self.params = candidate;
         self.core.schedule(prepared);
@@ -399,6 +439,7 @@ impl Vehicle {
                 CoreEvent::Disarmed => Outbound::status_text(severity::INFO, "Disarmed"),
                 CoreEvent::FailsafeEntered(r) => status(severity::CRITICAL, format_args!("{r}")),
                 CoreEvent::FailsafeCleared => Outbound::status_text(severity::INFO, "Failsafe cleared"),
+                CoreEvent::AutoDisarmed(why) => status(severity::WARNING, format_args!("{why}")),
                 CoreEvent::ImuFault => Outbound::status_text(severity::CRITICAL, "IMU fault"),
                 CoreEvent::ArmRefused(r) => status(severity::WARNING, format_args!("{r}")),
             };
@@ -452,7 +493,7 @@ impl Vehicle {
             params: &self.params,
             system_id: self.cfg.system_id,
             component_id: self.cfg.component_id,
-            rx: self.decoder.stats(),
+            rx: self.rx_stats(),
             hil: self.cfg.hil,
             loop_stats: self.loop_stats,
         };

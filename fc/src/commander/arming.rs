@@ -72,11 +72,15 @@ pub fn check(i: &ArmInputs) -> Result<(), ArmRefusal> {
 }
 
 /// Throttle low and yaw fully right held for a second arms; yaw fully left
-/// disarms (as on PX4 and ArduPilot).
+/// disarms (as on PX4 and ArduPilot). Timed on the vehicle's clock from the
+/// RC frames the commander takes, at most one per sample, so frames sent
+/// faster than real time cannot shorten it.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct StickGesture {
-    held_s: f32,
-    direction: i8,
+    /// Direction held (1 arm, -1 disarm) and since when.
+    held: Option<(i8, u64)>,
+    last_us: Option<u64>,
+    fired: bool,
 }
 
 /// What a gesture asks for.
@@ -86,11 +90,12 @@ pub enum Gesture {
     Disarm,
 }
 
-pub const GESTURE_HOLD_S: f32 = 1.0;
+pub const GESTURE_HOLD_US: u64 = 1_000_000;
 
 impl StickGesture {
-    /// `throttle` 0..1, `yaw` -1..1, once per sample.
-    pub fn update(&mut self, throttle: f32, yaw: f32, dt: f32) -> Option<Gesture> {
+    /// `throttle` 0..1, `yaw` -1..1, of the RC frame taken at `now_us`. A
+    /// gap of more than `max_gap_us` between frames (RC loss) restarts it.
+    pub fn update(&mut self, throttle: f32, yaw: f32, now_us: u64, max_gap_us: u64) -> Option<Gesture> {
         let dir = if throttle < 0.05 && yaw > 0.9 {
             1
         } else if throttle < 0.05 && yaw < -0.9 {
@@ -98,19 +103,22 @@ impl StickGesture {
         } else {
             0
         };
-        if dir != self.direction {
-            self.direction = dir;
-            self.held_s = 0.0;
+        let gap = self.last_us.is_none_or(|t| now_us.saturating_sub(t) > max_gap_us);
+        self.last_us = Some(now_us);
+        match self.held {
+            _ if dir == 0 => self.held = None,
+            Some((d, _)) if d == dir && !gap => {}
+            _ => {
+                self.held = Some((dir, now_us));
+                self.fired = false;
+            }
+        }
+        let (d, since) = self.held?;
+        if self.fired || now_us.saturating_sub(since) < GESTURE_HOLD_US {
             return None;
         }
-        if dir == 0 {
-            return None;
-        }
-        self.held_s += dt;
-        if self.held_s >= GESTURE_HOLD_S && self.held_s - dt < GESTURE_HOLD_S {
-            return Some(if dir > 0 { Gesture::Arm } else { Gesture::Disarm });
-        }
-        None
+        self.fired = true;
+        Some(if d > 0 { Gesture::Arm } else { Gesture::Disarm })
     }
 }
 
@@ -141,18 +149,38 @@ mod tests {
         assert_eq!(check(&ArmInputs { tilt_rad: f32::NAN, ..ok() }), Err(ArmRefusal::NotLevel));
     }
 
+    const GAP: u64 = 500_000;
+
     #[test]
     fn gesture_needs_a_full_second_and_fires_once() {
         let mut g = StickGesture::default();
         let mut fired = 0;
-        for k in 0..300 {
-            if let Some(x) = g.update(0.0, 1.0, 0.01) {
+        for k in 0..300u64 {
+            if let Some(x) = g.update(0.0, 1.0, k * 10_000, GAP) {
                 assert_eq!(x, Gesture::Arm);
-                assert!(k >= 99);
+                assert_eq!(k, 100, "fires after exactly 1 s of vehicle time");
                 fired += 1;
             }
         }
         assert_eq!(fired, 1);
-        assert_eq!(g.update(0.5, 1.0, 0.01), None, "throttle up cancels");
+        assert_eq!(g.update(0.5, 1.0, 3_000_000, GAP), None, "throttle up cancels");
+    }
+
+    #[test]
+    fn gesture_counts_time_not_frames() {
+        let mut g = StickGesture::default();
+        // Many frames at the same instant are one moment of holding.
+        for _ in 0..1000 {
+            assert_eq!(g.update(0.0, 1.0, 5_000, GAP), None);
+        }
+        assert_eq!(g.update(0.0, 1.0, 1_004_000, GAP), None, "a gap longer than the RC timeout restarts it");
+        assert_eq!(g.update(0.0, -1.0, 1_010_000, GAP), None, "the other direction restarts it");
+        let mut t = 1_010_000;
+        let mut got = None;
+        while got.is_none() && t < 3_000_000 {
+            t += 10_000;
+            got = g.update(0.0, -1.0, t, GAP);
+        }
+        assert_eq!((got, t), (Some(Gesture::Disarm), 2_010_000));
     }
 }

@@ -1,7 +1,9 @@
 //! Failsafes: what to do when the pilot's or the ground station's link is lost.
 //!
-//! The action is the same for both: level the vehicle, descend at a thrust
-//! below hover, and disarm after the descent time.
+//! The action is the same for every reason: level the vehicle, descend at a
+//! thrust below hover, and disarm after the descent time; on the ground it
+//! disarms at once. Also the automatic disarms of a vehicle that sits on the
+//! ground armed ([`AutoDisarm`]).
 
 use core::fmt;
 
@@ -10,6 +12,9 @@ use core::fmt;
 pub enum FailsafeReason {
     RcLoss,
     GcsLoss,
+    /// Ground-station setpoints (SET_ATTITUDE_TARGET, MANUAL_CONTROL)
+    /// stopped, whether or not heartbeats continue.
+    OffboardLoss,
     ImuFault,
 }
 
@@ -18,7 +23,32 @@ impl fmt::Display for FailsafeReason {
         f.write_str(match self {
             FailsafeReason::RcLoss => "Failsafe: RC lost, levelling and descending",
             FailsafeReason::GcsLoss => "Failsafe: ground station lost, levelling and descending",
+            FailsafeReason::OffboardLoss => "Failsafe: setpoints lost, levelling and descending",
             FailsafeReason::ImuFault => "Failsafe: IMU fault, descending",
+        })
+    }
+}
+
+/// Why the vehicle disarmed by itself.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AutoDisarm {
+    /// Armed on the ground and never took off (COM_DISARM_PRFLT).
+    NoTakeoff,
+    /// Landed after a flight (COM_DISARM_LAND).
+    Landed,
+    /// A failsafe acted while the vehicle was on the ground.
+    FailsafeOnGround,
+    /// The failsafe descent time (FS_DESC_TIME) ran out.
+    DescentOver,
+}
+
+impl fmt::Display for AutoDisarm {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            AutoDisarm::NoTakeoff => "Disarmed: no takeoff (COM_DISARM_PRFLT)",
+            AutoDisarm::Landed => "Disarmed: landed (COM_DISARM_LAND)",
+            AutoDisarm::FailsafeOnGround => "Disarmed: failsafe on the ground",
+            AutoDisarm::DescentOver => "Disarmed: failsafe descent over",
         })
     }
 }

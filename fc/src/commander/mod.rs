@@ -2,11 +2,13 @@
 //!
 //! - [`arming`]: pre-arm checks that say which one failed, and the RC stick
 //!   gesture;
-//! - [`failsafe`]: RC loss and ground-station heartbeat loss (level,
-//!   descend, disarm).
+//! - [`failsafe`]: RC loss, ground-station heartbeat loss and setpoint loss
+//!   (level, descend, disarm), and the automatic disarms on the ground;
+//! - [`rc`]: RC pulses to sticks.
 
 pub mod arming;
 pub mod failsafe;
+pub mod rc;
 
 /// Where the attitude setpoint comes from.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

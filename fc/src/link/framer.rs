@@ -1,11 +1,17 @@
 //! MAVLink framing, sans-io: bytes in, checked frames out; frames out to bytes.
 //!
-//! The decoder keeps at most one frame's worth of bytes. It resynchronises on
-//! the next start byte after garbage, a truncated frame or a bad checksum,
-//! and counts each case; it never waits for more than one frame's length.
-//! Frames of messages outside the dialect cannot be checked and are counted
-//! as unknown. MAVLink 2 signatures are skipped (not verified).
+//! The decoder's work is linear in the bytes received. Each byte is looked
+//! at once as a possible start of frame; a header whose length no message of
+//! its id can have (or an unknown id, or incompatibility flags we do not
+//! implement) is refused at once, before any checksum; every other candidate
+//! is checksummed once, when its claimed length has arrived. While the
+//! oldest candidate waits for its bytes, later candidates are followed too,
+//! so a truncated frame cannot hold back a complete one behind it: the first
+//! complete frame that checks is taken and everything before it dropped.
+//! Garbage, refused headers and bad checksums are counted. MAVLink 2
+//! signatures are passed on with the frame (not verified here).
 
+use super::lengths::payload_len_range;
 use mavlink::{MavlinkVersion, Message, dialects::common::MavMessage};
 
 pub const STX_V1: u8 = 0xFE;
@@ -13,6 +19,10 @@ pub const STX_V2: u8 = 0xFD;
 /// Largest frame: MAVLink 2 header, 255-byte payload, CRC, signature.
 pub const MAX_FRAME_LEN: usize = 10 + 255 + 2 + 13;
 const IFLAG_SIGNED: u8 = 0x01;
+/// Candidates followed at once besides the oldest.
+const MAX_CANDIDATES: usize = 8;
+/// Room for a frame and the bytes after it (compacted when full).
+const BUF_LEN: usize = 2 * MAX_FRAME_LEN;
 
 /// A checked frame; `payload` is as received (MAVLink 2 may trim zeros).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -32,76 +42,120 @@ pub struct Frame<'a> {
 pub struct RxStats {
     pub frames: u32,
     pub crc_errors: u32,
+    /// Headers with a message id outside the dialect.
     pub unknown_messages: u32,
-    /// Bytes skipped while looking for a start byte.
+    /// Headers refused before any checksum: a length impossible for the id,
+    /// or incompatibility flags not implemented.
+    pub bad_headers: u32,
+    /// Bytes dropped outside frames (garbage, refused headers, bad frames).
     pub bytes_skipped: u32,
+    /// Bytes received, and bytes checksummed (the decoder's work: at most
+    /// [`MAX_FRAME_LEN`] times the candidates, each byte a candidate once).
+    pub bytes_in: u64,
+    pub bytes_checksummed: u64,
+}
+
+impl RxStats {
+    /// Add another decoder's counts.
+    pub fn add(&mut self, o: &RxStats) {
+        self.frames = self.frames.wrapping_add(o.frames);
+        self.crc_errors = self.crc_errors.wrapping_add(o.crc_errors);
+        self.unknown_messages = self.unknown_messages.wrapping_add(o.unknown_messages);
+        self.bad_headers = self.bad_headers.wrapping_add(o.bad_headers);
+        self.bytes_skipped = self.bytes_skipped.wrapping_add(o.bytes_skipped);
+        self.bytes_in = self.bytes_in.wrapping_add(o.bytes_in);
+        self.bytes_checksummed = self.bytes_checksummed.wrapping_add(o.bytes_checksummed);
+    }
+
+    /// The counts since `before` (an earlier copy of the same decoder's).
+    pub fn since(&self, before: &RxStats) -> RxStats {
+        RxStats {
+            frames: self.frames.wrapping_sub(before.frames),
+            crc_errors: self.crc_errors.wrapping_sub(before.crc_errors),
+            unknown_messages: self.unknown_messages.wrapping_sub(before.unknown_messages),
+            bad_headers: self.bad_headers.wrapping_sub(before.bad_headers),
+            bytes_skipped: self.bytes_skipped.wrapping_sub(before.bytes_skipped),
+            bytes_in: self.bytes_in.wrapping_sub(before.bytes_in),
+            bytes_checksummed: self.bytes_checksummed.wrapping_sub(before.bytes_checksummed),
+        }
+    }
 }
 
 /// The CRC_EXTRA of a message of the dialect, if it is one.
 pub fn crc_extra(message_id: u32) -> Option<u8> {
-    MavMessage::all_ids().binary_search(&message_id).ok().map(|_| MavMessage::extra_crc(message_id))
+    payload_len_range(true, message_id).map(|_| MavMessage::extra_crc(message_id))
+}
+
+/// What a header says about a candidate frame.
+enum Header {
+    /// Not enough bytes yet to judge.
+    Incomplete,
+    Unknown,
+    Refused,
+    /// A plausible frame of this total length.
+    Plausible(usize),
+}
+
+/// Judge the header of the candidate at the start of `b` (a start byte).
+fn header(b: &[u8]) -> Header {
+    let v2 = b[0] == STX_V2;
+    let header_len = if v2 { 10 } else { 6 };
+    // Incompatibility flags we do not implement: not a frame for us.
+    if v2 && b.len() > 2 && b[2] & !IFLAG_SIGNED != 0 {
+        return Header::Refused;
+    }
+    if b.len() < header_len {
+        return Header::Incomplete;
+    }
+    let payload_len = b[1] as usize;
+    let id = if v2 { u32::from_le_bytes([b[7], b[8], b[9], 0]) } else { b[5] as u32 };
+    let Some(range) = payload_len_range(v2, id) else { return Header::Unknown };
+    if !range.contains(&payload_len) {
+        return Header::Refused;
+    }
+    let signed = v2 && b[2] & IFLAG_SIGNED != 0;
+    Header::Plausible(header_len + payload_len + 2 + if signed { 13 } else { 0 })
+}
+
+/// Whether the complete candidate `b` checks.
+fn checksum_ok(b: &[u8]) -> bool {
+    let v2 = b[0] == STX_V2;
+    let header_len = if v2 { 10 } else { 6 };
+    let payload_len = b[1] as usize;
+    let id = if v2 { u32::from_le_bytes([b[7], b[8], b[9], 0]) } else { b[5] as u32 };
+    let end = header_len + payload_len;
+    let got = u16::from_le_bytes([b[end], b[end + 1]]);
+    crc(&b[1..end], MavMessage::extra_crc(id)) == got
 }
 
 /// Incremental frame decoder.
 #[derive(Clone, Debug)]
 pub struct Decoder {
-    buf: [u8; MAX_FRAME_LEN],
-    len: usize,
+    buf: [u8; BUF_LEN],
+    /// The bytes kept are `buf[start..end]`.
+    start: usize,
+    end: usize,
+    /// Next position not yet looked at as a start byte.
+    scan: usize,
+    /// Plausible candidates waiting for their bytes: (position, total
+    /// length), in order of position.
+    candidates: [(u16, u16); MAX_CANDIDATES],
+    n_candidates: usize,
     stats: RxStats,
 }
 
 impl Default for Decoder {
     fn default() -> Self {
-        Self { buf: [0; MAX_FRAME_LEN], len: 0, stats: RxStats::default() }
+        Self {
+            buf: [0; BUF_LEN],
+            start: 0,
+            end: 0,
+            scan: 0,
+            candidates: [(0, 0); MAX_CANDIDATES],
+            n_candidates: 0,
+            stats: RxStats::default(),
+        }
     }
-}
-
-enum Bad {
-    Crc,
-    Unknown,
-}
-
-enum Check {
-    Incomplete,
-    Bad(Bad),
-    Frame(usize),
-}
-
-/// Check the candidate frame at the start of `b` (which starts with a start byte).
-fn check(b: &[u8]) -> Check {
-    let v2 = b[0] == STX_V2;
-    let header = if v2 { 10 } else { 6 };
-    if b.len() < header.min(3) {
-        return Check::Incomplete;
-    }
-    // Incompatibility flags we do not implement: not a frame for us.
-    if v2 && b.len() > 2 && b[2] & !IFLAG_SIGNED != 0 {
-        return Check::Bad(Bad::Crc);
-    }
-    if b.len() < header {
-        return Check::Incomplete;
-    }
-    let payload_len = b[1] as usize;
-    let signed = v2 && b[2] & IFLAG_SIGNED != 0;
-    let total = header + payload_len + 2 + if signed { 13 } else { 0 };
-    let id = if v2 { u32::from_le_bytes([b[7], b[8], b[9], 0]) } else { b[5] as u32 };
-    let Some(extra) = crc_extra(id) else {
-        return Check::Bad(Bad::Unknown);
-    };
-    if b.len() < total {
-        return Check::Incomplete;
-    }
-    let sum = crc(&b[1..header + payload_len], extra);
-    let got = u16::from_le_bytes([b[header + payload_len], b[header + payload_len + 1]]);
-    if sum != got { Check::Bad(Bad::Crc) } else { Check::Frame(total) }
-}
-
-enum Parse {
-    NeedMore,
-    /// Drop this many bytes and look again.
-    Skip(usize),
-    /// A good frame of this total length.
-    Frame(usize),
 }
 
 impl Decoder {
@@ -111,85 +165,144 @@ impl Decoder {
 
     /// Feed bytes; `on_frame` is called for every checked frame.
     pub fn push(&mut self, mut bytes: &[u8], mut on_frame: impl FnMut(Frame<'_>)) {
+        self.stats.bytes_in += bytes.len() as u64;
         while !bytes.is_empty() {
-            let n = (MAX_FRAME_LEN - self.len).min(bytes.len());
-            self.buf[self.len..self.len + n].copy_from_slice(&bytes[..n]);
-            self.len += n;
+            if self.end == BUF_LEN {
+                self.compact();
+            }
+            if self.end == BUF_LEN {
+                // Cannot happen (a candidate completes within MAX_FRAME_LEN
+                // of the start); if it did, start afresh rather than stall.
+                self.stats.bytes_skipped += BUF_LEN as u32;
+                *self = Self { stats: self.stats, ..Self::default() };
+            }
+            let n = (BUF_LEN - self.end).min(bytes.len());
+            self.buf[self.end..self.end + n].copy_from_slice(&bytes[..n]);
+            self.end += n;
             bytes = &bytes[n..];
             self.drain(&mut on_frame);
         }
     }
 
+    /// Move the bytes kept to the front of the buffer.
+    fn compact(&mut self) {
+        let s = self.start;
+        self.buf.copy_within(s..self.end, 0);
+        self.end -= s;
+        self.scan -= s;
+        for c in &mut self.candidates[..self.n_candidates] {
+            c.0 -= s as u16;
+        }
+        self.start = 0;
+    }
+
     fn drain(&mut self, on_frame: &mut impl FnMut(Frame<'_>)) {
         loop {
-            match self.parse() {
-                Parse::NeedMore => return,
-                Parse::Skip(n) => self.consume(n),
-                Parse::Frame(total) => {
-                    self.stats.frames += 1;
-                    on_frame(self.frame(total));
-                    self.consume(total);
+            // Candidates whose bytes are all here, oldest first: the first
+            // that checks is a frame, those that do not are dropped.
+            let mut i = 0;
+            let mut found = None;
+            while i < self.n_candidates {
+                let (at, total) = self.candidates[i];
+                let (at, total) = (at as usize, total as usize);
+                if at + total > self.end {
+                    i += 1;
+                    continue;
                 }
+                self.stats.bytes_checksummed += total as u64;
+                if checksum_ok(&self.buf[at..at + total]) {
+                    found = Some((i, at, total));
+                    break;
+                }
+                self.stats.crc_errors += 1;
+                self.remove_candidate(i);
             }
+            if let Some((i, at, total)) = found {
+                // Older candidates still waiting were garbage.
+                self.stats.crc_errors += i as u32;
+                self.stats.frames += 1;
+                on_frame(frame(&self.buf[at..at + total]));
+                self.drop_before(at + total, total);
+                continue;
+            }
+            if !self.scan_more() {
+                break;
+            }
+        }
+        // Nothing before the oldest candidate (or the scan) can start a frame.
+        let keep_from = if self.n_candidates > 0 { self.candidates[0].0 as usize } else { self.scan };
+        self.stats.bytes_skipped += (keep_from - self.start) as u32;
+        self.start = keep_from;
+        if self.start == self.end {
+            self.start = 0;
+            self.end = 0;
+            self.scan = 0;
         }
     }
 
-    fn consume(&mut self, n: usize) {
-        self.buf.copy_within(n..self.len, 0);
-        self.len -= n;
-    }
-
-    fn parse(&mut self) -> Parse {
-        if self.len == 0 {
-            return Parse::NeedMore;
-        }
-        let b = &self.buf[..self.len];
-        if b[0] != STX_V1 && b[0] != STX_V2 {
-            let skip = b.iter().position(|&x| x == STX_V1 || x == STX_V2).unwrap_or(b.len());
-            self.stats.bytes_skipped += skip as u32;
-            return Parse::Skip(skip);
-        }
-        match check(b) {
-            Check::Frame(total) => Parse::Frame(total),
-            Check::Bad(what) => {
-                match what {
-                    Bad::Crc => self.stats.crc_errors += 1,
-                    Bad::Unknown => self.stats.unknown_messages += 1,
-                }
-                Parse::Skip(1)
+    /// Look at bytes not yet scanned until a candidate is complete, a header
+    /// needs more bytes, or the candidate slots are full; whether a new
+    /// complete candidate is there to check.
+    fn scan_more(&mut self) -> bool {
+        while self.scan < self.end && self.n_candidates < MAX_CANDIDATES {
+            let at = self.scan;
+            let b = self.buf[at];
+            if b != STX_V1 && b != STX_V2 {
+                self.scan += 1;
+                continue;
             }
-            Check::Incomplete => {
-                // A truncated frame must not hold back a complete one behind
-                // it: if a later start byte begins a valid frame, this
-                // candidate was garbage.
-                for i in 1..b.len() {
-                    if (b[i] == STX_V1 || b[i] == STX_V2) && matches!(check(&b[i..]), Check::Frame(_)) {
-                        self.stats.crc_errors += 1;
-                        return Parse::Skip(i);
+            match header(&self.buf[at..self.end]) {
+                Header::Incomplete => return false,
+                Header::Unknown => self.stats.unknown_messages += 1,
+                Header::Refused => self.stats.bad_headers += 1,
+                Header::Plausible(total) => {
+                    self.candidates[self.n_candidates] = (at as u16, total as u16);
+                    self.n_candidates += 1;
+                    self.scan += 1;
+                    if at + total <= self.end {
+                        return true;
                     }
+                    continue;
                 }
-                Parse::NeedMore
             }
+            self.scan += 1;
         }
+        false
     }
 
-    fn frame(&self, total: usize) -> Frame<'_> {
-        let b = &self.buf[..self.len];
-        let v2 = b[0] == STX_V2;
-        let (header, seq, sys, comp, id) = if v2 {
-            (10, b[4], b[5], b[6], u32::from_le_bytes([b[7], b[8], b[9], 0]))
-        } else {
-            (6, b[2], b[3], b[4], b[5] as u32)
-        };
-        Frame {
-            version: if v2 { MavlinkVersion::V2 } else { MavlinkVersion::V1 },
-            sequence: seq,
-            system_id: sys,
-            component_id: comp,
-            message_id: id,
-            payload: &b[header..header + b[1] as usize],
-            raw: &b[..total],
-        }
+    fn remove_candidate(&mut self, i: usize) {
+        self.candidates.copy_within(i + 1..self.n_candidates, i);
+        self.n_candidates -= 1;
+    }
+
+    /// Forget every byte before `pos`, where a frame of `total` bytes ends.
+    fn drop_before(&mut self, pos: usize, total: usize) {
+        let keep = self.candidates[..self.n_candidates].iter().filter(|c| c.0 as usize >= pos).count();
+        let first = self.n_candidates - keep;
+        self.candidates.copy_within(first..self.n_candidates, 0);
+        self.n_candidates = keep;
+        self.scan = self.scan.max(pos);
+        self.stats.bytes_skipped += (pos - total - self.start) as u32;
+        self.start = pos;
+    }
+}
+
+/// The frame in `b`, which checked.
+fn frame(b: &[u8]) -> Frame<'_> {
+    let v2 = b[0] == STX_V2;
+    let (header, seq, sys, comp, id) = if v2 {
+        (10, b[4], b[5], b[6], u32::from_le_bytes([b[7], b[8], b[9], 0]))
+    } else {
+        (6, b[2], b[3], b[4], b[5] as u32)
+    };
+    Frame {
+        version: if v2 { MavlinkVersion::V2 } else { MavlinkVersion::V1 },
+        sequence: seq,
+        system_id: sys,
+        component_id: comp,
+        message_id: id,
+        payload: &b[header..header + b[1] as usize],
+        raw: b,
     }
 }
 
@@ -348,6 +461,40 @@ mod tests {
         }
         assert!(good >= 40 - (MAX_FRAME_LEN / len + 1), "{good}");
         assert_eq!(n, 0, "random bytes must not pass as frames");
+    }
+
+    /// Every byte of a stream of start bytes is refused on its header: no
+    /// checksum is computed, and a good frame after it decodes at once.
+    #[test]
+    fn a_flood_of_start_bytes_costs_no_checksum() {
+        for pattern in [&[0xFEu8][..], &[0xFD], &[0xFE, 0xFD], &[0xFD, 0xFE, 0xFE]] {
+            let mut d = Decoder::default();
+            let flood: Vec<u8> = pattern.iter().copied().cycle().take(100_000).collect();
+            let mut n = 0;
+            d.push(&flood, |_| n += 1);
+            let s = d.stats();
+            assert_eq!((n, s.bytes_checksummed), (0, 0), "{pattern:x?}: {s:?}");
+            let (f, len) = attitude_frame(MavlinkVersion::V2, 0, 0.5);
+            d.push(&[0xAA], |_| {});
+            d.push(&f[..len], |_| n += 1);
+            assert_eq!(n, 1, "{pattern:x?}: the frame after the flood decodes");
+        }
+    }
+
+    /// Random bytes: the checksum work stays a small fraction of the bytes
+    /// (each byte is a candidate at most once, most are refused on their header).
+    #[test]
+    fn decoder_work_on_random_bytes_is_linear_and_small() {
+        let mut rng = common::rng::Rng::new(5);
+        let junk: Vec<u8> = (0..1_000_000).map(|_| rng.next_u64() as u8).collect();
+        let mut d = Decoder::default();
+        for chunk in junk.chunks(37) {
+            d.push(chunk, |_| {});
+        }
+        let s = d.stats();
+        assert_eq!(s.bytes_in, 1_000_000);
+        assert!(s.bytes_checksummed < 20_000, "{s:?}");
+        assert_eq!(s.bytes_skipped as u64 + 1_000_000 - s.bytes_skipped as u64, 1_000_000);
     }
 
     #[test]

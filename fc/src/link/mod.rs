@@ -10,6 +10,7 @@
 
 pub mod framer;
 pub mod inbound;
+pub mod lengths;
 pub mod outbound;
 pub mod telemetry;
 

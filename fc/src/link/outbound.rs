@@ -133,6 +133,8 @@ impl LoopStats {
 pub struct Encoder {
     pub version: MavlinkVersion,
     sequence: u8,
+    /// The peer has spoken MAVLink 2 on this link.
+    peer_v2: bool,
 }
 
 impl Default for Encoder {
@@ -181,7 +183,21 @@ const MODE_ARMED: u8 = 128;
 
 impl Encoder {
     pub fn new(version: MavlinkVersion) -> Self {
-        Self { version, sequence: 0 }
+        Self { version, sequence: 0, peer_v2: false }
+    }
+
+    /// The peer sent a frame in `version`: answer in it, except that once
+    /// it has spoken MAVLink 2 the link stays MAVLink 2 (a stray or spoofed
+    /// MAVLink 1 frame must not downgrade it).
+    pub fn peer_spoke(&mut self, version: MavlinkVersion) {
+        match version {
+            MavlinkVersion::V2 => {
+                self.peer_v2 = true;
+                self.version = MavlinkVersion::V2;
+            }
+            MavlinkVersion::V1 if !self.peer_v2 => self.version = MavlinkVersion::V1,
+            MavlinkVersion::V1 => {}
+        }
     }
 
     /// Encode `msg` into `out`; `None` if it cannot go in this version.

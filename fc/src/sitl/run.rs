@@ -1,16 +1,19 @@
 //! `fc-sitl run`: the SITL vehicle on a real MAVLink link.
 //!
-//! UDP on 127.0.0.1:14560 by default: clients are learned from any packet
-//! they send and streamed to while they keep talking (each in the MAVLink
-//! version it speaks); `--udpout` adds fixed destinations, `--mavlink
-//! serial:PATH:BAUD` a serial device. The plant runs in lockstep with the
+//! UDP on 127.0.0.1:14560 by default: a client is learned from the first
+//! datagram of its that holds a valid MAVLink frame, and streamed to while it
+//! keeps talking (each in the MAVLink version it speaks, MAVLink 2 once it
+//! has spoken it), at most [`MAX_CLIENTS`] at once (the longest silent goes
+//! first). Every client and the serial link has its own frame decoder.
+//! `--udpout` adds fixed destinations, `--mavlink serial:PATH:BAUD` a serial
+//! device. The plant runs in lockstep with the
 //! vehicle, paced to real time (or a speed factor, or as fast as possible);
 //! `time_boot_ms` is simulated time. With `--hil` there is no internal plant:
 //! the vehicle steps on each HIL_SENSOR and answers HIL_ACTUATOR_CONTROLS.
 
 use super::sim::{Sim, TiltSim};
 use crate::core::StepInput;
-use crate::link::framer::MAX_FRAME_LEN;
+use crate::link::framer::{Decoder, MAX_FRAME_LEN};
 use crate::link::outbound::Encoder;
 use crate::vehicle::{Vehicle, VehicleConfig};
 use common::airframe::Airframe;
@@ -122,11 +125,76 @@ pub struct RunArgs {
     pub gain_table: Option<PathBuf>,
 }
 
+/// Learned UDP clients kept at once (fixed `--udpout` destinations besides).
+pub const MAX_CLIENTS: usize = 16;
+/// Datagrams longer than this are counted (and still decoded whole: the
+/// receive buffer takes the largest UDP datagram, so none is truncated).
+pub const OVERSIZE_DATAGRAM: usize = 2048;
+
 struct Client {
     addr: SocketAddr,
     encoder: Encoder,
+    decoder: Box<Decoder>,
     last_seen: Instant,
     permanent: bool,
+}
+
+impl Client {
+    fn new(addr: SocketAddr, now: Instant, permanent: bool) -> Self {
+        Client { addr, encoder: Encoder::default(), decoder: Box::default(), last_seen: now, permanent }
+    }
+}
+
+/// What the UDP side of `run` has seen.
+#[derive(Clone, Copy, Debug, Default)]
+struct UdpStats {
+    /// Datagrams from unknown addresses with no valid frame: not learned.
+    ignored: u64,
+    oversize: u64,
+    /// Learned clients dropped to make room for a new one.
+    evicted: u64,
+}
+
+/// A datagram from `addr`: decoded with that client's decoder, or, from an
+/// address not known yet, with a fresh one, learning the client only if
+/// the datagram held a valid frame.
+fn receive_datagram(
+    vehicle: &mut Vehicle,
+    clients: &mut Vec<Client>,
+    stats: &mut UdpStats,
+    now_us: u64,
+    addr: SocketAddr,
+    data: &[u8],
+) {
+    if data.len() > OVERSIZE_DATAGRAM {
+        stats.oversize += 1;
+    }
+    let wall = Instant::now();
+    if let Some(c) = clients.iter_mut().find(|c| c.addr == addr) {
+        let info = vehicle.receive_on(&mut c.decoder, now_us, data);
+        if info.frames > 0 {
+            c.last_seen = wall;
+        }
+        if let Some(v) = info.version {
+            c.encoder.peer_spoke(v);
+        }
+        return;
+    }
+    let mut c = Client::new(addr, wall, false);
+    let info = vehicle.receive_on(&mut c.decoder, now_us, data);
+    let Some(v) = info.version else {
+        stats.ignored += 1;
+        return;
+    };
+    c.encoder.peer_spoke(v);
+    if clients.iter().filter(|c| !c.permanent).count() >= MAX_CLIENTS
+        && let Some(oldest) =
+            (0..clients.len()).filter(|&i| !clients[i].permanent).min_by_key(|&i| clients[i].last_seen)
+    {
+        clients.remove(oldest);
+        stats.evicted += 1;
+    }
+    clients.push(c);
 }
 
 enum Mode {
@@ -299,10 +367,9 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
         }
     }
     let now = Instant::now();
-    let mut clients: Vec<Client> = udpout
-        .iter()
-        .map(|a| Client { addr: *a, encoder: Encoder::default(), last_seen: now, permanent: true })
-        .collect();
+    let mut clients: Vec<Client> = udpout.iter().map(|a| Client::new(*a, now, true)).collect();
+    let mut udp_stats = UdpStats::default();
+    let mut serial_decoder = Box::<Decoder>::default();
     eprintln!(
         "fc-sitl: vehicle {} on udp {}{}, airframe {}, parameters in {}{}",
         args.system_id,
@@ -315,7 +382,7 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
     let client_timeout = Duration::from_secs_f64(args.client_timeout_s.max(0.1));
     let start = Instant::now();
     let mut sim_time_us: u64 = 0;
-    let mut buf = [0u8; 2048];
+    let mut buf = vec![0u8; 65_536];
     let mut frame = [0u8; MAX_FRAME_LEN];
     let mut image = vec![0u8; ParamSet::encoded_len()];
     while !stop.load(Ordering::Relaxed) {
@@ -323,23 +390,7 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
         loop {
             match socket.recv_from(&mut buf) {
                 Ok((n, addr)) => {
-                    let info = mode.vehicle().receive(sim_time_us, &buf[..n]);
-                    let c = match clients.iter_mut().position(|c| c.addr == addr) {
-                        Some(i) => &mut clients[i],
-                        None => {
-                            clients.push(Client {
-                                addr,
-                                encoder: Encoder::default(),
-                                last_seen: now,
-                                permanent: false,
-                            });
-                            clients.last_mut().expect("just pushed")
-                        }
-                    };
-                    c.last_seen = Instant::now();
-                    if let Some(v) = info.version {
-                        c.encoder.version = v;
-                    }
+                    receive_datagram(mode.vehicle(), &mut clients, &mut udp_stats, sim_time_us, addr, &buf[..n]);
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
                 // ICMP port unreachable from a client that left: ignore.
@@ -349,8 +400,8 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
         if let Some((port, enc)) = &mut serial {
             match port.read(&mut buf) {
                 Ok(n) if n > 0 => {
-                    if let Some(v) = mode.vehicle().receive(sim_time_us, &buf[..n]).version {
-                        enc.version = v;
+                    if let Some(v) = mode.vehicle().receive_on(&mut serial_decoder, sim_time_us, &buf[..n]).version {
+                        enc.peer_spoke(v);
                     }
                 }
                 Ok(_) => {}
@@ -369,6 +420,7 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
                 Ok(p) => {
                     eprintln!("fc-sitl: serial link {spec} reopened");
                     serial = Some((p, Encoder::default()));
+                    *serial_decoder = Decoder::default();
                     serial_retry = None;
                 }
                 Err(_) => serial_retry = Some(Instant::now()),
@@ -435,10 +487,15 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
     let v = mode.vehicle();
     let rx = v.rx_stats();
     Ok(format!(
-        "fc-sitl: stopped at {:.2} s: {} frames in, {} checksum errors, {} unknown\n",
+        "fc-sitl: stopped at {:.2} s: {} frames in, {} checksum errors, {} unknown, {} bad headers; \
+         udp: {} datagrams ignored (no valid frame from an unknown address), {} oversize, {} clients evicted\n",
         sim_time_us as f64 * 1e-6,
         rx.frames,
         rx.crc_errors,
-        rx.unknown_messages
+        rx.unknown_messages,
+        rx.bad_headers,
+        udp_stats.ignored,
+        udp_stats.oversize,
+        udp_stats.evicted,
     ))
 }

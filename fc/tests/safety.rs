@@ -1,0 +1,321 @@
+//! The vehicle under faults and hostile input, in process on its MAVLink
+//! endpoint with the simulated plant: setpoint-source failsafes and the
+//! automatic disarms, RC input faster than real time, safety parameters in
+//! flight, calibrations that would break the sticks, and a MAVLink 1 frame
+//! on a MAVLink 2 link. Each test checks what the vehicle does physically
+//! (levels, descends, disarms, stays disarmed), not only what it says.
+
+mod support;
+
+use common::airframe::Airframe;
+use common::param::{self, ParamSet};
+use fc::core::StepInput;
+use fc::firmware::Firmware;
+use fc::hal::{ByteLink, ImuReading};
+use mavlink::dialects::common as m;
+use mavlink::{MavlinkVersion, Message};
+use support::*;
+
+const HOVER: f32 = 0.2749;
+const SAMPLE_US: u64 = 10_000;
+
+fn heartbeats(b: &mut Bench) {
+    if b.sim.time_us().is_multiple_of(500_000) {
+        b.send(&heartbeat());
+    }
+}
+
+fn armed(b: &Bench) -> bool {
+    b.sim.vehicle.core().armed()
+}
+
+fn altitude_m(b: &Bench) -> f64 {
+    -b.sim.plant.state().position_ned_m[2]
+}
+
+fn failsafe_since_us(b: &Bench) -> Option<u64> {
+    b.sim.vehicle.core().telemetry().failsafe.map(|f| f.since_us)
+}
+
+/// Step until `done` or `max` samples; the vehicle time it became true.
+fn run_until(b: &mut Bench, max: usize, each: impl Fn(&mut Bench), done: impl Fn(&Bench) -> bool) -> Option<u64> {
+    for _ in 0..max {
+        each(b);
+        b.run(1, |_| {});
+        if done(b) {
+            return Some(b.sim.time_us());
+        }
+    }
+    None
+}
+
+/// Aligned on the ground with a ground station, then armed by command.
+fn armed_on_the_ground() -> Bench {
+    let mut b = Bench::new(true);
+    b.run(150, heartbeats);
+    b.send(&command(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    b.run(1, |_| {});
+    assert!(armed(&b), "{:?}", b.texts());
+    b
+}
+
+fn param_set(b: &mut Bench, name: &str, value: f32) {
+    b.send(&m::MavMessage::PARAM_SET(m::PARAM_SET_DATA {
+        param_value: value,
+        target_system: 1,
+        target_component: 1,
+        param_id: name.into(),
+        param_type: m::MavParamType::MAV_PARAM_TYPE_REAL32,
+    }));
+    b.run(1, |_| {});
+}
+
+#[test]
+fn rc_overrides_sent_faster_than_real_time_do_not_arm() {
+    let mut b = Bench::new(true);
+    b.run(150, heartbeats);
+    // 200 frames of the arming gesture in one datagram, then 120 in two.
+    let gesture = frame(&rc(1500, 1500, 1000, 2000), MavlinkVersion::V2);
+    let burst: Vec<u8> = gesture.iter().copied().cycle().take(gesture.len() * 200).collect();
+    let t0 = b.sim.time_us();
+    b.sim.vehicle.receive(t0, &burst);
+    b.run(1, |_| {});
+    let half: Vec<u8> = gesture.iter().copied().cycle().take(gesture.len() * 60).collect();
+    for _ in 0..2 {
+        b.sim.vehicle.receive(b.sim.time_us(), &half);
+    }
+    b.run(5, |_| {});
+    assert!(!armed(&b), "320 frames in 60 ms of vehicle time armed it");
+    // Held on, one frame per sample, it arms 1 s of vehicle time after the
+    // first frame was taken (the sample after the burst).
+    let at = run_until(&mut b, 200, |b| b.send(&rc(1500, 1500, 1000, 2000)), armed).expect("arms when held");
+    let held_us = at - t0;
+    assert!((1_000_000..=1_020_000).contains(&held_us), "armed after {held_us} us of holding");
+}
+
+#[test]
+fn offboard_setpoints_time_out_while_heartbeats_continue() {
+    let mut b = Bench::new(true);
+    b.take_off();
+    // One setpoint of 15 deg at 0.35, then heartbeats only.
+    b.send(&attitude_target(15.0, 0.0, 0.35));
+    let last_setpoint_us = b.sim.time_us();
+    let entered = run_until(&mut b, 300, heartbeats, |b| failsafe_since_us(b).is_some()).expect("failsafe");
+    let delay_us = entered - last_setpoint_us;
+    // COM_OF_LOSS_T = 1 s: not before it, by the first sample after it.
+    assert!((1_000_000..=1_020_000).contains(&delay_us), "failsafe {delay_us} us after the last setpoint");
+    assert!(b.texts().iter().any(|t| t.contains("setpoints lost")), "{:?}", b.texts());
+    // It levels and descends on less than hover thrust.
+    b.run(150, heartbeats);
+    let roll = b.roll_true_deg();
+    assert!(roll.abs() < 2.0, "levelled: roll {roll} deg");
+    let sp = b.sim.vehicle.core().telemetry().setpoint;
+    assert!(sp.thrust < HOVER, "descent thrust {}", sp.thrust);
+    // Below hover thrust the climb it had stops and it comes down.
+    let peak = std::cell::Cell::new(altitude_m(&b));
+    let disarm = run_until(
+        &mut b,
+        1200,
+        |b| {
+            heartbeats(b);
+            peak.set(peak.get().max(altitude_m(b)));
+        },
+        |b| !armed(b),
+    )
+    .expect("disarms");
+    let peak = peak.get();
+    assert!(altitude_m(&b) < peak - 1.0, "came down from {peak} m to {} m", altitude_m(&b));
+    let descent_s = (disarm - entered) as f64 * 1e-6;
+    assert!((descent_s - 10.0).abs() <= 0.011, "disarmed {descent_s} s into the descent");
+}
+
+#[test]
+fn armed_with_no_setpoint_and_no_heartbeat_disarms_on_the_ground() {
+    let mut b = armed_on_the_ground();
+    b.send(&heartbeat());
+    let last_heartbeat = b.sim.time_us();
+    let disarm = run_until(&mut b, 800, |_| {}, |b| !armed(b)).expect("disarms");
+    let after_s = (disarm - last_heartbeat) as f64 * 1e-6;
+    // FS_GCS_TIMEOUT = 5 s; on the ground the failsafe disarms at once.
+    assert!((5.0..=5.021).contains(&after_s), "disarmed {after_s} s after the last heartbeat");
+    assert!(b.texts().iter().any(|t| t.contains("failsafe on the ground")), "{:?}", b.texts());
+    let pulses = b.sim.vehicle.core().telemetry().outputs.esc_pulse_us;
+    assert!(pulses.iter().all(|&p| p <= 1000), "motors stopped: {pulses:?}");
+    assert!(altitude_m(&b) < 0.05, "it never left the ground");
+}
+
+#[test]
+fn armed_on_the_ground_without_taking_off_disarms_after_com_disarm_prflt() {
+    for prflt in [3.0f32, 10.0] {
+        let mut b = Bench::new(true);
+        b.run(150, heartbeats);
+        param_set(&mut b, "COM_DISARM_PRFLT", prflt);
+        b.send(&command(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+        b.run(1, |_| {});
+        let armed_at = b.sim.time_us();
+        let disarm = run_until(&mut b, 1500, heartbeats, |b| !armed(b)).expect("disarms");
+        let after_s = (disarm - armed_at) as f64 * 1e-6;
+        assert!(after_s >= prflt as f64 - 0.011 && after_s <= prflt as f64 + 0.011, "{prflt}: after {after_s} s");
+        assert!(b.texts().iter().any(|t| t.contains("no takeoff")), "{:?}", b.texts());
+    }
+}
+
+#[test]
+fn landing_disarms_after_com_disarm_land_and_never_in_the_air() {
+    let mut b = Bench::new(true);
+    b.take_off();
+    b.run(100, |b| {
+        b.send(&attitude_target(0.0, 0.0, 0.30));
+        heartbeats(b);
+    });
+    assert!(altitude_m(&b) > 0.5, "flying at {} m", altitude_m(&b));
+    // Throttle down: in the air it falls, armed; on the ground it disarms
+    // COM_DISARM_LAND (2 s) after it comes to rest.
+    let mut touchdown_us = None;
+    for _ in 0..1000 {
+        b.send(&attitude_target(0.0, 0.0, 0.0));
+        heartbeats(&mut b);
+        b.run(1, |_| {});
+        if altitude_m(&b) > 0.02 {
+            assert!(armed(&b), "disarmed in the air at {} m", altitude_m(&b));
+        } else {
+            touchdown_us.get_or_insert(b.sim.time_us());
+        }
+        if !armed(&b) {
+            break;
+        }
+    }
+    assert!(!armed(&b), "disarmed after landing");
+    let after_s = (b.sim.time_us() - touchdown_us.expect("it landed")) as f64 * 1e-6;
+    // 2 s at rest, after the touchdown settles (the IMU sees the impact).
+    assert!((2.0..=2.5).contains(&after_s), "disarmed {after_s} s after touchdown");
+    assert!(b.texts().iter().any(|t| t.contains("landed")), "{:?}", b.texts());
+}
+
+#[test]
+fn a_falling_vehicle_is_not_taken_for_landed() {
+    let mut b = Bench::new(true);
+    b.take_off();
+    b.run(150, |b| {
+        b.send(&attitude_target(0.0, 0.0, 0.32));
+        heartbeats(b);
+    });
+    // Thrust cut at altitude: every sample while above the ground, armed.
+    let mut samples_in_air = 0;
+    for _ in 0..400 {
+        b.send(&attitude_target(0.0, 0.0, 0.0));
+        heartbeats(&mut b);
+        b.run(1, |_| {});
+        if altitude_m(&b) > 0.05 {
+            samples_in_air += 1;
+            assert!(armed(&b), "disarmed in the air at {} m", altitude_m(&b));
+        }
+    }
+    assert!(samples_in_air > 10, "it fell for a while: {samples_in_air} samples");
+}
+
+#[test]
+fn safety_parameters_are_refused_while_armed_and_gains_are_not() {
+    let mut b = Bench::new(true);
+    b.take_off();
+    for (name, value) in [
+        ("RC_MAP_THR", 1.0),
+        ("FS_GCS_ENABLE", 0.0),
+        ("ARM_MAX_TILT", 90.0),
+        ("RC_MIN_US", 1100.0),
+        ("COM_OF_LOSS_T", 30.0),
+        ("FS_DESC_TIME", 100.0),
+    ] {
+        let old = ParamSet::default().f32(param::find(name).unwrap());
+        param_set(&mut b, name, value);
+        assert_eq!(b.last_param(name), Some(old), "{name}: PARAM_VALUE echoes the old value");
+        assert!(
+            b.texts().iter().any(|t| t.starts_with(name) && t.contains("changes only while disarmed")),
+            "{name}: {:?}",
+            b.texts()
+        );
+        assert_eq!(b.sim.vehicle.params().f32(param::find(name).unwrap()), old, "{name} unchanged");
+    }
+    param_set(&mut b, "PP_OMEGA_N", 12.0);
+    assert_eq!(b.last_param("PP_OMEGA_N"), Some(12.0), "gains stay tunable in flight");
+    // Still flying on the failsafe it had.
+    assert!(armed(&b));
+}
+
+#[test]
+fn rc_calibrations_that_break_the_sticks_are_refused_and_the_old_one_flies() {
+    let mut b = Bench::new(true);
+    b.run(150, heartbeats);
+    // MIN = MAX = 1500 would turn a 1500 us throttle into NaN.
+    param_set(&mut b, "RC_MIN_US", 1500.0);
+    param_set(&mut b, "RC_MAX_US", 1500.0);
+    assert_eq!(b.last_param("RC_MAX_US"), Some(2000.0));
+    // MIN 1450 / MAX 1550 / DZ 100 would reverse the roll stick.
+    param_set(&mut b, "RC_MIN_US", 1450.0);
+    param_set(&mut b, "RC_MAX_US", 1550.0);
+    param_set(&mut b, "RC_DZ_US", 100.0);
+    let ps = b.sim.vehicle.params();
+    let cal = (ps.f32(param::RC_MIN_US), ps.f32(param::RC_MAX_US), ps.f32(param::RC_DZ_US));
+    assert!(param::check_consistency(ps).is_ok(), "the calibration in force is a sound one: {cal:?}");
+    assert!(b.texts().iter().any(|t| t.contains(">= 100 us")), "{:?}", b.texts());
+    // The roll stick right still commands a roll right.
+    let (_, max, _) = cal;
+    b.send(&rc((max - 10.0) as u16, 1500, 1000, 1500));
+    b.run(1, |_| {});
+    let sp = b.sim.vehicle.core().telemetry().setpoint;
+    assert!(sp.thrust.is_finite() && sp.euler_rad.iter().all(|v| v.is_finite()));
+    assert!(sp.euler_rad[0] > 0.1, "roll right stick: roll setpoint {}", sp.euler_rad[0]);
+}
+
+/// A UART that keeps what the firmware sends.
+struct Uart(Vec<u8>);
+
+impl ByteLink for Uart {
+    fn read(&mut self, _: &mut [u8]) -> usize {
+        0
+    }
+    fn write(&mut self, data: &[u8]) -> usize {
+        self.0.extend_from_slice(data);
+        data.len()
+    }
+}
+
+#[test]
+fn a_mavlink1_frame_does_not_downgrade_a_mavlink2_link() {
+    let mut fw = Firmware::new(&Airframe::quad_plus(), &[], Default::default());
+    let mut uart = Uart(Vec::new());
+    let level = ImuReading { gyro_frd_rad_s: [0.0; 3], accel_frd_m_s2: [0.0, 0.0, -9.80665] };
+    let t = std::cell::Cell::new(0);
+    let sample = |fw: &mut Firmware, uart: &mut Uart| {
+        t.set(t.get() + SAMPLE_US);
+        fw.sample(&StepInput { time_us: t.get(), imu: Ok(level), rc: None });
+        fw.transmit(uart);
+    };
+    fw.receive(0, &frame(&heartbeat(), MavlinkVersion::V2));
+    sample(&mut fw, &mut uart);
+    fw.receive(t.get(), &frame(&heartbeat(), MavlinkVersion::V1));
+    uart.0.clear();
+    for _ in 0..20 {
+        sample(&mut fw, &mut uart);
+    }
+    let mut d = fc::link::framer::Decoder::default();
+    let mut versions = Vec::new();
+    d.push(&uart.0, |f| versions.push(f.version));
+    assert!(versions.len() > 20, "telemetry flows: {}", versions.len());
+    assert!(versions.iter().all(|v| *v == MavlinkVersion::V2), "every frame stays MAVLink 2");
+    // A MAVLink 1 peer alone is still answered in MAVLink 1.
+    let mut fw1 = Firmware::new(&Airframe::quad_plus(), &[], Default::default());
+    fw1.receive(0, &frame(&heartbeat(), MavlinkVersion::V1));
+    let mut uart1 = Uart(Vec::new());
+    for _ in 0..20 {
+        sample(&mut fw1, &mut uart1);
+    }
+    let mut d = fc::link::framer::Decoder::default();
+    let mut v1 = 0;
+    d.push(&uart1.0, |f| {
+        if f.version == MavlinkVersion::V1 && m::MavMessage::parse(f.version, f.message_id, f.payload).is_ok() {
+            v1 += 1;
+        }
+    });
+    assert!(v1 > 20, "a MAVLink 1 peer gets MAVLink 1: {v1}");
+}
