@@ -21,17 +21,23 @@ cargo build -p fc --no-default-features --target thumbv7m-none-eabi
 step "firmware: the Arduino Due and QEMU (mps2-an385) binaries, their lints and sizes"
 firmware_clippy() {
     cargo clippy -p fc --profile firmware --target thumbv7m-none-eabi --no-default-features --features "$1" \
-        --bin "fc-$1" -- -D warnings
+        --bin "$2" -- -D warnings
 }
-firmware_clippy due
-firmware_clippy qemu
+firmware_clippy due fc-due
+firmware_clippy qemu fc-qemu
+firmware_clippy qemu fc-qemu-bench
 cargo fw-due
 cargo fw-qemu
+cargo fw-qemu-bench
 target="${CARGO_TARGET_DIR:-$PWD/target}"
 firmware="$target/thumbv7m-none-eabi/firmware"
 # The budget: 128 KB of flash and 48 KB of static RAM (the Due has 512 and 96).
 python3 tests/fw_size.py "$firmware/fc-due" --flash-max 131072 --ram-max 49152
 python3 tests/fw_size.py "$firmware/fc-qemu" --flash-max 131072 --ram-max 49152
+# The frame decoder on the target, under QEMU -icount (deterministic): at most
+# 200 instructions per byte of any stream, so a 115200-baud link of garbage
+# costs the Due under 3 %.
+python3 tests/bench/decoder_icount.py "$firmware/fc-qemu-bench" --max 200
 step "unit and integration tests"
 cargo test --workspace
 # The end-to-end tests use the same (debug) binaries: no second build.

@@ -112,28 +112,16 @@ fn status(sev: u8, args: core::fmt::Arguments<'_>) -> Outbound {
     Outbound::StatusText { severity: sev, text: t.buf }
 }
 
-// Frames are decoded into a small batch and handled after the decoder
-// returns (no copy of the decoder per call). The shortest frame is 8 bytes,
-// so one chunk plus the decoder's buffer completes at most BATCH frames.
-const RX_CHUNK: usize = 64;
-const BATCH: usize = (2 * MAX_FRAME_LEN + RX_CHUNK) / 8 + 1;
-type Batch = [Option<(u8, u8, Inbound)>; BATCH];
-
-fn decode_chunk(decoder: &mut Decoder, chunk: &[u8], info: &mut RxInfo) -> Batch {
-    let mut batch = [None; BATCH];
-    let mut n = 0;
-    decoder.push(chunk, |f: Frame<'_>| {
-        info.frames += 1;
-        if info.version != Some(MavlinkVersion::V2) {
-            info.version = Some(f.version);
-        }
-        // BATCH bounds what one chunk can complete; never index past it.
-        if n < BATCH {
-            batch[n] = Some((f.system_id, f.component_id, decode(&f)));
-            n += 1;
-        }
-    });
-    batch
+/// The next frame of `input` through `decoder`, decoded, and what `info`
+/// keeps of it.
+fn next_message(decoder: &mut Decoder, input: &mut &[u8], info: &mut RxInfo) -> Option<(u8, u8, Inbound)> {
+    let (sys, comp, msg, version) =
+        decoder.pull(input, |f: Frame<'_>| (f.system_id, f.component_id, decode(&f), f.version))?;
+    info.frames += 1;
+    if info.version != Some(MavlinkVersion::V2) {
+        info.version = Some(version);
+    }
+    Some((sys, comp, msg))
 }
 
 fn name_str(name: &[u8; 16]) -> &str {
@@ -216,9 +204,9 @@ impl Vehicle {
     pub fn receive(&mut self, now_us: u64, bytes: &[u8]) -> RxInfo {
         self.now_us = now_us;
         let mut info = RxInfo::default();
-        for chunk in bytes.chunks(RX_CHUNK) {
-            let batch = decode_chunk(&mut self.decoder, chunk, &mut info);
-            self.handle_batch(now_us, batch);
+        let mut input = bytes;
+        while let Some((sys, comp, msg)) = next_message(&mut self.decoder, &mut input, &mut info) {
+            self.handle(now_us, sys, comp, msg);
         }
         info
     }
@@ -229,18 +217,12 @@ impl Vehicle {
         self.now_us = now_us;
         let mut info = RxInfo::default();
         let before = decoder.stats();
-        for chunk in bytes.chunks(RX_CHUNK) {
-            let batch = decode_chunk(decoder, chunk, &mut info);
-            self.handle_batch(now_us, batch);
+        let mut input = bytes;
+        while let Some((sys, comp, msg)) = next_message(decoder, &mut input, &mut info) {
+            self.handle(now_us, sys, comp, msg);
         }
         self.links_rx.add(&decoder.stats().since(&before));
         info
-    }
-
-    fn handle_batch(&mut self, now_us: u64, batch: Batch) {
-        for (sys, comp, msg) in batch.into_iter().flatten() {
-            self.handle(now_us, sys, comp, msg);
-        }
     }
 
     /// The newest HIL_SENSOR reading (HIL mode), taken once.

@@ -122,6 +122,106 @@ impl CycleTimer {
     }
 }
 
+/// Formats into the UART (bench reports).
+struct UartText<'a>(&'a mut CmsdkUart);
+
+impl core::fmt::Write for UartText<'_> {
+    fn write_str(&mut self, s: &str) -> core::fmt::Result {
+        let mut b = s.as_bytes();
+        while !b.is_empty() {
+            let n = self.0.write(b);
+            b = &b[n..];
+        }
+        Ok(())
+    }
+}
+
+/// Bytes per measured stream of the decoder bench.
+const BENCH_STREAM_LEN: usize = 16 * 1024;
+
+/// The frame decoder's cost on the target, for `tests/bench/decoder_icount.py`:
+/// a stream of 0xFE bytes, random bytes and valid frames, each pushed in
+/// 64-byte chunks (as the UART loop does) through the decoder alone and
+/// through `Vehicle::receive` (decoding and handling), timed with SysTick.
+/// Under `-icount shift=0` a nanosecond is an instruction, so it prints
+/// instructions per byte (to a fortieth of a byte's worth: SysTick counts
+/// 40 ns) and ends with `done`.
+pub fn decoder_bench() -> ! {
+    use crate::link::framer::{Decoder, MAX_FRAME_LEN, encode_frame};
+    use crate::vehicle::Vehicle;
+    use core::fmt::Write as _;
+    use mavlink::{MavlinkVersion, MessageData, dialects::common as m};
+
+    let cp = cortex_m::Peripherals::take().expect("taken once, at boot");
+    let timer = CycleTimer::start(cp.SYST);
+    let mut uart = CmsdkUart::uart0();
+    let mut stream = [0u8; BENCH_STREAM_LEN];
+    let mut vehicle = Vehicle::new(&Airframe::quad_plus(), ParamSet::default(), VehicleConfig::default())
+        .expect("the default parameters design every controller");
+    for case in ["0xfe", "random", "valid"] {
+        match case {
+            "0xfe" => stream.fill(0xFE),
+            "random" => {
+                let mut x = 0x2545_F491u32;
+                for b in stream.iter_mut() {
+                    x ^= x << 13;
+                    x ^= x >> 17;
+                    x ^= x << 5;
+                    *b = x as u8;
+                }
+            }
+            _ => {
+                // ATTITUDE and HEARTBEAT frames back to back, as a ground
+                // station's stream of small messages.
+                let mut payload = [0u8; 255];
+                let mut frame = [0u8; MAX_FRAME_LEN];
+                let mut at = 0;
+                let mut seq = 0u8;
+                while at < BENCH_STREAM_LEN {
+                    let (id, extra, n) = if seq.is_multiple_of(2) {
+                        let a =
+                            m::ATTITUDE_DATA { time_boot_ms: seq as u32, roll: 0.1, pitch: -0.2, ..Default::default() };
+                        (m::ATTITUDE_DATA::ID, m::ATTITUDE_DATA::EXTRA_CRC, a.ser(MavlinkVersion::V2, &mut payload))
+                    } else {
+                        let h = m::HEARTBEAT_DATA { mavtype: m::MavType::MAV_TYPE_GCS, ..Default::default() };
+                        (m::HEARTBEAT_DATA::ID, m::HEARTBEAT_DATA::EXTRA_CRC, h.ser(MavlinkVersion::V2, &mut payload))
+                    };
+                    let len = encode_frame(&mut frame, MavlinkVersion::V2, seq, 255, 190, id, extra, &payload[..n])
+                        .unwrap_or(0);
+                    let take = len.min(BENCH_STREAM_LEN - at);
+                    stream[at..at + take].copy_from_slice(&frame[..take]);
+                    at += take;
+                    seq = seq.wrapping_add(1);
+                }
+            }
+        }
+        let mut decoder = Decoder::default();
+        let mut frames = 0u32;
+        let t0 = timer.now();
+        for chunk in stream.chunks(64) {
+            decoder.push(chunk, |_| frames += 1);
+        }
+        let decoder_ns = timer.elapsed_ns(t0);
+        let t0 = timer.now();
+        for chunk in stream.chunks(64) {
+            vehicle.receive(0, chunk);
+        }
+        let receive_ns = timer.elapsed_ns(t0);
+        let per_byte = |ns: u32| ns as f32 / BENCH_STREAM_LEN as f32;
+        let _ = writeln!(
+            UartText(&mut uart),
+            "decoder {case} bytes {BENCH_STREAM_LEN} frames {frames} decoder_ns {decoder_ns} receive_ns {receive_ns} \
+             decoder_per_byte {:.1} receive_per_byte {:.1}",
+            per_byte(decoder_ns),
+            per_byte(receive_ns)
+        );
+    }
+    let _ = writeln!(UartText(&mut uart), "done");
+    loop {
+        cortex_m::asm::wfi();
+    }
+}
+
 /// The firmware-in-the-loop main loop.
 pub fn run() -> ! {
     let cp = cortex_m::Peripherals::take().expect("taken once, at boot");

@@ -165,8 +165,25 @@ impl Decoder {
 
     /// Feed bytes; `on_frame` is called for every checked frame.
     pub fn push(&mut self, mut bytes: &[u8], mut on_frame: impl FnMut(Frame<'_>)) {
-        self.stats.bytes_in += bytes.len() as u64;
-        while !bytes.is_empty() {
+        while self.pull(&mut bytes, &mut on_frame).is_some() {}
+    }
+
+    /// The next checked frame, taking bytes from the front of `input` as
+    /// they are needed: `f` sees the frame and its result is returned.
+    /// `None` once `input` is used up with no frame complete (what remains
+    /// of a frame is kept for the next call). Frames are handed over one at
+    /// a time, so a caller can act on each between calls.
+    pub fn pull<R>(&mut self, input: &mut &[u8], f: impl FnOnce(Frame<'_>) -> R) -> Option<R> {
+        loop {
+            if let Some((at, total)) = self.next_frame() {
+                let r = f(frame(&self.buf[at..at + total]));
+                self.drop_before(at + total, total);
+                return Some(r);
+            }
+            self.settle();
+            if input.is_empty() {
+                return None;
+            }
             if self.end == BUF_LEN {
                 self.compact();
             }
@@ -176,11 +193,11 @@ impl Decoder {
                 self.stats.bytes_skipped += BUF_LEN as u32;
                 *self = Self { stats: self.stats, ..Self::default() };
             }
-            let n = (BUF_LEN - self.end).min(bytes.len());
-            self.buf[self.end..self.end + n].copy_from_slice(&bytes[..n]);
+            let n = (BUF_LEN - self.end).min(input.len());
+            self.buf[self.end..self.end + n].copy_from_slice(&input[..n]);
             self.end += n;
-            bytes = &bytes[n..];
-            self.drain(&mut on_frame);
+            self.stats.bytes_in += n as u64;
+            *input = &input[n..];
         }
     }
 
@@ -196,12 +213,13 @@ impl Decoder {
         self.start = 0;
     }
 
-    fn drain(&mut self, on_frame: &mut impl FnMut(Frame<'_>)) {
+    /// The position and length of the next complete candidate that checks,
+    /// if the bytes here hold one.
+    fn next_frame(&mut self) -> Option<(usize, usize)> {
         loop {
             // Candidates whose bytes are all here, oldest first: the first
             // that checks is a frame, those that do not are dropped.
             let mut i = 0;
-            let mut found = None;
             while i < self.n_candidates {
                 let (at, total) = self.candidates[i];
                 let (at, total) = (at as usize, total as usize);
@@ -211,25 +229,23 @@ impl Decoder {
                 }
                 self.stats.bytes_checksummed += total as u64;
                 if checksum_ok(&self.buf[at..at + total]) {
-                    found = Some((i, at, total));
-                    break;
+                    // Older candidates still waiting were garbage.
+                    self.stats.crc_errors += i as u32;
+                    self.stats.frames += 1;
+                    return Some((at, total));
                 }
                 self.stats.crc_errors += 1;
                 self.remove_candidate(i);
             }
-            if let Some((i, at, total)) = found {
-                // Older candidates still waiting were garbage.
-                self.stats.crc_errors += i as u32;
-                self.stats.frames += 1;
-                on_frame(frame(&self.buf[at..at + total]));
-                self.drop_before(at + total, total);
-                continue;
-            }
             if !self.scan_more() {
-                break;
+                return None;
             }
         }
-        // Nothing before the oldest candidate (or the scan) can start a frame.
+    }
+
+    /// Drop what cannot start a frame: everything before the oldest
+    /// candidate, or before the scan when there is none.
+    fn settle(&mut self) {
         let keep_from = if self.n_candidates > 0 { self.candidates[0].0 as usize } else { self.scan };
         self.stats.bytes_skipped += (keep_from - self.start) as u32;
         self.start = keep_from;
