@@ -1,0 +1,261 @@
+//! Failsafe and automatic-disarm timings on the vehicle's clock, sans-io:
+//! the flight core stepped every 10 ms with a chosen IMU reading and inputs.
+//! For several values of each timeout the action is not taken two samples
+//! before the timeout and is taken by the first sample after it; the descent
+//! is at the thrust and for the time set; an enable of 0 never triggers; a
+//! failsafe clears only as README's "Safety" says.
+
+use common::airframe::Airframe;
+use common::frame::Quat;
+use common::param::{self as p, ParamId, ParamSet};
+use fc::commander::failsafe::FailsafeReason;
+use fc::core::{FlightCore, OffboardSetpoint, StepInput};
+use fc::hal::{ImuReading, RcFrame, SensorFault};
+
+const DT_US: u64 = 10_000;
+const HOVER: f32 = 0.2749;
+/// What the IMU reads at rest, level, and in steady level flight.
+const LEVEL: ImuReading = ImuReading { gyro_frd_rad_s: [0.0; 3], accel_frd_m_s2: [0.0, 0.0, -9.80665] };
+
+/// Inputs given at every sample of a run.
+#[derive(Clone, Copy, Default)]
+struct Feed {
+    heartbeat: bool,
+    /// SET_ATTITUDE_TARGET level at this thrust.
+    offboard: Option<f32>,
+    /// MANUAL_CONTROL at this z (0..1000).
+    manual: Option<i16>,
+    /// An RC receiver frame at this throttle pulse.
+    rc_throttle_us: Option<u16>,
+    imu_fails: bool,
+}
+
+struct Rig {
+    core: FlightCore,
+    t_us: u64,
+}
+
+impl Rig {
+    fn new(set: &[(ParamId, f32)]) -> Self {
+        let mut ps = ParamSet::default();
+        for &(id, v) in set {
+            ps.set(id, v).unwrap();
+        }
+        let mut rig = Rig { core: FlightCore::new(&Airframe::quad_plus(), &ps).unwrap(), t_us: 0 };
+        // Align on the ground.
+        for _ in 0..300 {
+            rig.step(Feed { heartbeat: true, ..Feed::default() });
+        }
+        rig
+    }
+
+    fn step(&mut self, f: Feed) {
+        self.t_us += DT_US;
+        let t = self.t_us;
+        if f.heartbeat {
+            self.core.gcs_heartbeat(t);
+        }
+        if let Some(thrust) = f.offboard {
+            let sp = OffboardSetpoint {
+                attitude: Some(Quat::from_array([1.0, 0.0, 0.0, 0.0])),
+                body_rate_rad_s: [Some(0.0); 3],
+                thrust: Some(thrust),
+            };
+            assert!(self.core.offboard_setpoint(t, sp));
+        }
+        if let Some(z) = f.manual {
+            self.core.manual_control(t, 0, 0, z, 0);
+        }
+        let rc = f.rc_throttle_us.map(|thr| RcFrame { pulses_us: [1500, 1500, thr, 1500, 1500, 1500] });
+        let imu = if f.imu_fails { Err(SensorFault::Timeout) } else { Ok(LEVEL) };
+        self.core.step(&StepInput { time_us: t, imu, rc });
+    }
+
+    /// Armed by command, then flown on `feed` for a second (thrust above
+    /// half of hover: in the air).
+    fn fly(&mut self, feed: Feed) {
+        // Armed with the same inputs at low thrust, as arming requires.
+        let low = Feed {
+            offboard: feed.offboard.map(|_| 0.0),
+            manual: feed.manual.map(|_| 0),
+            rc_throttle_us: feed.rc_throttle_us.map(|_| 1000),
+            ..feed
+        };
+        self.step(low);
+        self.core.arm(self.t_us).expect("arms");
+        for _ in 0..100 {
+            self.step(feed);
+        }
+        assert!(self.core.armed() && self.core.telemetry().failsafe.is_none());
+    }
+
+    /// Step on `feed` until `done`; the time it became true.
+    fn until(&mut self, feed: Feed, max_s: f64, done: impl Fn(&FlightCore) -> bool) -> Option<u64> {
+        for _ in 0..(max_s * 100.0) as usize {
+            self.step(feed);
+            if done(&self.core) {
+                return Some(self.t_us);
+            }
+        }
+        None
+    }
+
+    fn failsafe(&self) -> Option<FailsafeReason> {
+        self.core.telemetry().failsafe.map(|f| f.reason)
+    }
+}
+
+/// `at` is not two samples before `from + timeout` and by one sample after it.
+fn bracketed(what: &str, from_us: u64, at_us: u64, timeout_s: f32) {
+    let timeout_us = (timeout_s as f64 * 1e6).round() as u64;
+    let after = at_us - from_us;
+    assert!(
+        after > timeout_us.saturating_sub(2 * DT_US) && after <= timeout_us + DT_US,
+        "{what}: acted {after} us after the cause, timeout {timeout_us} us"
+    );
+}
+
+const IN_AIR: f32 = 0.3;
+
+#[test]
+fn rc_loss_acts_at_fs_rc_timeout() {
+    for timeout in [0.2f32, 0.5, 1.35, 4.0] {
+        let mut r = Rig::new(&[(p::FS_RC_TIMEOUT, timeout)]);
+        let rc = Feed { rc_throttle_us: Some(1500), ..Feed::default() };
+        r.fly(rc);
+        let lost = r.t_us;
+        let at = r.until(Feed::default(), 10.0, |c| c.telemetry().failsafe.is_some()).expect("failsafe");
+        bracketed("FS_RC_TIMEOUT", lost, at, timeout);
+        assert_eq!(r.failsafe(), Some(FailsafeReason::RcLoss));
+    }
+}
+
+#[test]
+fn ground_station_loss_acts_at_fs_gcs_timeout_and_never_when_disabled() {
+    for timeout in [0.5f32, 2.0, 5.0, 12.5] {
+        let mut r = Rig::new(&[(p::FS_GCS_TIMEOUT, timeout)]);
+        r.fly(Feed { heartbeat: true, offboard: Some(IN_AIR), ..Feed::default() });
+        let lost = r.t_us;
+        let no_heartbeat = Feed { offboard: Some(IN_AIR), ..Feed::default() };
+        let at = r.until(no_heartbeat, 20.0, |c| c.telemetry().failsafe.is_some()).expect("failsafe");
+        bracketed("FS_GCS_TIMEOUT", lost, at, timeout);
+        assert_eq!(r.failsafe(), Some(FailsafeReason::GcsLoss));
+    }
+    let mut r = Rig::new(&[(p::FS_GCS_ENABLE, 0.0)]);
+    r.fly(Feed { heartbeat: true, offboard: Some(IN_AIR), ..Feed::default() });
+    let no_heartbeat = Feed { offboard: Some(IN_AIR), ..Feed::default() };
+    assert_eq!(r.until(no_heartbeat, 60.0, |c| c.telemetry().failsafe.is_some()), None, "FS_GCS_ENABLE = 0");
+    assert!(r.core.armed());
+}
+
+#[test]
+fn setpoint_loss_acts_at_com_of_loss_t_while_heartbeats_continue() {
+    for timeout in [0.1f32, 1.0, 3.3] {
+        for manual in [false, true] {
+            let mut r = Rig::new(&[(p::COM_OF_LOSS_T, timeout)]);
+            let feed = match manual {
+                false => Feed { heartbeat: true, offboard: Some(IN_AIR), ..Feed::default() },
+                true => Feed { heartbeat: true, manual: Some((IN_AIR * 1000.0) as i16), ..Feed::default() },
+            };
+            r.fly(feed);
+            let lost = r.t_us;
+            let heartbeats = Feed { heartbeat: true, ..Feed::default() };
+            let at = r.until(heartbeats, 10.0, |c| c.telemetry().failsafe.is_some()).expect("failsafe");
+            bracketed(if manual { "COM_OF_LOSS_T manual" } else { "COM_OF_LOSS_T offboard" }, lost, at, timeout);
+            assert_eq!(r.failsafe(), Some(FailsafeReason::OffboardLoss));
+        }
+    }
+}
+
+#[test]
+fn the_descent_is_at_fs_desc_thr_for_fs_desc_time_then_it_disarms() {
+    for (fraction, time) in [(0.85f32, 10.0f32), (0.5, 3.0), (0.95, 0.5)] {
+        let mut r = Rig::new(&[(p::FS_DESC_THR, fraction), (p::FS_DESC_TIME, time)]);
+        r.fly(Feed { heartbeat: true, offboard: Some(IN_AIR), ..Feed::default() });
+        let hb = Feed { heartbeat: true, ..Feed::default() };
+        let entered = r.until(hb, 5.0, |c| c.telemetry().failsafe.is_some()).expect("failsafe");
+        let sp = r.core.telemetry().setpoint;
+        assert!((sp.thrust - fraction * HOVER).abs() < 1e-6, "descent thrust {} for {fraction}", sp.thrust);
+        assert_eq!((sp.euler_rad[0], sp.euler_rad[1]), (0.0, 0.0), "levelled");
+        let disarmed = r.until(hb, 200.0, |c| !c.armed()).expect("disarms");
+        bracketed("FS_DESC_TIME", entered, disarmed, time);
+        let pulses = r.core.telemetry().outputs.esc_pulse_us;
+        assert!(pulses.iter().all(|&p| p <= 1000), "motors off: {pulses:?}");
+    }
+}
+
+#[test]
+fn the_imu_fault_failsafe_acts_on_the_tenth_failed_read() {
+    let mut r = Rig::new(&[]);
+    let feed = Feed { heartbeat: true, offboard: Some(IN_AIR), ..Feed::default() };
+    r.fly(feed);
+    let failing = Feed { imu_fails: true, ..feed };
+    for _ in 0..9 {
+        r.step(failing);
+        assert_eq!(r.failsafe(), None, "nine failed reads are not a fault yet");
+    }
+    r.step(failing);
+    assert_eq!(r.failsafe(), Some(FailsafeReason::ImuFault));
+}
+
+#[test]
+fn on_the_ground_never_taken_off_it_disarms_at_com_disarm_prflt() {
+    for timeout in [1.0f32, 4.5, 10.0] {
+        let mut r = Rig::new(&[(p::COM_DISARM_PRFLT, timeout)]);
+        let hb = Feed { heartbeat: true, ..Feed::default() };
+        r.step(hb);
+        r.core.arm(r.t_us).unwrap();
+        let armed = r.t_us;
+        let at = r.until(hb, 20.0, |c| !c.armed()).expect("disarms");
+        bracketed("COM_DISARM_PRFLT", armed, at, timeout);
+    }
+}
+
+#[test]
+fn after_a_flight_at_rest_on_the_ground_it_disarms_at_com_disarm_land() {
+    for timeout in [0.1f32, 2.0, 7.5] {
+        let mut r = Rig::new(&[(p::COM_DISARM_LAND, timeout)]);
+        r.fly(Feed { heartbeat: true, offboard: Some(IN_AIR), ..Feed::default() });
+        let down = Feed { heartbeat: true, offboard: Some(0.0), ..Feed::default() };
+        r.step(down);
+        let landed = r.t_us;
+        let at = r.until(down, 20.0, |c| !c.armed()).expect("disarms");
+        bracketed("COM_DISARM_LAND", landed - DT_US, at, timeout);
+    }
+}
+
+#[test]
+fn a_failsafe_clears_only_on_a_fresh_setpoint_from_a_working_link() {
+    // Setpoint loss: heartbeats alone do not clear it; a new setpoint does.
+    let mut r = Rig::new(&[]);
+    r.fly(Feed { heartbeat: true, offboard: Some(IN_AIR), ..Feed::default() });
+    let hb = Feed { heartbeat: true, ..Feed::default() };
+    r.until(hb, 5.0, |c| c.telemetry().failsafe.is_some()).expect("failsafe");
+    for _ in 0..50 {
+        r.step(hb);
+    }
+    assert_eq!(r.failsafe(), Some(FailsafeReason::OffboardLoss), "heartbeats alone do not clear it");
+    r.step(Feed { heartbeat: true, offboard: Some(IN_AIR), ..Feed::default() });
+    assert_eq!(r.failsafe(), None, "a fresh setpoint clears it");
+    assert!(r.core.armed());
+
+    // Ground-station loss: setpoints without heartbeats do not clear it.
+    let mut r = Rig::new(&[]);
+    r.fly(Feed { heartbeat: true, offboard: Some(IN_AIR), ..Feed::default() });
+    let setpoints = Feed { offboard: Some(IN_AIR), ..Feed::default() };
+    r.until(setpoints, 10.0, |c| c.telemetry().failsafe.is_some()).expect("failsafe");
+    for _ in 0..50 {
+        r.step(setpoints);
+    }
+    assert_eq!(r.failsafe(), Some(FailsafeReason::GcsLoss), "setpoints alone do not clear it");
+    r.step(Feed { heartbeat: true, offboard: Some(IN_AIR), ..Feed::default() });
+    assert_eq!(r.failsafe(), None, "heartbeats back and a fresh setpoint clear it");
+
+    // RC loss: a fresh RC frame clears it.
+    let mut r = Rig::new(&[]);
+    let rc = Feed { rc_throttle_us: Some(1500), ..Feed::default() };
+    r.fly(rc);
+    r.until(Feed::default(), 5.0, |c| c.telemetry().failsafe.is_some()).expect("failsafe");
+    r.step(rc);
+    assert_eq!(r.failsafe(), None, "a fresh RC frame clears it");
+}
