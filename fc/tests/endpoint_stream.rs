@@ -80,8 +80,8 @@ fn every_chunk_size_gives_the_same_replies() {
 
 #[test]
 fn a_mavproxy_telemetry_log_decodes_without_checksum_errors() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/fixtures/mavproxy-session.tlog");
-    let data = std::fs::read(path).expect("the MAVProxy fixture in shared/fixtures");
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mavproxy-session.tlog");
+    let data = std::fs::read(path).expect("the MAVProxy fixture in fc/tests/fixtures");
     // Records: 8-byte big-endian time, then one frame.
     let (mut at, mut records, mut last_us) = (0, 0, 0u64);
     let mut d = Decoder::default();

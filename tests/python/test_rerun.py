@@ -11,7 +11,8 @@ import pytest
 
 from conftest import free_tcp_port
 
-rr_exp = pytest.importorskip("rerun.experimental", reason="rerun-sdk is pinned in requirements.txt")
+# Imported, not skipped: a moved API must fail the suite (rerun-sdk is pinned).
+import rerun.experimental as rr_exp  # noqa: E402
 
 
 def rerun_cli():
