@@ -5,105 +5,11 @@
 //! is at the thrust and for the time set; an enable of 0 never triggers; a
 //! failsafe clears only as README's "Safety" says.
 
-use common::airframe::Airframe;
-use common::frame::Quat;
-use common::param::{self as p, ParamId, ParamSet};
+mod support;
+
+use common::param as p;
 use fc::commander::failsafe::FailsafeReason;
-use fc::core::{FlightCore, OffboardSetpoint, StepInput};
-use fc::hal::{ImuReading, RcFrame, SensorFault};
-
-const DT_US: u64 = 10_000;
-const HOVER: f32 = 0.2749;
-/// What the IMU reads at rest, level, and in steady level flight.
-const LEVEL: ImuReading = ImuReading { gyro_frd_rad_s: [0.0; 3], accel_frd_m_s2: [0.0, 0.0, -9.80665] };
-
-/// Inputs given at every sample of a run.
-#[derive(Clone, Copy, Default)]
-struct Feed {
-    heartbeat: bool,
-    /// SET_ATTITUDE_TARGET level at this thrust.
-    offboard: Option<f32>,
-    /// MANUAL_CONTROL at this z (0..1000).
-    manual: Option<i16>,
-    /// An RC receiver frame at this throttle pulse.
-    rc_throttle_us: Option<u16>,
-    imu_fails: bool,
-}
-
-struct Rig {
-    core: FlightCore,
-    t_us: u64,
-}
-
-impl Rig {
-    fn new(set: &[(ParamId, f32)]) -> Self {
-        let mut ps = ParamSet::default();
-        for &(id, v) in set {
-            ps.set(id, v).unwrap();
-        }
-        let mut rig = Rig { core: FlightCore::new(&Airframe::quad_plus(), &ps).unwrap(), t_us: 0 };
-        // Align on the ground.
-        for _ in 0..300 {
-            rig.step(Feed { heartbeat: true, ..Feed::default() });
-        }
-        rig
-    }
-
-    fn step(&mut self, f: Feed) {
-        self.t_us += DT_US;
-        let t = self.t_us;
-        if f.heartbeat {
-            self.core.gcs_heartbeat(t);
-        }
-        if let Some(thrust) = f.offboard {
-            let sp = OffboardSetpoint {
-                attitude: Some(Quat::from_array([1.0, 0.0, 0.0, 0.0])),
-                body_rate_rad_s: [Some(0.0); 3],
-                thrust: Some(thrust),
-            };
-            assert!(self.core.offboard_setpoint(t, sp));
-        }
-        if let Some(z) = f.manual {
-            self.core.manual_control(t, 0, 0, z, 0);
-        }
-        let rc = f.rc_throttle_us.map(|thr| RcFrame { pulses_us: [1500, 1500, thr, 1500, 1500, 1500] });
-        let imu = if f.imu_fails { Err(SensorFault::Timeout) } else { Ok(LEVEL) };
-        self.core.step(&StepInput { time_us: t, imu, rc });
-    }
-
-    /// Armed by command, then flown on `feed` for a second (thrust above
-    /// half of hover: in the air).
-    fn fly(&mut self, feed: Feed) {
-        // Armed with the same inputs at low thrust, as arming requires.
-        let low = Feed {
-            offboard: feed.offboard.map(|_| 0.0),
-            manual: feed.manual.map(|_| 0),
-            rc_throttle_us: feed.rc_throttle_us.map(|_| 1000),
-            ..feed
-        };
-        self.step(low);
-        self.core.arm(self.t_us).expect("arms");
-        for _ in 0..100 {
-            self.step(feed);
-        }
-        assert!(self.core.armed() && self.core.telemetry().failsafe.is_none());
-    }
-
-    /// Step on `feed` until `done`; the time it became true.
-    fn until(&mut self, feed: Feed, max_s: f64, done: impl Fn(&FlightCore) -> bool) -> Option<u64> {
-        for _ in 0..(max_s * 100.0) as usize {
-            self.step(feed);
-            if done(&self.core) {
-                return Some(self.t_us);
-            }
-        }
-        None
-    }
-
-    fn failsafe(&self) -> Option<FailsafeReason> {
-        self.core.telemetry().failsafe.map(|f| f.reason)
-    }
-}
+use support::rig::{DT_US, Feed, HOVER, Rig};
 
 /// `at` is not two samples before `from + timeout` and by one sample after it.
 fn bracketed(what: &str, from_us: u64, at_us: u64, timeout_s: f32) {

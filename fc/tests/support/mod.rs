@@ -2,6 +2,8 @@
 //! tests: client frames in, replies out, the simulated plant responding.
 #![allow(dead_code)]
 
+pub mod rig;
+
 use common::airframe::Airframe;
 use common::frame::{Euler, Quat};
 use common::param::ParamSet;

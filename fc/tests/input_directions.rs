@@ -1,0 +1,242 @@
+//! Every input path moves the vehicle its way: MANUAL_CONTROL's x, y, z and
+//! r on both airframes (flown on their plants), each RC stick with the
+//! default mapping and remapped, the dead band, the arm and disarm gestures,
+//! and each arming refusal (the vehicle stays disarmed, motors stopped).
+
+mod support;
+
+use common::param::{self as p, ParamSet};
+use common::plant::tiltrotor::TiltAirframe;
+use common::plant::{ImuSpec, PlantConfig};
+use fc::commander::arming::ArmRefusal;
+use fc::hal::{ImuReading, RcFrame};
+use fc::link::framer::MAX_FRAME_LEN;
+use fc::link::outbound::Encoder;
+use fc::sitl::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
+use fc::sitl::sim::{Sim, TiltSim};
+use fc::vehicle::{Vehicle, VehicleConfig};
+use mavlink::MavlinkVersion;
+use mavlink::dialects::common as m;
+use support::rig::{Feed, Rig};
+use support::{command, frame, heartbeat};
+
+/// Either airframe on its plant, driven through its MAVLink endpoint.
+enum Craft {
+    Plus(Box<Sim>),
+    Tilt(Box<TiltSim>),
+}
+
+impl Craft {
+    fn new(tilt: bool) -> Self {
+        let plant = PlantConfig { imu: ImuSpec { noisy: false, ..ImuSpec::default() }, ..PlantConfig::default() };
+        let cfg = VehicleConfig::default();
+        if tilt {
+            let table = gain_table_from_json(SHIPPED_GAIN_TABLE).unwrap();
+            let mut ps = ParamSet::default();
+            ps.set(p::CTRL_TYPE, p::controller::SCHEDULED as f32).unwrap();
+            Craft::Tilt(Box::new(TiltSim::new(TiltAirframe::quad_tilt(), &table, &plant, ps, cfg).unwrap()))
+        } else {
+            let af = common::airframe::Airframe::quad_plus();
+            Craft::Plus(Box::new(Sim::new(af, plant, ParamSet::default(), cfg).unwrap()))
+        }
+    }
+
+    fn vehicle(&mut self) -> &mut Vehicle {
+        match self {
+            Craft::Plus(s) => &mut s.vehicle,
+            Craft::Tilt(s) => &mut s.vehicle,
+        }
+    }
+
+    fn time_us(&self) -> u64 {
+        match self {
+            Craft::Plus(s) => s.time_us(),
+            Craft::Tilt(s) => s.time_us(),
+        }
+    }
+
+    /// True roll, pitch, yaw (FRD/NED) in degrees.
+    fn attitude_deg(&self) -> [f64; 3] {
+        let e = match self {
+            Craft::Plus(s) => s.plant.state().attitude.to_euler(),
+            Craft::Tilt(s) => s.plant.state().attitude.to_euler(),
+        };
+        [e.roll_rad.to_degrees(), e.pitch_rad.to_degrees(), e.yaw_rad.to_degrees()]
+    }
+
+    fn send(&mut self, msg: &m::MavMessage) {
+        let t = self.time_us();
+        self.vehicle().receive(t, &frame(msg, MavlinkVersion::V2));
+    }
+
+    fn run(&mut self, samples: usize, each: impl Fn(&mut Self)) {
+        let mut out = [0u8; MAX_FRAME_LEN];
+        let mut enc = Encoder::default();
+        for _ in 0..samples {
+            each(self);
+            if self.time_us().is_multiple_of(500_000) {
+                self.send(&heartbeat());
+            }
+            match self {
+                Craft::Plus(s) => drop(s.step()),
+                Craft::Tilt(s) => drop(s.step()),
+            }
+            let v = self.vehicle();
+            while let Some(msg) = v.pop() {
+                v.encode(&msg, &mut enc, &mut out);
+            }
+        }
+    }
+}
+
+fn manual(x: i16, y: i16, z: i16, r: i16) -> m::MavMessage {
+    m::MavMessage::MANUAL_CONTROL(m::MANUAL_CONTROL_DATA { x, y, z, r, target: 1, ..Default::default() })
+}
+
+/// Aligned, armed on MANUAL_CONTROL, and climbing on its z.
+fn airborne(tilt: bool) -> Craft {
+    let mut c = Craft::new(tilt);
+    c.run(200, |c| c.send(&manual(0, 0, 0, 0)));
+    c.send(&command(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    c.run(1, |c| c.send(&manual(0, 0, 0, 0)));
+    assert!(c.vehicle().core().armed());
+    c.run(100, |c| c.send(&manual(0, 0, 330, 0)));
+    c
+}
+
+#[test]
+fn manual_control_moves_both_airframes_the_way_of_each_stick() {
+    for tilt in [false, true] {
+        // (x, y, r), axis, expected sign: y rolls right side down, x
+        // forward lowers the nose, r turns the nose right.
+        for (x, y, r, axis, sign, what) in [
+            (0, 400, 0, 0, 1.0, "y right: roll right"),
+            (0, -400, 0, 0, -1.0, "y left: roll left"),
+            (400, 0, 0, 1, -1.0, "x forward: nose down"),
+            (-400, 0, 0, 1, 1.0, "x back: nose up"),
+            (0, 0, 300, 2, 1.0, "r right: nose right"),
+            (0, 0, -300, 2, -1.0, "r left: nose left"),
+        ] {
+            let mut c = airborne(tilt);
+            let before = c.attitude_deg()[axis];
+            c.run(60, |c| c.send(&manual(x, y, 300, r)));
+            let moved = c.attitude_deg()[axis] - before;
+            assert!(moved * sign > 3.0, "{}: {what}, moved {moved} deg", if tilt { "quad-tilt" } else { "quad-plus" });
+        }
+        // z: more thrust climbs, less descends.
+        let mut c = airborne(tilt);
+        let thrust = |c: &mut Craft| c.vehicle().core().telemetry().setpoint.thrust;
+        c.run(1, |c| c.send(&manual(0, 0, 600, 0)));
+        assert!((thrust(&mut c) - 0.6).abs() < 1e-6, "z 600 is thrust 0.6");
+        c.run(1, |c| c.send(&manual(0, 0, -500, 0)));
+        assert_eq!(thrust(&mut c), 0.0, "negative z is no thrust, never reverse");
+    }
+}
+
+fn rc_frame(ch: &[(usize, u16)]) -> RcFrame {
+    let mut f = RcFrame { pulses_us: [1500, 1500, 1000, 1500, 1500, 1500] };
+    for &(i, v) in ch {
+        f.pulses_us[i] = v;
+    }
+    f
+}
+
+/// The setpoint one RC frame gives: roll, pitch (rad), thrust, yaw rate (rad/s).
+fn rc_setpoint(r: &mut Rig, f: RcFrame) -> [f32; 4] {
+    r.step(Feed { rc: Some(f), ..Feed::default() });
+    let sp = r.core.telemetry().setpoint;
+    [sp.euler_rad[0], sp.euler_rad[1], sp.thrust, sp.rate_frd_rad_s[2]]
+}
+
+#[test]
+fn each_rc_stick_and_its_remapping_commands_its_own_axis() {
+    // Default mapping: channels 1-4 are roll, pitch, throttle, yaw; then
+    // remapped to yaw, throttle, pitch, roll on channels 1-4.
+    for (map, [roll_ch, pitch_ch, thr_ch, yaw_ch]) in
+        [([1.0, 2.0, 3.0, 4.0], [0, 1, 2, 3]), ([4.0, 3.0, 2.0, 1.0], [3, 2, 1, 0])]
+    {
+        let mut r = Rig::new(&[
+            (p::RC_MAP_ROLL, map[0]),
+            (p::RC_MAP_PITCH, map[1]),
+            (p::RC_MAP_THR, map[2]),
+            (p::RC_MAP_YAW, map[3]),
+        ]);
+        let centred = |extra: &[(usize, u16)]| {
+            let mut all = vec![(roll_ch, 1500), (pitch_ch, 1500), (thr_ch, 1000), (yaw_ch, 1500)];
+            all.extend_from_slice(extra);
+            rc_frame(&all)
+        };
+        let s = rc_setpoint(&mut r, centred(&[(roll_ch, 1800)]));
+        assert!(s[0] > 0.1 && s[1] == 0.0 && s[3] == 0.0, "{map:?} roll stick right: {s:?}");
+        let s = rc_setpoint(&mut r, centred(&[(roll_ch, 1200)]));
+        assert!(s[0] < -0.1, "{map:?} roll stick left: {s:?}");
+        // A pitch stick pushed forward (a longer pulse) lowers the nose.
+        let s = rc_setpoint(&mut r, centred(&[(pitch_ch, 1800)]));
+        assert!(s[1] < -0.1 && s[0] == 0.0, "{map:?} pitch stick forward: {s:?}");
+        let s = rc_setpoint(&mut r, centred(&[(thr_ch, 1750)]));
+        assert!((s[2] - 0.75).abs() < 1e-3, "{map:?} throttle at 1750 us: {s:?}");
+        let s = rc_setpoint(&mut r, centred(&[(yaw_ch, 1800)]));
+        assert!(s[3] > 0.1 && s[0] == 0.0, "{map:?} yaw stick right: {s:?}");
+        // Inside the dead band (10 us): nothing.
+        let s = rc_setpoint(&mut r, centred(&[(roll_ch, 1509), (pitch_ch, 1491), (yaw_ch, 1505)]));
+        assert_eq!([s[0], s[1], s[3]], [0.0, 0.0, 0.0], "{map:?} dead band: {s:?}");
+        let s = rc_setpoint(&mut r, centred(&[(roll_ch, 1520)]));
+        assert!(s[0] > 0.0, "{map:?} just past the dead band: {s:?}");
+    }
+}
+
+#[test]
+fn the_stick_gestures_arm_and_disarm() {
+    let mut r = Rig::new(&[]);
+    let arm = Feed { rc: Some(rc_frame(&[(3, 2000)])), ..Feed::default() };
+    let at = r.until(arm, 3.0, |c| c.armed()).expect("throttle low, yaw right arms");
+    assert!(r.core.armed());
+    let disarm = Feed { rc: Some(rc_frame(&[(3, 1000)])), ..Feed::default() };
+    let off = r.until(disarm, 3.0, |c| !c.armed()).expect("throttle low, yaw left disarms");
+    assert!(off - at >= 1_000_000);
+    let pulses = r.core.telemetry().outputs.esc_pulse_us;
+    assert!(pulses.iter().all(|&p| p <= 1000), "motors stopped: {pulses:?}");
+}
+
+#[test]
+fn each_arming_refusal_keeps_the_vehicle_disarmed_with_its_motors_stopped() {
+    let hb = Feed { heartbeat: true, ..Feed::default() };
+    let check = |r: &mut Rig, want: ArmRefusal| {
+        assert_eq!(r.core.arm(r.t_us), Err(want));
+        r.step(Feed::default());
+        assert!(!r.core.armed());
+        let pulses = r.core.telemetry().outputs.esc_pulse_us;
+        assert!(pulses.iter().all(|&p| p <= 1000), "{want:?}: motors stopped {pulses:?}");
+    };
+    // No ground station and no RC.
+    let mut r = Rig::new(&[]);
+    for _ in 0..600 {
+        r.step(Feed::default());
+    }
+    check(&mut r, ArmRefusal::NoLink);
+    // Tilted 20 deg (the accelerometer sees it) against ARM_MAX_TILT = 10.
+    let mut r = Rig::new(&[]);
+    let g = 9.80665f32;
+    let tilted = ImuReading {
+        gyro_frd_rad_s: [0.0; 3],
+        accel_frd_m_s2: [0.0, g * 20f32.to_radians().sin(), -g * 20f32.to_radians().cos()],
+    };
+    for _ in 0..600 {
+        r.step(Feed { imu: Some(tilted), ..hb });
+    }
+    check(&mut r, ArmRefusal::NotLevel);
+    // Throttle up.
+    let mut r = Rig::new(&[]);
+    r.step(Feed { offboard: Some(0.5), ..hb });
+    check(&mut r, ArmRefusal::ThrottleHigh);
+    // The IMU failing.
+    let mut r = Rig::new(&[]);
+    r.step(Feed { imu_fails: true, ..hb });
+    check(&mut r, ArmRefusal::ImuUnhealthy);
+    // Not aligned yet: a fresh core.
+    let mut r = Rig::new(&[]);
+    r.core = fc::core::FlightCore::new(&common::airframe::Airframe::quad_plus(), &ParamSet::default()).unwrap();
+    r.core.gcs_heartbeat(r.t_us);
+    r.step(hb);
+    check(&mut r, ArmRefusal::NotAligned);
+}
