@@ -53,7 +53,7 @@ if [[ ! -x .venv/bin/python || "$(cat .venv/requirements.sha256 2>/dev/null)" !=
     echo "$want" >.venv/requirements.sha256
 fi
 step "end-to-end tests against fc-sitl, gcs and the firmware on QEMU (pymavlink, MAVProxy, MAVSDK, rerun, socat)"
-.venv/bin/python -m pytest -q tests/python
+.venv/bin/python -m pytest -q --durations=15 tests/python
 
 step "the dashboard in headless Chromium (playwright-core)"
 (cd tests/browser && npm ci --no-audit --no-fund --silent)

@@ -197,6 +197,15 @@ class Link:
         self.pump(seconds)
         return len(self.messages(type, since=mark)) / (time.monotonic() - start)
 
+    def vehicle_rate(self, type, seconds):
+        """Messages of `type` (one with time_boot_ms) per second of the
+        vehicle's clock, over the next `seconds` of wall time."""
+        mark = self.mark()
+        self.pump(seconds)
+        got = self.messages(type, since=mark)
+        assert len(got) >= 2, f"{len(got)} {type} in {seconds} s"
+        return (len(got) - 1) / ((got[-1].time_boot_ms - got[0].time_boot_ms) / 1000)
+
     def command(self, command, *params, timeout=3.0):
         """COMMAND_LONG to the vehicle; returns its COMMAND_ACK."""
         p = list(params) + [0.0] * (7 - len(params))

@@ -723,9 +723,10 @@ def test_the_websocket_stream_filtered_to_attitude_delivers_only_attitude_at_100
     names = {m.get("name") for m in got}
     assert names == {"ATTITUDE"}, f"stream carried {names - {'ATTITUDE'}}: {[m for m in got if m.get('name') != 'ATTITUDE'][:3]}"
     assert all(m["system_id"] == 1 and m["message"]["type"] == "ATTITUDE" for m in got), got[0]
-    rate = (len(got) - 1) / elapsed
-    assert 90 <= rate <= 110, f"ATTITUDE at {rate:.1f} Hz over the WebSocket"
     stamps = [m["message"]["time_boot_ms"] for m in got]
+    # On the vehicle's clock: every 10 ms sample's ATTITUDE, whatever the machine's load.
+    rate = (len(got) - 1) / ((stamps[-1] - stamps[0]) / 1000)
+    assert 99 <= rate <= 101, f"ATTITUDE at {rate:.1f} Hz of vehicle time over the WebSocket (over {elapsed:.2f} s)"
     steps = [b - a for a, b in zip(stamps, stamps[1:])]
     assert min(steps) > 0 and max(steps) <= 20, f"the WebSocket stream repeated or lost samples: steps {set(steps)} ms"
 

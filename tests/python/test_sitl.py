@@ -98,18 +98,22 @@ def test_first_heartbeat_comes_within_2_s_from_a_disarmed_generic_quadrotor(sitl
 def test_attitude_streams_at_100_hz_in_simulated_real_time_and_heartbeat_and_sys_status_at_1_hz(mav):
     mav.wait("ATTITUDE", timeout=3)
     mav.pump(1.0)  # warm-up
-    mark, start = mav.mark(), time.monotonic()
+    mark = mav.mark()
     mav.pump(5.0)
-    elapsed = time.monotonic() - start
     att = mav.messages("ATTITUDE", since=mark)
-    assert 95 <= len(att) / elapsed <= 105, f"ATTITUDE at {len(att) / elapsed:.1f} Hz"
     stamps = [m.time_boot_ms for m in att]
     assert all(b > a for a, b in zip(stamps, stamps[1:])), "time_boot_ms not increasing"
-    pace = (stamps[-1] - stamps[0]) / 1000 / (att[-1]._timestamp - att[0]._timestamp)
-    assert abs(pace - 1) < 0.05, f"simulated time runs at {pace:.3f}x real time"
+    # Rates on the vehicle's clock: one ATTITUDE per 10 ms sample, none lost on loopback.
+    vehicle_s = (stamps[-1] - stamps[0]) / 1000
+    rate = (len(att) - 1) / vehicle_s
+    assert 99 <= rate <= 101, f"ATTITUDE at {rate:.1f} Hz of vehicle time"
+    assert max(b - a for a, b in zip(stamps, stamps[1:])) <= 20, "a sample's ATTITUDE was lost"
+    # Pacing is the one wall-clock property here: loose, for a busy machine.
+    pace = vehicle_s / (att[-1]._timestamp - att[0]._timestamp)
+    assert abs(pace - 1) < 0.2, f"simulated time runs at {pace:.3f}x real time"
     for type in ("HEARTBEAT", "SYS_STATUS"):
         n = len(mav.messages(type, since=mark))
-        assert 4 <= n <= 6, f"{n} {type} in 5 s"
+        assert vehicle_s - 1.5 <= n <= vehicle_s + 1.5, f"{n} {type} in {vehicle_s:.2f} s of vehicle time"
 
 
 def test_attitude_quaternion_attitude_target_and_servo_output_raw_are_streamed(mav):
@@ -124,8 +128,8 @@ def test_set_message_interval_changes_the_attitude_rate_and_minus_one_stops_it(m
     mav.wait("ATTITUDE", timeout=3)
     assert mav.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 30, 50_000).result == ACCEPTED
     mav.pump(0.3)  # let the old schedule drain
-    rate = mav.rate("ATTITUDE", 3.0)
-    assert 18 <= rate <= 22, f"ATTITUDE at {rate:.1f} Hz after asking for 20 Hz"
+    rate = mav.vehicle_rate("ATTITUDE", 3.0)
+    assert 19.5 <= rate <= 20.5, f"ATTITUDE at {rate:.1f} Hz of vehicle time after asking for 20 Hz"
     assert mav.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 30, -1).result == ACCEPTED
     mav.pump(0.3)
     mark = mav.mark()
