@@ -102,6 +102,18 @@ fn the_imu_fault_failsafe_acts_on_the_tenth_failed_read() {
     }
     r.step(failing);
     assert_eq!(r.failsafe(), Some(FailsafeReason::ImuFault));
+    // With no attitude the "+" quad flies on open loop: the four ESCs equal
+    // (no differential thrust to tip it) at the descent thrust, not stopped;
+    // disarmed when the descent time is over.
+    let entered = r.t_us;
+    r.step(failing);
+    let t = r.core.telemetry();
+    assert!(!t.imu_healthy && t.armed && t.control == [0.0; 3], "{t:?}");
+    let pulses = t.outputs.esc_pulse_us;
+    assert!(pulses.iter().all(|&p| p == pulses[0] && p > 1100), "level open-loop descent: {pulses:?}");
+    assert!((t.setpoint.thrust - 0.85 * HOVER).abs() < 1e-6);
+    let disarmed = r.until(failing, 15.0, |c| !c.armed()).expect("disarms");
+    bracketed("FS_DESC_TIME on an IMU fault", entered, disarmed, 10.0);
 }
 
 #[test]

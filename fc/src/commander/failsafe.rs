@@ -21,9 +21,9 @@ pub enum FailsafeReason {
 impl fmt::Display for FailsafeReason {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
-            FailsafeReason::RcLoss => "Failsafe: RC lost, levelling and descending",
-            FailsafeReason::GcsLoss => "Failsafe: ground station lost, levelling and descending",
-            FailsafeReason::OffboardLoss => "Failsafe: setpoints lost, levelling and descending",
+            FailsafeReason::RcLoss => "Failsafe: RC lost; levelling, descending",
+            FailsafeReason::GcsLoss => "Failsafe: ground station lost; level, descend",
+            FailsafeReason::OffboardLoss => "Failsafe: setpoints lost; level, descend",
             FailsafeReason::ImuFault => "Failsafe: IMU fault, descending",
         })
     }
@@ -72,5 +72,32 @@ pub fn age_s(now_us: u64, then_us: Option<u64>) -> f32 {
     match then_us {
         Some(t) => now_us.saturating_sub(t) as f32 * 1e-6,
         None => f32::INFINITY,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// STATUSTEXT carries 50 characters: every message fits whole.
+    #[test]
+    fn every_message_fits_a_statustext() {
+        use core::fmt::Write as _;
+        let mut texts = std::vec::Vec::new();
+        for r in
+            [FailsafeReason::RcLoss, FailsafeReason::GcsLoss, FailsafeReason::OffboardLoss, FailsafeReason::ImuFault]
+        {
+            let mut s = std::string::String::new();
+            write!(s, "{r}").unwrap();
+            texts.push(s);
+        }
+        for d in [AutoDisarm::NoTakeoff, AutoDisarm::Landed, AutoDisarm::FailsafeOnGround, AutoDisarm::DescentOver] {
+            let mut s = std::string::String::new();
+            write!(s, "{d}").unwrap();
+            texts.push(s);
+        }
+        for t in texts {
+            assert!(t.len() <= 50, "{t:?} is {} characters", t.len());
+        }
     }
 }
