@@ -26,3 +26,4 @@ pub mod plant;
 pub mod real;
 pub mod record;
 pub mod rng;
+pub mod signing;

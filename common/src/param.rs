@@ -313,6 +313,18 @@ impl ParamSet {
         8 + 20 * PARAMS.len() + 4
     }
 
+    /// The length of the valid parameter image at the start of `data` (what
+    /// follows it is another record's, e.g. the signing key's).
+    pub fn image_len(data: &[u8]) -> Option<usize> {
+        if data.len() < 12 || &data[..4] != b"VTP1" {
+            return None;
+        }
+        let n = u32::from_le_bytes(data[4..8].try_into().ok()?) as usize;
+        let end = n.checked_mul(20)?.checked_add(8)?;
+        let crc = data.get(end..end.checked_add(4)?)?;
+        (crc32(&data[..end]).to_le_bytes() == crc).then_some(end + 4)
+    }
+
     /// Read stored values; entries with unknown names or invalid values are
     /// skipped (their defaults stay). Returns how many were applied, or
     /// `None` if the data is not a valid parameter image.
@@ -490,6 +502,17 @@ mod tests {
         assert_eq!(other.decode(&buf[..n]), None, "a flipped bit must be caught by the CRC");
         assert_eq!(other, ParamSet::default());
         assert_eq!(other.decode(&buf[..10]), None);
+    }
+
+    #[test]
+    fn an_image_followed_by_more_data_still_loads_and_tells_its_length() {
+        let mut buf = [0xA5u8; ParamSet::encoded_len() + 48];
+        let n = ParamSet::default().encode(&mut buf).unwrap();
+        assert_eq!(ParamSet::image_len(&buf), Some(n));
+        assert_eq!(ParamSet::default().decode(&buf), Some(PARAMS.len()), "trailing data is not the image's");
+        buf[n - 1] ^= 1;
+        assert_eq!(ParamSet::image_len(&buf), None);
+        assert_eq!(ParamSet::image_len(&buf[..n - 1]), None);
     }
 
     #[test]

@@ -32,7 +32,7 @@ use crate::hal::{ByteLink, ParamStorage};
 use crate::link::framer::MAX_FRAME_LEN;
 use crate::link::outbound::{Encoder, LoopStats, Outbound, severity};
 use crate::mixer::Outputs;
-use crate::vehicle::{Vehicle, VehicleConfig};
+use crate::vehicle::{IMAGE_LEN, Vehicle, VehicleConfig};
 use common::airframe::Airframe;
 use common::param::ParamSet;
 
@@ -113,13 +113,15 @@ impl Firmware {
             origin =
                 if params.decode(stored).is_some() { ParamOrigin::Stored } else { ParamOrigin::DefaultsAfterBadImage };
         }
-        let vehicle = match Vehicle::new(af, params, cfg) {
+        let mut vehicle = match Vehicle::new(af, params, cfg) {
             Ok(v) => v,
             Err(_) => {
                 origin = ParamOrigin::DefaultsAfterBadImage;
                 Vehicle::new(af, ParamSet::default(), cfg).expect("the default parameters design every controller")
             }
         };
+        // The signing key stored after the parameters, if any.
+        vehicle.restore_signing(stored);
         let mut fw = Self {
             vehicle,
             encoder: Encoder::default(),
@@ -224,7 +226,7 @@ impl Firmware {
         if !self.vehicle.store_pending() || self.vehicle.core().armed() {
             return;
         }
-        let mut image = [0u8; ParamSet::encoded_len()];
+        let mut image = [0u8; IMAGE_LEN];
         if let Some(n) = self.vehicle.take_param_image(&mut image)
             && storage.store(&image[..n]).is_err()
         {

@@ -4,10 +4,22 @@
 //! arrived, [`Vehicle::step`] once per sample with the sensors, and
 //! [`Vehicle::pop`] + [`Vehicle::encode`] to send what it queued. It owns no
 //! I/O, allocates nothing, and is the same on the Due, in QEMU and in SITL.
+//!
+//! MAVLink 2 message signing: SETUP_SIGNING is taken only from a
+//! [`Channel::Direct`] link (a serial cable: the Due's USB port, `fc-sitl
+//! --mavlink serial:`), the secure link the specification wants keys shared
+//! over, never from the network. With a key, every frame sent is signed and
+//! every frame received must be correctly signed, with a timestamp after its
+//! stream's last; the exceptions are RADIO_STATUS (telemetry radios insert
+//! it and cannot sign) and SETUP_SIGNING on the direct link, so that the
+//! cable can always set a new key. The key and timestamp are stored after
+//! the parameters ([`IMAGE_LEN`]).
 
+use crate::commander::arming::ArmRefusal;
 use crate::core::{CoreEvent, DisarmRefusal, FlightCore, OffboardSetpoint, StepInput};
 use crate::hal::{ImuReading, RcFrame};
-use crate::link::framer::{Decoder, Frame, MAX_FRAME_LEN, RxStats};
+use crate::link::dedupe::RecentCommands;
+use crate::link::framer::{Decoder, Frame, MAX_FRAME_LEN, RxStats, sign_frame};
 use crate::link::inbound::{Inbound, Target, decode};
 use crate::link::outbound::{Context, Encoder, LoopStats, Outbound, result, severity};
 use crate::link::telemetry::Streams;
@@ -15,6 +27,7 @@ use crate::mixer::Outputs;
 use common::airframe::Airframe;
 use common::frame::Quat;
 use common::param::{PARAMS, ParamError, ParamId, ParamSet, ParamType, find_bytes, locked_while_armed};
+use common::signing::{self, RADIO_STATUS_ID, Refusal, SETUP_SIGNING_ID, Signing, SigningKey};
 use core::fmt::Write as _;
 use mavlink::MavlinkVersion;
 
@@ -31,6 +44,74 @@ pub mod cmd {
 }
 
 const QUEUE_LEN: usize = 64;
+
+/// Signed streams (sender, link id) remembered for replay checks.
+pub const SIGNING_STREAMS: usize = 8;
+
+/// The largest stored image: the parameters, then the signing key and timestamp.
+pub const IMAGE_LEN: usize = ParamSet::encoded_len() + signing::STORED_LEN;
+
+/// The kind of link bytes arrive on, which decides where a signing key may be set.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Channel {
+    /// A serial cable: SETUP_SIGNING is taken here.
+    Direct,
+    /// A network link (UDP), which others may reach: SETUP_SIGNING is refused.
+    Network,
+}
+
+/// Frames refused under message signing since boot.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SigningStats {
+    pub unsigned: u32,
+    pub bad_signature: u32,
+    /// Correctly signed, but replayed or with a stale timestamp.
+    pub replayed: u32,
+    /// SETUP_SIGNING from a network link.
+    pub setup_refused: u32,
+}
+
+impl SigningStats {
+    pub fn total(&self) -> u32 {
+        self.unsigned.wrapping_add(self.bad_signature).wrapping_add(self.replayed).wrapping_add(self.setup_refused)
+    }
+}
+
+/// The vehicle's signing state: the key's [`Signing`], and the local clock
+/// that moves its timestamp (the timestamp at `at_us` of boot time).
+#[derive(Clone, Debug)]
+struct VehicleSigning {
+    signing: Signing<SIGNING_STREAMS>,
+    clock: (u64, u64),
+    /// Stored with the parameters (a key set by SETUP_SIGNING or loaded).
+    persist: bool,
+}
+
+/// Whether a checked frame from `channel` may be acted on.
+fn admit(signing: &mut Option<VehicleSigning>, stats: &mut SigningStats, channel: Channel, f: &Frame<'_>) -> bool {
+    if f.message_id == SETUP_SIGNING_ID {
+        // The key comes over the cable, signed or not (a lost key must not
+        // lock the owner out); never from the network.
+        if channel == Channel::Direct {
+            return true;
+        }
+        stats.setup_refused += 1;
+        return false;
+    }
+    let Some(s) = signing else { return true };
+    match s.signing.check(f.raw) {
+        Ok(()) => true,
+        Err(Refusal::Unsigned) if f.message_id == RADIO_STATUS_ID => true,
+        Err(r) => {
+            match r {
+                Refusal::Unsigned => stats.unsigned += 1,
+                Refusal::BadSignature => stats.bad_signature += 1,
+                Refusal::Replayed => stats.replayed += 1,
+            }
+            false
+        }
+    }
+}
 
 /// How the vehicle presents itself.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -113,10 +194,32 @@ fn status(sev: u8, args: core::fmt::Arguments<'_>) -> Outbound {
 }
 
 /// The next frame of `input` through `decoder`, decoded, and what `info`
-/// keeps of it.
-fn next_message(decoder: &mut Decoder, input: &mut &[u8], info: &mut RxInfo) -> Option<(u8, u8, Inbound)> {
-    let (sys, comp, msg, version) =
-        decoder.pull(input, |f: Frame<'_>| (f.system_id, f.component_id, decode(&f), f.version))?;
+/// keeps of it; a frame signing refuses is decoded as ignored (it still
+/// counts as the peer's, so that its client keeps hearing the vehicle).
+#[allow(clippy::too_many_arguments)]
+fn next_message(
+    decoder: &mut Decoder,
+    signing: &mut Option<VehicleSigning>,
+    stats: &mut SigningStats,
+    recent: &mut RecentCommands,
+    now_us: u64,
+    channel: Channel,
+    input: &mut &[u8],
+    info: &mut RxInfo,
+) -> Option<(u8, u8, Inbound)> {
+    let (sys, comp, msg, version) = decoder.pull(input, |f: Frame<'_>| {
+        // The frame's checksum, just after its payload (before any signature).
+        let crc_at = if f.version == MavlinkVersion::V2 { 10 } else { 6 } + f.payload.len();
+        let checksum = u16::from_le_bytes([f.raw[crc_at], f.raw[crc_at + 1]]);
+        let msg = if !admit(signing, stats, channel, &f)
+            || recent.repeat(f.system_id, f.component_id, f.message_id, f.sequence, checksum, now_us)
+        {
+            Inbound::Ignored(f.message_id)
+        } else {
+            decode(&f)
+        };
+        (f.system_id, f.component_id, msg, f.version)
+    })?;
     info.frames += 1;
     if info.version != Some(MavlinkVersion::V2) {
         info.version = Some(version);
@@ -147,6 +250,11 @@ pub struct Vehicle {
     loop_stats: LoopStats,
     /// The scheduled LQR's active set last reported, and when.
     scheduled_report: (Option<u8>, u64),
+    /// MAVLink 2 signing, once a key is set.
+    signing: Option<VehicleSigning>,
+    signing_stats: SigningStats,
+    /// Commands and parameter writes seen lately (network duplicates dropped).
+    recent: RecentCommands,
 }
 
 impl Vehicle {
@@ -173,6 +281,9 @@ impl Vehicle {
             now_us: 0,
             loop_stats: LoopStats::default(),
             scheduled_report: (None, 0),
+            signing: None,
+            signing_stats: SigningStats::default(),
+            recent: RecentCommands::default(),
         }
     }
 
@@ -200,29 +311,132 @@ impl Vehicle {
         self.queue.dropped
     }
 
-    /// Bytes from the board's link, at `now_us`.
+    /// Bytes from the board's link (its serial port: [`Channel::Direct`]), at `now_us`.
     pub fn receive(&mut self, now_us: u64, bytes: &[u8]) -> RxInfo {
         self.now_us = now_us;
         let mut info = RxInfo::default();
         let mut input = bytes;
-        while let Some((sys, comp, msg)) = next_message(&mut self.decoder, &mut input, &mut info) {
+        while let Some((sys, comp, msg)) = next_message(
+            &mut self.decoder,
+            &mut self.signing,
+            &mut self.signing_stats,
+            &mut self.recent,
+            now_us,
+            Channel::Direct,
+            &mut input,
+            &mut info,
+        ) {
             self.handle(now_us, sys, comp, msg);
         }
         info
     }
 
-    /// Bytes from one of several links, each with its own decoder (so a
-    /// frame split across reads of one link is not lost to another's bytes).
+    /// Bytes from one of several network links ([`Channel::Network`]), each
+    /// with its own decoder (so a frame split across reads of one link is
+    /// not lost to another's bytes).
     pub fn receive_on(&mut self, decoder: &mut Decoder, now_us: u64, bytes: &[u8]) -> RxInfo {
+        self.receive_on_channel(decoder, Channel::Network, now_us, bytes)
+    }
+
+    /// Bytes from one of several links of the given kind, with its own decoder.
+    pub fn receive_on_channel(&mut self, decoder: &mut Decoder, channel: Channel, now_us: u64, bytes: &[u8]) -> RxInfo {
         self.now_us = now_us;
         let mut info = RxInfo::default();
         let before = decoder.stats();
         let mut input = bytes;
-        while let Some((sys, comp, msg)) = next_message(decoder, &mut input, &mut info) {
+        while let Some((sys, comp, msg)) = next_message(
+            decoder,
+            &mut self.signing,
+            &mut self.signing_stats,
+            &mut self.recent,
+            now_us,
+            channel,
+            &mut input,
+            &mut info,
+        ) {
             self.handle(now_us, sys, comp, msg);
         }
         self.links_rx.add(&decoder.stats().since(&before));
         info
+    }
+
+    /// Whether a signing key is set.
+    pub fn signing(&self) -> bool {
+        self.signing.is_some()
+    }
+
+    /// The current signing timestamp, with a key.
+    pub fn signing_timestamp(&self) -> Option<u64> {
+        self.signing.as_ref().map(|s| s.signing.timestamp())
+    }
+
+    pub fn signing_stats(&self) -> SigningStats {
+        self.signing_stats
+    }
+
+    /// A clock's signing timestamp (10 us since 2015; a board with a real
+    /// clock gives it): the vehicle's never goes back.
+    pub fn signing_clock(&mut self, timestamp: u64) {
+        if let Some(s) = &mut self.signing {
+            s.signing.advance_to(timestamp);
+        }
+    }
+
+    /// Take the signing key stored after the parameters in `image` (as
+    /// [`Vehicle::take_param_image`] writes it); an image without one, or
+    /// with a damaged one, leaves signing off.
+    pub fn restore_signing(&mut self, image: &[u8]) -> bool {
+        let stored = ParamSet::image_len(image).and_then(|n| signing::load_stored(&image[n..]));
+        match stored {
+            Some((key, timestamp)) if !key.is_zero() => {
+                self.set_key(key, timestamp, true);
+                true
+            }
+            _ => false,
+        }
+    }
+
+    fn set_key(&mut self, key: SigningKey, timestamp: u64, persist: bool) {
+        let signing = Signing::new(key, timestamp);
+        self.signing = Some(VehicleSigning { signing, clock: (timestamp, self.now_us), persist });
+    }
+
+    /// Sign with `key` from `timestamp` on, without storing it (a key the
+    /// program that runs the vehicle holds already); an all-zero key turns
+    /// signing off.
+    pub fn use_signing_key(&mut self, key: SigningKey, timestamp: u64) {
+        if key.is_zero() {
+            self.signing = None;
+        } else {
+            self.set_key(key, timestamp, false);
+        }
+    }
+
+    /// SETUP_SIGNING (from the direct link): a new key, or signing off.
+    fn setup_signing(&mut self, key: [u8; 32], initial_timestamp: u64) {
+        let key = SigningKey(key);
+        if self.core.armed() {
+            self.queue.push(Outbound::status_text(severity::WARNING, "SETUP_SIGNING refused: armed"));
+            return;
+        }
+        if key.is_zero() {
+            if initial_timestamp != 0 {
+                self.queue.push(Outbound::status_text(
+                    severity::WARNING,
+                    "SETUP_SIGNING: a zero key turns signing off only with timestamp 0",
+                ));
+                return;
+            }
+            self.signing = None;
+            self.store_pending = true;
+            self.queue.push(Outbound::status_text(severity::INFO, "Signing off"));
+            return;
+        }
+        // The timestamp never goes back, even with a new key.
+        let t = initial_timestamp.max(self.signing_timestamp().unwrap_or(0));
+        self.set_key(key, t, true);
+        self.store_pending = true;
+        self.queue.push(Outbound::status_text(severity::INFO, "Signing on"));
     }
 
     /// The newest HIL_SENSOR reading (HIL mode), taken once.
@@ -308,6 +522,13 @@ impl Vehicle {
             Inbound::HilSensor { time_usec, accel_frd_m_s2, gyro_frd_rad_s } if self.cfg.hil => {
                 self.hil_sensor = Some((time_usec, ImuReading { gyro_frd_rad_s, accel_frd_m_s2 }));
             }
+            // Addressed to this vehicle only: a key is never taken from a broadcast.
+            Inbound::SetupSigning { target, key, initial_timestamp }
+                if target.system == self.cfg.system_id
+                    && (target.component == 0 || target.component == self.cfg.component_id) =>
+            {
+                self.setup_signing(key, initial_timestamp);
+            }
             _ => {}
         }
     }
@@ -354,7 +575,9 @@ impl Vehicle {
             cmd::COMPONENT_ARM_DISARM => {
                 if p[0] == 1.0 {
                     match self.core.arm(self.now_us) {
-                        Ok(()) => self.ack(command, result::ACCEPTED, sys, comp),
+                        // Already armed is what was asked for (a retry whose
+                        // first ACK was lost must not read as a refusal).
+                        Ok(()) | Err(ArmRefusal::AlreadyArmed) => self.ack(command, result::ACCEPTED, sys, comp),
                         Err(r) => {
                             let res = if r.is_temporary() { result::TEMPORARILY_REJECTED } else { result::DENIED };
                             self.ack(command, res, sys, comp);
@@ -414,14 +637,29 @@ impl Vehicle {
         }
     }
 
+    /// With a key, store the timestamp at each disarm: the specification
+    /// wants it stored regularly, and a disarm is when a store may stall the
+    /// loop (a store a minute would wear the Due's flash in days).
+    fn store_signing_time(&mut self) {
+        if self.signing.as_ref().is_some_and(|s| s.persist) {
+            self.store_pending = true;
+        }
+    }
+
     fn flush_events(&mut self) {
         while let Some(e) = self.core.take_event() {
             let msg = match e {
                 CoreEvent::Armed => Outbound::status_text(severity::INFO, "Armed"),
-                CoreEvent::Disarmed => Outbound::status_text(severity::INFO, "Disarmed"),
+                CoreEvent::Disarmed => {
+                    self.store_signing_time();
+                    Outbound::status_text(severity::INFO, "Disarmed")
+                }
                 CoreEvent::FailsafeEntered(r) => status(severity::CRITICAL, format_args!("{r}")),
                 CoreEvent::FailsafeCleared => Outbound::status_text(severity::INFO, "Failsafe cleared"),
-                CoreEvent::AutoDisarmed(why) => status(severity::WARNING, format_args!("{why}")),
+                CoreEvent::AutoDisarmed(why) => {
+                    self.store_signing_time();
+                    status(severity::WARNING, format_args!("{why}"))
+                }
                 CoreEvent::ImuFault => Outbound::status_text(severity::CRITICAL, "IMU fault"),
                 CoreEvent::ArmRefused(r) => status(severity::WARNING, format_args!("{r}")),
             };
@@ -432,6 +670,10 @@ impl Vehicle {
     /// One control sample; queues telemetry and streamed parameters.
     pub fn step(&mut self, input: &StepInput) -> Outputs {
         self.now_us = input.time_us;
+        if let Some(s) = &mut self.signing {
+            let (t0, at_us) = s.clock;
+            s.signing.advance_to(t0 + input.time_us.saturating_sub(at_us) / 10);
+        }
         let out = self.core.step(input);
         self.flush_events();
         // The scheduled LQR's active set as NAMED_VALUE_INT SCHED_SET
@@ -468,8 +710,9 @@ impl Vehicle {
         self.queue.pop()
     }
 
-    /// Encode `msg` for one destination.
-    pub fn encode(&self, msg: &Outbound, encoder: &mut Encoder, out: &mut [u8; MAX_FRAME_LEN]) -> Option<usize> {
+    /// Encode `msg` for one destination; with a signing key, signed (and so
+    /// in MAVLink 2 whatever the peer spoke).
+    pub fn encode(&mut self, msg: &Outbound, encoder: &mut Encoder, out: &mut [u8; MAX_FRAME_LEN]) -> Option<usize> {
         let ctx = Context {
             telemetry: self.core.telemetry(),
             params: &self.params,
@@ -478,8 +721,12 @@ impl Vehicle {
             rx: self.rx_stats(),
             hil: self.cfg.hil,
             loop_stats: self.loop_stats,
+            signing_refused: self.signing_stats.total(),
         };
-        encoder.encode(msg, &ctx, out)
+        let Some(s) = &mut self.signing else { return encoder.encode(msg, &ctx, out) };
+        encoder.version = MavlinkVersion::V2;
+        let n = encoder.encode(msg, &ctx, out)?;
+        sign_frame(out, n, encoder.link_id, &mut s.signing)
     }
 
     /// The board's loop timing over its last window: reported in SYS_STATUS
@@ -497,10 +744,14 @@ impl Vehicle {
         self.store_pending
     }
 
-    /// The parameter image to store; clears the pending flag. Call
-    /// [`Vehicle::store_failed`] if writing it fails.
+    /// The image to store: the parameters, and with a signing key the key
+    /// and current timestamp after them (at most [`IMAGE_LEN`] bytes);
+    /// clears the pending flag. Call [`Vehicle::store_failed`] if writing it fails.
     pub fn take_param_image(&mut self, buf: &mut [u8]) -> Option<usize> {
-        let n = self.params.encode(buf)?;
+        let mut n = self.params.encode(buf)?;
+        if let Some(s) = self.signing.as_ref().filter(|s| s.persist) {
+            n += signing::store(s.signing.key(), s.signing.timestamp(), &mut buf[n..])?;
+        }
         self.store_pending = false;
         Some(n)
     }

@@ -319,3 +319,37 @@ fn a_mavlink1_frame_does_not_downgrade_a_mavlink2_link() {
     });
     assert!(v1 > 20, "a MAVLink 1 peer gets MAVLink 1: {v1}");
 }
+
+#[test]
+fn a_late_network_duplicate_of_an_older_param_set_does_not_revert_a_newer_value() {
+    let mut b = Bench::new(true);
+    b.run(10, heartbeats);
+    let set = |value: f32, seq: u8| {
+        let msg = m::MavMessage::PARAM_SET(m::PARAM_SET_DATA {
+            param_value: value,
+            target_system: 1,
+            target_component: 1,
+            param_id: "PP_OMEGA_N".into(),
+            param_type: m::MavParamType::MAV_PARAM_TYPE_REAL32,
+        });
+        let mut out = Vec::new();
+        let h = mavlink::MavHeader { sequence: seq, ..GCS };
+        mavlink::write_versioned_msg(&mut out, MavlinkVersion::V2, h, &msg).unwrap();
+        out
+    };
+    let older = set(12.5, 10);
+    let t = b.sim.time_us();
+    b.sim.vehicle.receive(t, &older);
+    b.sim.vehicle.receive(t, &set(13.0, 11));
+    b.run(5, heartbeats);
+    // The link delivers the first one again, late.
+    let t = b.sim.time_us();
+    b.sim.vehicle.receive(t, &older);
+    b.run(5, heartbeats);
+    assert_eq!(b.sim.vehicle.params().f32(param::PP_OMEGA_N), 13.0, "the newer value stays");
+    // A sender's retry (a new sequence number) is applied.
+    let t = b.sim.time_us();
+    b.sim.vehicle.receive(t, &set(12.5, 12));
+    b.run(1, |_| {});
+    assert_eq!(b.sim.vehicle.params().f32(param::PP_OMEGA_N), 12.5);
+}

@@ -98,6 +98,15 @@ pub struct Config {
     /// quad-plus, scheduled-lqr on quad-tilt).
     #[arg(long)]
     pub sitl_controller: Option<String>,
+    /// MAVLink 2 signing key: a file (readable by its owner only) of 32 raw
+    /// bytes, 64 hex digits, or a passphrase of 8 or more printable ASCII
+    /// characters without spaces, which becomes the key by SHA-256 as with
+    /// MAVProxy's `signing setup PASSPHRASE`. With it the station signs its
+    /// own frames, drops received frames that are unsigned (RADIO_STATUS
+    /// excepted), badly signed or replayed, counting them per endpoint in
+    /// /api/v1/link, and forwards the others unchanged.
+    #[arg(long, value_name = "FILE")]
+    pub signing_key: Option<PathBuf>,
     /// Airframe of the built-in SITL vehicle: quad-plus or quad-tilt.
     #[arg(long, default_value = "quad-plus")]
     pub sitl_airframe: String,

@@ -5,7 +5,8 @@
 //! router to the ground station's own consumers: the vehicle store and
 //! state ([`vehicle`]), the HTTP API ([`api`]), flight records
 //! ([`records`]) and the telemetry log ([`tlog`]); [`web`] is the dashboard. With no link given, a
-//! SITL vehicle ([`sitl`]) runs in process.
+//! SITL vehicle ([`sitl`]) runs in process. With a key, [`signing`] signs the
+//! station's frames and checks every frame received.
 
 pub mod api;
 pub mod auth;
@@ -15,6 +16,7 @@ pub mod records;
 #[cfg(feature = "rerun")]
 pub mod rerun_sink;
 pub mod router;
+pub mod signing;
 pub mod sitl;
 pub mod tlog;
 pub mod transport;

@@ -35,11 +35,16 @@ async fn run(cfg: Config) -> Result<(), String> {
     if new {
         println!("gcs: API token (stored in {}): {token}", cfg.data_dir.join(gcs::auth::TOKEN_FILE).display());
     }
+    let signer = match &cfg.signing_key {
+        Some(path) => Some(gcs::signing::Signer::new(gcs::signing::load_key(path)?)),
+        None => None,
+    };
     let mut sitl = None;
     let (vehicle_link, airframe) = match &cfg.link {
         Some(l) => (l.clone(), "unknown".to_string()),
         None => {
-            let s = gcs::sitl::Sitl::start(&cfg.data_dir, &cfg.sitl_airframe, cfg.sitl_controller.as_deref())?;
+            let key = signer.as_ref().map(|s| s.key());
+            let s = gcs::sitl::Sitl::start(&cfg.data_dir, &cfg.sitl_airframe, cfg.sitl_controller.as_deref(), key)?;
             let l = LinkSpec::Udp(s.addr);
             sitl = Some(s);
             (l, cfg.sitl_airframe.clone())
@@ -63,6 +68,8 @@ async fn run(cfg: Config) -> Result<(), String> {
             to_router: to_router.clone(),
             stats: stats.clone(),
             peer_timeout: Duration::from_secs_f64(cfg.peer_timeout_s.max(0.5)),
+            signer: signer.clone(),
+            name: spec.to_string(),
         };
         transport::spawn(spec, wiring, rx).map_err(|e| format!("endpoint {spec}: {e}"))?;
         endpoints.push(Endpoint { id: i + 1, name: spec.to_string(), tx, stats });
@@ -91,7 +98,7 @@ async fn run(cfg: Config) -> Result<(), String> {
     let stats: Vec<(String, Arc<EndpointStats>)> =
         endpoints.iter().map(|e| (e.name.clone(), e.stats.clone())).collect();
     tokio::spawn(router::run(router_rx, endpoints, events.clone(), taps));
-    let hub = Hub::new(to_router, events, Store::spawn(store_rx), cfg.system_id);
+    let hub = Hub::new(to_router, events, Store::spawn(store_rx), cfg.system_id).with_signer(signer.clone());
     hub.spawn_heartbeat();
     params::spawn_fetcher(hub.clone());
     let records = Records::new(cfg.data_dir.join("records"), vehicle_link.to_string(), airframe)
@@ -102,6 +109,7 @@ async fn run(cfg: Config) -> Result<(), String> {
         endpoints: Arc::new(stats),
         records,
         link: Arc::new(vehicle_link.to_string()),
+        signing: signer.is_some(),
     };
     let app = api::router(state);
     let listener = tokio::net::TcpListener::bind(cfg.http).await.map_err(|e| format!("HTTP {}: {e}", cfg.http))?;
@@ -109,6 +117,9 @@ async fn run(cfg: Config) -> Result<(), String> {
         "gcs: vehicle link {vehicle_link}; routing to {}",
         specs[1..].iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
     );
+    if signer.is_some() {
+        println!("gcs: MAVLink signing on: own frames signed, unsigned and badly signed frames dropped");
+    }
     println!(
         "gcs: dashboard and API on http://{}/ (API under /api/v1)",
         listener.local_addr().map_err(|e| e.to_string())?

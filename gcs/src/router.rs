@@ -67,6 +67,13 @@ pub struct EndpointStats {
     pub crc_errors: AtomicU64,
     pub unknown_messages: AtomicU64,
     pub seq_gaps: AtomicU64,
+    /// With a signing key: frames dropped for having no signature, a wrong
+    /// one, or a replayed or stale timestamp.
+    pub unsigned: AtomicU64,
+    pub bad_signature: AtomicU64,
+    pub replayed: AtomicU64,
+    /// SETUP_SIGNING frames received (never forwarded).
+    pub setup_signing_dropped: AtomicU64,
     pub connected: AtomicBool,
     rate_mark: std::sync::Mutex<Option<RateMark>>,
 }
@@ -106,6 +113,8 @@ impl EndpointStats {
             "tx_frames": g(&self.tx_frames), "tx_bytes": g(&self.tx_bytes), "tx_dropped": g(&self.tx_dropped),
             "crc_errors": g(&self.crc_errors), "unknown_messages": g(&self.unknown_messages),
             "sequence_gaps": g(&self.seq_gaps),
+            "unsigned": g(&self.unsigned), "bad_signature": g(&self.bad_signature), "replayed": g(&self.replayed),
+            "setup_signing_dropped": g(&self.setup_signing_dropped),
         })
     }
 }

@@ -1,6 +1,7 @@
 //! The built-in SITL vehicle: `fc-sitl run` of the flight controller crate
 //! on a thread of this process, on a loopback UDP port the daemon links to
-//! like any vehicle (the same MAVLink path as a real one).
+//! like any vehicle (the same MAVLink path as a real one). With a signing
+//! key, the vehicle is given the station's key in process (not stored).
 
 use clap::Parser;
 use fc::sitl::run::{RunArgs, param_file_name, run_on};
@@ -24,7 +25,12 @@ pub struct Sitl {
 }
 
 impl Sitl {
-    pub fn start(data_dir: &Path, airframe: &str, controller: Option<&str>) -> Result<Self, String> {
+    pub fn start(
+        data_dir: &Path,
+        airframe: &str,
+        controller: Option<&str>,
+        signing_key: Option<common::signing::SigningKey>,
+    ) -> Result<Self, String> {
         let socket = UdpSocket::bind("127.0.0.1:0").map_err(|e| format!("SITL socket: {e}"))?;
         let addr = socket.local_addr().map_err(|e| e.to_string())?;
         let params = data_dir.join(param_file_name(airframe));
@@ -34,7 +40,8 @@ impl Sitl {
         if let Some(c) = controller {
             argv.extend(["--controller", c]);
         }
-        let args = Wrap::try_parse_from(argv).map_err(|e| e.to_string())?.run;
+        let mut args = Wrap::try_parse_from(argv).map_err(|e| e.to_string())?.run;
+        args.signing_key = signing_key;
         let stop = Arc::new(AtomicBool::new(false));
         let s = stop.clone();
         let thread = std::thread::Builder::new()

@@ -1,6 +1,7 @@
 //! The session's raw traffic as a `.tlog` (what MAVProxy and QGroundControl
 //! write): each record is the 8-byte big-endian Unix time in microseconds
-//! followed by the frame as it was on the wire. Files rotate by size.
+//! followed by the frame as it was on the wire, but for signed frames, which
+//! are logged without their signature. Files rotate by size.
 
 use crate::frame::Frame;
 use std::io::Write;
@@ -13,7 +14,7 @@ use tokio::sync::mpsc;
 pub fn record(f: &Frame, out: &mut Vec<u8>) {
     let us = f.received.duration_since(UNIX_EPOCH).map(|d| d.as_micros() as u64).unwrap_or(0);
     out.extend_from_slice(&us.to_be_bytes());
-    out.extend_from_slice(&f.raw);
+    out.extend_from_slice(&crate::signing::unsigned_copy(&f.raw));
 }
 
 /// Write the frames of `rx` under `dir`, starting a new file past `rotate_bytes`.

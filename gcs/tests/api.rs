@@ -27,6 +27,7 @@ fn app() -> (axum::Router, mpsc::Receiver<gcs::router::Inbound>) {
         endpoints: Arc::new(vec![("udp:test".into(), Default::default())]),
         records,
         link: Arc::new("udp:test".into()),
+        signing: false,
     };
     (router(state), rx)
 }

@@ -12,7 +12,7 @@
 use crate::core::StepInput;
 use crate::firmware::Firmware;
 use crate::hal::{ByteLink, ParamStorage};
-use crate::vehicle::VehicleConfig;
+use crate::vehicle::{IMAGE_LEN, VehicleConfig};
 use common::airframe::Airframe;
 use common::param::ParamSet;
 use core::ptr::{read_volatile, write_volatile};
@@ -81,7 +81,7 @@ impl ByteLink for CmsdkUart {
 /// Parameters kept in RAM: this board has no flash that outlives QEMU.
 #[derive(Debug)]
 pub struct RamStorage {
-    image: [u8; ParamSet::encoded_len()],
+    image: [u8; IMAGE_LEN],
     len: usize,
 }
 
@@ -227,8 +227,8 @@ pub fn run() -> ! {
     let cp = cortex_m::Peripherals::take().expect("taken once, at boot");
     let timer = CycleTimer::start(cp.SYST);
     let mut uart = CmsdkUart::uart0();
-    let mut storage = RamStorage { image: [0; ParamSet::encoded_len()], len: 0 };
-    let mut stored = [0u8; ParamSet::encoded_len()];
+    let mut storage = RamStorage { image: [0; IMAGE_LEN], len: 0 };
+    let mut stored = [0u8; IMAGE_LEN];
     let n = storage.load(&mut stored).unwrap_or(0);
     let cfg = VehicleConfig { hil: true, ..VehicleConfig::default() };
     let mut fw = Firmware::new(&Airframe::quad_plus(), &stored[..n], cfg);

@@ -11,7 +11,7 @@
 //! sequence number only once its payload is in place.
 
 use crate::hal::{FlashError, FlashPages, ParamStorage};
-use common::param::{Crc32, ParamSet};
+use common::param::Crc32;
 
 /// Pages per bank. The parameter table only grows (append-only indices):
 /// 8 pages of 256 B leave room for about twice today's table.
@@ -22,8 +22,8 @@ const MAX_PAGE_SIZE: usize = 256;
 const MAGIC: u32 = u32::from_le_bytes(*b"VTPB");
 const ERASED: u8 = 0xFF;
 
-// The Due's 256-byte pages hold today's image.
-const _: () = assert!(HEADER_LEN + ParamSet::encoded_len() <= BANK_PAGES * MAX_PAGE_SIZE);
+// The Due's 256-byte pages hold today's image (parameters and signing key).
+const _: () = assert!(HEADER_LEN + crate::vehicle::IMAGE_LEN <= BANK_PAGES * MAX_PAGE_SIZE);
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StoreError {
@@ -91,7 +91,7 @@ impl<F: FlashPages> TwoBankStore<F> {
     const FITS: () = {
         assert!(F::PAGE_SIZE >= HEADER_LEN && F::PAGE_SIZE <= MAX_PAGE_SIZE, "unsupported flash page size");
         assert!(2 * BANK_PAGES <= F::PAGE_COUNT, "the flash region holds fewer than two banks");
-        assert!(HEADER_LEN + ParamSet::encoded_len() <= Self::BANK_LEN, "the parameter image does not fit a bank");
+        assert!(HEADER_LEN + crate::vehicle::IMAGE_LEN <= Self::BANK_LEN, "the parameter image does not fit a bank");
     };
 
     pub fn new(flash: F) -> Self {

@@ -6,21 +6,25 @@
 //! implement) is refused at once, before any checksum; every other candidate
 //! is checksummed once, when its claimed length has arrived. While the
 //! oldest candidate waits for its bytes, later candidates are followed too,
-//! so a truncated frame cannot hold back a complete one behind it: the first
-//! complete frame that checks is taken and everything before it dropped.
+//! so a truncated frame cannot hold back a complete one behind it: the
+//! candidate that ends first and checks is taken and everything before it
+//! dropped, the same frames whatever the chunking of the bytes.
 //! Garbage, refused headers and bad checksums are counted. MAVLink 2
-//! signatures are passed on with the frame (not verified here).
+//! signatures are passed on with the frame and checked by the vehicle
+//! ([`crate::vehicle`]); [`sign_frame`] signs an encoded frame.
 
 use super::lengths::payload_len_range;
+use common::signing::{BLOCK_LEN, Signing};
 use mavlink::{MavlinkVersion, Message, dialects::common::MavMessage};
 
 pub const STX_V1: u8 = 0xFE;
 pub const STX_V2: u8 = 0xFD;
 /// Largest frame: MAVLink 2 header, 255-byte payload, CRC, signature.
 pub const MAX_FRAME_LEN: usize = 10 + 255 + 2 + 13;
-const IFLAG_SIGNED: u8 = 0x01;
-/// Candidates followed at once besides the oldest.
-const MAX_CANDIDATES: usize = 8;
+const IFLAG_SIGNED: u8 = common::signing::IFLAG_SIGNED;
+/// Candidates followed at once: every one starts within a frame's length
+/// of the oldest (none is judged past the end of the first to complete).
+const MAX_CANDIDATES: usize = MAX_FRAME_LEN;
 /// Room for a frame and the bytes after it (compacted when full).
 const BUF_LEN: usize = 2 * MAX_FRAME_LEN;
 
@@ -215,31 +219,68 @@ impl Decoder {
 
     /// The position and length of the next complete candidate that checks,
     /// if the bytes here hold one.
+    ///
+    /// Events are taken in the order of the byte that brings them, as if the
+    /// bytes came one at a time: a header is judged when its last byte is
+    /// here, a candidate checked when its last byte is. So the candidate
+    /// that ends first and checks is the frame whatever the chunking (a
+    /// frame inside a longer candidate wins over it, as it would on a serial
+    /// link), and candidates that began before it are dropped.
     fn next_frame(&mut self) -> Option<(usize, usize)> {
         loop {
-            // Candidates whose bytes are all here, oldest first: the first
-            // that checks is a frame, those that do not are dropped.
-            let mut i = 0;
-            while i < self.n_candidates {
-                let (at, total) = self.candidates[i];
-                let (at, total) = (at as usize, total as usize);
-                if at + total > self.end {
-                    i += 1;
+            // Bytes that cannot start a frame, skipped in one go.
+            while self.scan < self.end && self.buf[self.scan] != STX_V1 && self.buf[self.scan] != STX_V2 {
+                self.scan += 1;
+            }
+            // The candidate that ends first (the oldest of those that end together).
+            let mut first: Option<usize> = None;
+            for i in 0..self.n_candidates {
+                let end = |k: usize| self.candidates[k].0 as usize + self.candidates[k].1 as usize;
+                if first.is_none_or(|f| end(i) < end(f)) {
+                    first = Some(i);
+                }
+            }
+            let first_end = first.map_or(usize::MAX, |i| self.candidates[i].0 as usize + self.candidates[i].1 as usize);
+            if self.scan < self.end {
+                let b = self.buf[self.scan];
+                let judged_at = self.scan + if b == STX_V2 { 10 } else { 6 };
+                if judged_at <= first_end {
+                    if judged_at > self.end {
+                        // Its header is not all here, and nothing ends before it.
+                        return None;
+                    }
+                    let at = self.scan;
+                    self.scan += 1;
+                    match header(&self.buf[at..self.end]) {
+                        // Not with the whole header here.
+                        Header::Incomplete => {}
+                        Header::Unknown => self.stats.unknown_messages += 1,
+                        Header::Refused => self.stats.bad_headers += 1,
+                        Header::Plausible(total) => {
+                            // Candidates lie within a frame's length of the oldest.
+                            if self.n_candidates < MAX_CANDIDATES {
+                                self.candidates[self.n_candidates] = (at as u16, total as u16);
+                                self.n_candidates += 1;
+                            }
+                        }
+                    }
                     continue;
                 }
-                self.stats.bytes_checksummed += total as u64;
-                if checksum_ok(&self.buf[at..at + total]) {
-                    // Older candidates still waiting were garbage.
-                    self.stats.crc_errors += i as u32;
-                    self.stats.frames += 1;
-                    return Some((at, total));
-                }
-                self.stats.crc_errors += 1;
-                self.remove_candidate(i);
             }
-            if !self.scan_more() {
+            let i = first?;
+            let (at, total) = (self.candidates[i].0 as usize, self.candidates[i].1 as usize);
+            if at + total > self.end {
                 return None;
             }
+            self.stats.bytes_checksummed += total as u64;
+            if checksum_ok(&self.buf[at..at + total]) {
+                // Those that began before it were garbage.
+                self.stats.crc_errors += i as u32;
+                self.stats.frames += 1;
+                return Some((at, total));
+            }
+            self.stats.crc_errors += 1;
+            self.remove_candidate(i);
         }
     }
 
@@ -254,36 +295,6 @@ impl Decoder {
             self.end = 0;
             self.scan = 0;
         }
-    }
-
-    /// Look at bytes not yet scanned until a candidate is complete, a header
-    /// needs more bytes, or the candidate slots are full; whether a new
-    /// complete candidate is there to check.
-    fn scan_more(&mut self) -> bool {
-        while self.scan < self.end && self.n_candidates < MAX_CANDIDATES {
-            let at = self.scan;
-            let b = self.buf[at];
-            if b != STX_V1 && b != STX_V2 {
-                self.scan += 1;
-                continue;
-            }
-            match header(&self.buf[at..self.end]) {
-                Header::Incomplete => return false,
-                Header::Unknown => self.stats.unknown_messages += 1,
-                Header::Refused => self.stats.bad_headers += 1,
-                Header::Plausible(total) => {
-                    self.candidates[self.n_candidates] = (at as u16, total as u16);
-                    self.n_candidates += 1;
-                    self.scan += 1;
-                    if at + total <= self.end {
-                        return true;
-                    }
-                    continue;
-                }
-            }
-            self.scan += 1;
-        }
-        false
     }
 
     fn remove_candidate(&mut self, i: usize) {
@@ -385,10 +396,76 @@ pub fn encode_frame(
     Some(header + len + 2)
 }
 
+/// Sign the unsigned MAVLink 2 frame `out[..len]` (MAVLink 2 message
+/// signing): set the signed flag, redo the checksum (it covers the flag)
+/// and append the signature block for `link_id`. `None` for a MAVLink 1
+/// frame or one outside the dialect.
+pub fn sign_frame<const N: usize>(
+    out: &mut [u8; MAX_FRAME_LEN],
+    len: usize,
+    link_id: u8,
+    signing: &mut Signing<N>,
+) -> Option<usize> {
+    if len < 12 || out[0] != STX_V2 || out[2] & IFLAG_SIGNED != 0 || len + BLOCK_LEN > MAX_FRAME_LEN {
+        return None;
+    }
+    let extra = crc_extra(u32::from_le_bytes([out[7], out[8], out[9], 0]))?;
+    out[2] |= IFLAG_SIGNED;
+    let sum = crc(&out[1..len - 2], extra);
+    out[len - 2..len].copy_from_slice(&sum.to_le_bytes());
+    let block = signing.sign(link_id, &out[..len]);
+    out[len..len + BLOCK_LEN].copy_from_slice(&block);
+    Some(len + BLOCK_LEN)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use mavlink::MessageData;
+
+    #[test]
+    fn a_signed_frame_is_byte_for_byte_pymavlinks_and_decodes() {
+        use common::signing::SigningKey;
+        // pymavlink 2.4.50, MAVLink.signing with this key on link 3 at
+        // timestamp 0x0123456789AB: ATTITUDE(1234, 0.1, -0.2, 0.3, 0.01, 0.02, 0.03).
+        const PYMAVLINK: &str = "fd1c01000001011e0000d2040000cdcccc3dcdcc4cbe9a99993e0ad7233c0ad7a33c8fc2f53c5103\
+                                 03ab89674523019815235a9be5";
+        let data = ATTITUDE_DATA {
+            time_boot_ms: 1234,
+            roll: 0.1,
+            pitch: -0.2,
+            yaw: 0.3,
+            rollspeed: 0.01,
+            pitchspeed: 0.02,
+            yawspeed: 0.03,
+        };
+        let mut payload = [0u8; 255];
+        let n = data.ser(MavlinkVersion::V2, &mut payload);
+        let mut out = [0u8; MAX_FRAME_LEN];
+        let len = encode_frame(
+            &mut out,
+            MavlinkVersion::V2,
+            0,
+            1,
+            1,
+            ATTITUDE_DATA::ID,
+            ATTITUDE_DATA::EXTRA_CRC,
+            &payload[..n],
+        )
+        .unwrap();
+        let mut signing = Signing::<4>::new(SigningKey::from_passphrase(b"vetor-signing-test"), 0x0123456789AA);
+        let signed = sign_frame(&mut out, len, 3, &mut signing).unwrap();
+        let hex: String = out[..signed].iter().map(|b| format!("{b:02x}")).collect();
+        assert_eq!(hex, PYMAVLINK);
+        let mut d = Decoder::default();
+        let mut raw = Vec::new();
+        d.push(&out[..signed], |f| raw.push(f.raw.to_vec()));
+        assert_eq!(raw, vec![out[..signed].to_vec()], "the signed frame decodes whole");
+        assert_eq!(sign_frame(&mut out, signed, 3, &mut signing), None, "signed once");
+        let v1 = attitude_frame(MavlinkVersion::V1, 0, 0.1);
+        let (mut f, n) = v1;
+        assert_eq!(sign_frame(&mut f, n, 3, &mut signing), None, "MAVLink 1 cannot be signed");
+    }
 
     #[test]
     fn the_checksum_is_the_mavlink_crates_for_every_length_and_extra() {

@@ -78,6 +78,12 @@ pub enum Inbound {
         accel_frd_m_s2: [f32; 3],
         gyro_frd_rad_s: [f32; 3],
     },
+    /// SETUP_SIGNING: a new signing key (all zero with timestamp 0: signing off).
+    SetupSigning {
+        target: Target,
+        key: [u8; 32],
+        initial_timestamp: u64,
+    },
     /// A valid frame of a message the vehicle does not act on.
     Ignored(u32),
 }
@@ -177,6 +183,11 @@ pub fn decode(frame: &Frame<'_>) -> Inbound {
         m::HIL_SENSOR_DATA::ID => {
             Inbound::HilSensor { time_usec: r.u64(0), accel_frd_m_s2: r.f32s(8), gyro_frd_rad_s: r.f32s(20) }
         }
+        m::SETUP_SIGNING_DATA::ID => Inbound::SetupSigning {
+            target: r.target(8),
+            key: core::array::from_fn(|i| r.b[10 + i]),
+            initial_timestamp: r.u64(0),
+        },
         id => Inbound::Ignored(id),
     }
 }

@@ -8,6 +8,7 @@
 //! - [`outbound`]: the messages the vehicle sends and their encoding;
 //! - [`telemetry`]: the stream rates (MAV_CMD_SET_MESSAGE_INTERVAL).
 
+pub mod dedupe;
 pub mod framer;
 pub mod inbound;
 pub mod lengths;

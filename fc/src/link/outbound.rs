@@ -105,6 +105,8 @@ pub struct Context<'a> {
     pub rx: RxStats,
     pub hil: bool,
     pub loop_stats: LoopStats,
+    /// Frames refused by message signing since boot (SYS_STATUS errors_count3).
+    pub signing_refused: u32,
 }
 
 /// How the board's control loop keeps time, over the last report window.
@@ -128,13 +130,16 @@ impl LoopStats {
     }
 }
 
-/// Per-destination encoder state: version and sequence number.
+/// Per-destination encoder state: version, sequence number, and the link
+/// id its frames carry when signed (MAVLink 2 signing keeps one timestamp
+/// stream per sender and link id).
 #[derive(Clone, Copy, Debug)]
 pub struct Encoder {
     pub version: MavlinkVersion,
     sequence: u8,
     /// The peer has spoken MAVLink 2 on this link.
     peer_v2: bool,
+    pub link_id: u8,
 }
 
 impl Default for Encoder {
@@ -183,7 +188,13 @@ const MODE_ARMED: u8 = 128;
 
 impl Encoder {
     pub fn new(version: MavlinkVersion) -> Self {
-        Self { version, sequence: 0, peer_v2: false }
+        Self { version, sequence: 0, peer_v2: false, link_id: 0 }
+    }
+
+    /// The same, its signed frames carrying `link_id`.
+    pub fn with_link_id(mut self, link_id: u8) -> Self {
+        self.link_id = link_id;
+        self
     }
 
     /// The peer sent a frame in `version`: answer in it, except that once
@@ -258,6 +269,7 @@ impl Encoder {
                 w.u16(20, ctx.rx.crc_errors.min(u16::MAX as u32) as u16);
                 w.u16(22, ctx.loop_stats.overruns.min(u16::MAX as u32) as u16);
                 w.u16(24, t.imu_faults.min(u16::MAX as u32) as u16);
+                w.u16(26, ctx.signing_refused.min(u16::MAX as u32) as u16);
                 w.u8(30, 0xFF); // battery remaining unknown (-1)
                 (m::SYS_STATUS_DATA::ID, m::SYS_STATUS_DATA::EXTRA_CRC, 31, 31)
             }
@@ -418,6 +430,7 @@ mod tests {
             rx: RxStats::default(),
             hil: false,
             loop_stats,
+            signing_refused: 0,
         }
     }
 

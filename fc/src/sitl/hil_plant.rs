@@ -6,13 +6,17 @@
 //! firmware's HIL_ACTUATOR_CONTROLS of that sample, and integrates the plant
 //! over the next 10 ms with those ESC commands. Everything else the firmware
 //! sends goes to the UDP clients on `--listen` (learned from what they send,
-//! as `fc-sitl run` does), and what they send goes to the firmware: a ground
-//! station links to the firmware here like to any vehicle.
+//! as `fc-sitl run` does), and what they send goes to the firmware as it
+//! came: a ground station links to the firmware here like to any vehicle,
+//! and this port stands for the firmware's cable. With `--signing-key`, the
+//! plant gives the firmware that key by SETUP_SIGNING at start, over the
+//! UART, and signs its HIL_SENSOR frames.
 
 use super::run::PlantArgs;
 use super::sim::{esc_commands, imu_reading};
-use crate::link::framer::Decoder;
+use crate::link::framer::{Decoder, MAX_FRAME_LEN, sign_frame};
 use common::plant::Plant;
+use common::signing::{Signing, SigningKey};
 use mavlink::dialects::common as m;
 use mavlink::{MavHeader, MavlinkVersion, Message, MessageData};
 use std::io::{ErrorKind, Read, Write};
@@ -45,6 +49,10 @@ pub struct HilPlantArgs {
     /// Forget UDP clients silent for this long [s].
     #[arg(long, default_value_t = 10.0)]
     pub client_timeout_s: f64,
+    /// MAVLink 2 signing key file, as gcs's `--signing-key` reads it: set
+    /// on the firmware at start (SETUP_SIGNING), and HIL_SENSOR is signed.
+    #[arg(long, value_name = "FILE")]
+    pub signing_key: Option<std::path::PathBuf>,
 }
 
 /// The plant's own MAVLink identity (a simulator component of the vehicle).
@@ -59,6 +67,34 @@ fn connect(addr: SocketAddr, timeout: Duration) -> Result<TcpStream, String> {
             Err(_) => std::thread::sleep(Duration::from_millis(100)),
         }
     }
+}
+
+fn wall_timestamp() -> u64 {
+    let us =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_micros() as u64).unwrap_or(0);
+    common::signing::timestamp_from_unix_us(us)
+}
+
+/// SETUP_SIGNING for the firmware (system 1, component 1).
+fn setup_signing(key: &SigningKey, timestamp: u64) -> Vec<u8> {
+    let msg = m::MavMessage::SETUP_SIGNING(m::SETUP_SIGNING_DATA {
+        initial_timestamp: timestamp,
+        target_system: 1,
+        target_component: 1,
+        secret_key: key.0,
+    });
+    let mut buf = Vec::with_capacity(64);
+    mavlink::write_versioned_msg(&mut buf, MavlinkVersion::V2, PLANT_HEADER, &msg).expect("a Vec takes any frame");
+    buf
+}
+
+/// Sign a MAVLink 2 frame of the plant's.
+fn signed(frame: &[u8], signing: &mut Signing<1>) -> Vec<u8> {
+    let mut out = [0u8; MAX_FRAME_LEN];
+    out[..frame.len()].copy_from_slice(frame);
+    signing.advance_to(wall_timestamp());
+    let n = sign_frame(&mut out, frame.len(), 0, signing).expect("the plant's frames are MAVLink 2 of the dialect");
+    out[..n].to_vec()
 }
 
 fn hil_sensor(plant: &Plant, time_us: u64, sequence: u8) -> Vec<u8> {
@@ -102,8 +138,15 @@ pub fn run(args: &HilPlantArgs) -> Result<String, String> {
     let mut plant = Plant::new(af, args.plant.config()?);
     let udp = UdpSocket::bind(args.listen).map_err(|e| format!("cannot listen on {}: {e}", args.listen))?;
     udp.set_nonblocking(true).map_err(|e| e.to_string())?;
+    let mut signing = match &args.signing_key {
+        Some(path) => Some(Signing::<1>::new(common::signing::load_key(path)?, wall_timestamp())),
+        None => None,
+    };
     let mut fw = connect(args.firmware, Duration::from_secs_f64(args.connect_timeout_s.max(0.0)))?;
     fw.set_nodelay(true).map_err(|e| e.to_string())?;
+    if let Some(s) = &signing {
+        fw.write_all(&setup_signing(s.key(), s.timestamp())).map_err(|e| format!("firmware link lost: {e}"))?;
+    }
     fw.set_read_timeout(Some(Duration::from_millis(1))).map_err(|e| e.to_string())?;
     eprintln!(
         "fc-sitl: plant {} for the firmware at {}, ground stations on udp {}",
@@ -144,7 +187,11 @@ pub fn run(args: &HilPlantArgs) -> Result<String, String> {
             if sent_at.is_some() {
                 resent += 1;
             }
-            fw.write_all(&hil_sensor(&plant, time_us, sequence)).map_err(|e| format!("firmware link lost: {e}"))?;
+            let mut sensor = hil_sensor(&plant, time_us, sequence);
+            if let Some(s) = &mut signing {
+                sensor = signed(&sensor, s);
+            }
+            fw.write_all(&sensor).map_err(|e| format!("firmware link lost: {e}"))?;
             sequence = sequence.wrapping_add(1);
             sent_at = Some(now);
         }

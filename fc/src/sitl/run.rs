@@ -15,7 +15,7 @@ use super::sim::{Sim, TiltSim};
 use crate::core::StepInput;
 use crate::link::framer::{Decoder, MAX_FRAME_LEN};
 use crate::link::outbound::Encoder;
-use crate::vehicle::{Vehicle, VehicleConfig};
+use crate::vehicle::{Channel, IMAGE_LEN, Vehicle, VehicleConfig};
 use common::airframe::Airframe;
 use common::frame::Euler;
 use common::param::{self, ParamSet};
@@ -123,7 +123,20 @@ pub struct RunArgs {
     /// shipped, that design for the airframe of model.md).
     #[arg(long, value_name = "FILE")]
     pub gain_table: Option<PathBuf>,
+    /// A signing key given by the program that embeds the vehicle (gcs's
+    /// built-in one, sharing the station's key in process): used instead of
+    /// a stored one, and never stored.
+    #[arg(skip)]
+    pub signing_key: Option<common::signing::SigningKey>,
 }
+
+/// The link ids of signed frames: the serial link's and the UDP clients'.
+pub const SERIAL_LINK_ID: u8 = 0;
+pub const UDP_LINK_ID: u8 = 1;
+
+/// Datagrams read per control sample at most (about 6 MB/s of 1 KiB
+/// datagrams at 100 Hz, well above any MAVLink link's rate).
+const RX_BUDGET_PER_SAMPLE: usize = 64;
 
 /// Learned UDP clients kept at once (fixed `--udpout` destinations besides).
 pub const MAX_CLIENTS: usize = 16;
@@ -141,7 +154,8 @@ struct Client {
 
 impl Client {
     fn new(addr: SocketAddr, now: Instant, permanent: bool) -> Self {
-        Client { addr, encoder: Encoder::default(), decoder: Box::default(), last_seen: now, permanent }
+        let encoder = Encoder::default().with_link_id(UDP_LINK_ID);
+        Client { addr, encoder, decoder: Box::default(), last_seen: now, permanent }
     }
 }
 
@@ -279,21 +293,38 @@ fn default_param_file(airframe: &str) -> PathBuf {
     base.join("vetor").join(param_file_name(airframe))
 }
 
-/// Load stored parameters; a missing file gives defaults, a corrupt one a warning.
-pub fn load_params(storage: &mut FileStorage) -> ParamSet {
+/// Load stored parameters; a missing file gives defaults, a corrupt one a
+/// warning. The image read comes back too (the signing key follows the
+/// parameters in it: [`Vehicle::restore_signing`]).
+pub fn load_params(storage: &mut FileStorage) -> (ParamSet, Vec<u8>) {
     use crate::hal::ParamStorage;
     let mut ps = ParamSet::default();
-    let mut buf = vec![0u8; ParamSet::encoded_len() + 4096];
+    let mut buf = vec![0u8; IMAGE_LEN + 4096];
     match storage.load(&mut buf) {
-        Ok(0) => {}
+        Ok(0) => buf.clear(),
         Ok(n) => {
-            if ps.decode(&buf[..n]).is_none() {
+            buf.truncate(n);
+            if ps.decode(&buf).is_none() {
                 eprintln!("fc-sitl: {} is not a valid parameter file; using defaults", storage.path.display());
             }
         }
-        Err(e) => eprintln!("fc-sitl: cannot read {}: {e}; using defaults", storage.path.display()),
+        Err(e) => {
+            buf.clear();
+            eprintln!("fc-sitl: cannot read {}: {e}; using defaults", storage.path.display());
+        }
     }
-    ps
+    (ps, buf)
+}
+
+/// The host's clock as a signing timestamp.
+fn wall_timestamp() -> u64 {
+    let us =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_micros() as u64).unwrap_or(0);
+    common::signing::timestamp_from_unix_us(us)
+}
+
+fn serial_encoder() -> Encoder {
+    Encoder::default().with_link_id(SERIAL_LINK_ID)
 }
 
 fn open_serial(spec: &str) -> Result<Box<dyn serialport::SerialPort>, String> {
@@ -326,7 +357,7 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
     }
     let mut storage =
         FileStorage { path: args.param_file.clone().unwrap_or_else(|| default_param_file(&args.plant.airframe)) };
-    let mut params = load_params(&mut storage);
+    let (mut params, stored_image) = load_params(&mut storage);
     // quad-tilt has one controller: a stored CTRL_TYPE of the "+" quad's gives way to it.
     let controller = match &args.controller {
         Some(c) => Some(super::fly::controller_index(c)?),
@@ -351,6 +382,14 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
     } else {
         Mode::Sim(Box::new(Sim::new(args.plant.airframe()?, args.plant.config()?, params, cfg)?))
     };
+    match args.signing_key {
+        Some(key) => mode.vehicle().use_signing_key(key, wall_timestamp()),
+        None => {
+            if mode.vehicle().restore_signing(&stored_image) {
+                eprintln!("fc-sitl: signing key loaded from {}", storage.path.display());
+            }
+        }
+    }
     socket.set_nonblocking(true).map_err(|e| e.to_string())?;
     let mut serial = None;
     let mut serial_spec: Option<String> = None;
@@ -362,7 +401,7 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
         } else if serial.is_some() {
             return Err("only one serial link".into());
         } else {
-            serial = Some((open_serial(link)?, Encoder::default()));
+            serial = Some((open_serial(link)?, serial_encoder()));
             serial_spec = Some(link.clone());
         }
     }
@@ -384,10 +423,14 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
     let mut sim_time_us: u64 = 0;
     let mut buf = vec![0u8; 65_536];
     let mut frame = [0u8; MAX_FRAME_LEN];
-    let mut image = vec![0u8; ParamSet::encoded_len()];
+    let mut image = vec![0u8; IMAGE_LEN];
     while !stop.load(Ordering::Relaxed) {
-        // Bytes in: every datagram waiting, and the serial port.
-        loop {
+        // Bytes in: the datagrams waiting, up to a budget per sample so that
+        // a flood cannot stall the control loop (the rest wait in the
+        // socket's buffer, which drops what overflows), and the serial port.
+        let mut budget = RX_BUDGET_PER_SAMPLE;
+        while budget > 0 {
+            budget -= 1;
             match socket.recv_from(&mut buf) {
                 Ok((n, addr)) => {
                     receive_datagram(mode.vehicle(), &mut clients, &mut udp_stats, sim_time_us, addr, &buf[..n]);
@@ -400,7 +443,10 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
         if let Some((port, enc)) = &mut serial {
             match port.read(&mut buf) {
                 Ok(n) if n > 0 => {
-                    if let Some(v) = mode.vehicle().receive_on(&mut serial_decoder, sim_time_us, &buf[..n]).version {
+                    // The serial link is the direct one, where a signing key may be set.
+                    let info =
+                        mode.vehicle().receive_on_channel(&mut serial_decoder, Channel::Direct, sim_time_us, &buf[..n]);
+                    if let Some(v) = info.version {
                         enc.peer_spoke(v);
                     }
                 }
@@ -419,7 +465,7 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
             match open_serial(spec) {
                 Ok(p) => {
                     eprintln!("fc-sitl: serial link {spec} reopened");
-                    serial = Some((p, Encoder::default()));
+                    serial = Some((p, serial_encoder()));
                     *serial_decoder = Decoder::default();
                     serial_retry = None;
                 }
@@ -447,6 +493,8 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
                 }
             },
         }
+        // Signing timestamps follow the host's clock.
+        mode.vehicle().signing_clock(wall_timestamp());
         // Frames out, per destination.
         let wall = Instant::now();
         clients.retain(|c| c.permanent || wall.duration_since(c.last_seen) < client_timeout);

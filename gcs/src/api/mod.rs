@@ -33,6 +33,8 @@ pub struct AppState {
     pub endpoints: Arc<Vec<(String, Arc<EndpointStats>)>>,
     pub records: Records,
     pub link: Arc<String>,
+    /// Whether MAVLink signing is on (`--signing-key`).
+    pub signing: bool,
 }
 
 /// An error answer: status and a message saying what was wrong.

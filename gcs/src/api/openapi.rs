@@ -29,6 +29,23 @@ pub fn spec() -> Value {
         "step": {"type": "object", "required": ["axis", "deg"], "properties": {
             "axis": {"enum": ["roll", "pitch", "yaw"]}, "deg": {"type": "number"}, "at_s": {"type": "number", "default": 0.5}}}}});
     let param_set = json!({ "type": "object", "required": ["value"], "additionalProperties": false, "properties": { "value": {"type": "number"} } });
+    let counter = json!({"type": "integer", "minimum": 0});
+    let endpoint = json!({ "type": "object", "properties": {
+        "name": {"type": "string", "description": "the endpoint's link specification"},
+        "connected": {"type": "boolean"}, "rx_rate_hz": {"type": "number"}, "tx_rate_hz": {"type": "number"},
+        "rx_frames": counter, "rx_bytes": counter, "tx_frames": counter, "tx_bytes": counter, "tx_dropped": counter,
+        "crc_errors": counter, "unknown_messages": counter, "sequence_gaps": counter,
+        "unsigned": {"type": "integer", "minimum": 0, "description": "with a signing key: frames dropped for having no signature (unsigned RADIO_STATUS passes)"},
+        "bad_signature": {"type": "integer", "minimum": 0, "description": "with a signing key: frames dropped for a signature that does not match the key"},
+        "replayed": {"type": "integer", "minimum": 0, "description": "with a signing key: correctly signed frames dropped for a timestamp not after their stream's last, or a new stream more than a minute behind"},
+        "setup_signing_dropped": {"type": "integer", "minimum": 0, "description": "SETUP_SIGNING frames received; never forwarded"} } });
+    let mut link =
+        op("Link statistics: frames, checksum errors, sequence gaps and signing refusals, per endpoint", false);
+    link["responses"]["200"]["content"] = json!({ "application/json": { "schema": { "type": "object", "properties": {
+        "vehicle_link": {"type": "string"}, "rx_rate_hz": {"type": "number"}, "rx_frames": counter,
+        "crc_errors": counter, "sequence_gaps": counter,
+        "signing": {"type": "boolean", "description": "MAVLink signing on (--signing-key)"},
+        "endpoints": {"type": "array", "items": endpoint, "description": "the vehicle link first"} } } } });
     let name = json!([{ "name": "name", "in": "path", "required": true, "schema": {"type": "string"} }]);
     let id = json!([{ "name": "id", "in": "path", "required": true, "schema": {"type": "string"},
         "description": "record id; add .csv, .json or .rrd to download that file" }]);
@@ -42,7 +59,7 @@ pub fn spec() -> Value {
             "/api/v1/messages": { "get": op("Latest message of each type per (system, component), with count and rate", false) },
             "/api/v1/messages/{name}": { "parameters": name, "get": op("Latest message of one type", false) },
             "/api/v1/attitude": { "get": op("Attitude and setpoint in degrees", false) },
-            "/api/v1/link": { "get": op("Link statistics: frames, checksum errors, sequence gaps, per endpoint", false) },
+            "/api/v1/link": { "get": link },
             "/api/v1/stream": { "get": {
                 "summary": "Every message at full rate: WebSocket when upgraded, Server-Sent Events otherwise",
                 "parameters": [{ "name": "filter", "in": "query", "schema": {"type": "string"}, "description": "regex on message names" }],

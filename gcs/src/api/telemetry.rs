@@ -101,6 +101,7 @@ pub async fn link(State(st): State<AppState>) -> Json<Value> {
         "rx_frames": vehicle.rx_frames.load(Ordering::Relaxed),
         "crc_errors": vehicle.crc_errors.load(Ordering::Relaxed),
         "sequence_gaps": vehicle.seq_gaps.load(Ordering::Relaxed),
+        "signing": st.signing,
         "endpoints": eps,
     }))
 }

@@ -1,6 +1,8 @@
 //! Transports: each endpoint is a task that turns bytes into checked frames
 //! for the router and writes the router's frames out. Frames are decoded by
-//! the flight controller's own decoder (resynchronising, counting errors).
+//! the flight controller's own decoder (resynchronising, counting errors);
+//! with a signing key, their signatures are checked here, before routing
+//! (see [`crate::signing`]).
 
 pub mod serial;
 pub mod tcp;
@@ -9,6 +11,8 @@ pub mod udp;
 use crate::config::LinkSpec;
 use crate::frame::Frame;
 use crate::router::{EndpointId, EndpointStats, Inbound, Outbound, Route};
+use crate::signing::Signer;
+use common::signing::{Refusal, SETUP_SIGNING_ID};
 use fc::link::framer::Decoder;
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -22,26 +26,65 @@ pub struct Wiring {
     pub to_router: mpsc::Sender<Inbound>,
     pub stats: Arc<EndpointStats>,
     pub peer_timeout: std::time::Duration,
+    /// With a signing key: every received frame is checked.
+    pub signer: Option<Signer>,
+    /// The endpoint's name, for messages.
+    pub name: String,
 }
 
 impl Wiring {
-    /// Decode bytes and hand every frame to the router.
+    /// Decode bytes and hand every frame that passes to the router.
     pub async fn ingest(&self, decoder: &mut Decoder, peer: Option<SocketAddr>, bytes: &[u8]) {
         let before = decoder.stats();
         let mut frames = Vec::new();
-        decoder.push(bytes, |f| frames.push(Arc::new(Frame::from_checked(&f))));
+        decoder.push(bytes, |f| frames.push(Frame::from_checked(&f)));
         let after = decoder.stats();
         let s = &self.stats;
         s.rx_bytes.fetch_add(bytes.len() as u64, Ordering::Relaxed);
         s.rx_frames.fetch_add(frames.len() as u64, Ordering::Relaxed);
         s.crc_errors.fetch_add((after.crc_errors - before.crc_errors) as u64, Ordering::Relaxed);
         s.unknown_messages.fetch_add((after.unknown_messages - before.unknown_messages) as u64, Ordering::Relaxed);
+        frames.retain(|f| self.admit(f, peer));
         for frame in frames {
+            let frame = Arc::new(frame);
             let route = Route { endpoint: self.id, peer };
             if self.to_router.send(Inbound { route, frame }).await.is_err() {
                 return;
             }
         }
+    }
+
+    /// Whether a received frame goes on: SETUP_SIGNING never does; with a
+    /// key, only correctly signed frames and unsigned RADIO_STATUS do.
+    fn admit(&self, f: &Frame, peer: Option<SocketAddr>) -> bool {
+        let from = || match peer {
+            Some(p) => format!("{} (peer {p})", self.name),
+            None => self.name.clone(),
+        };
+        if f.message_id == SETUP_SIGNING_ID {
+            self.stats.setup_signing_dropped.fetch_add(1, Ordering::Relaxed);
+            eprintln!(
+                "gcs: SETUP_SIGNING from system {} on {} not forwarded (keys go over a direct link only)",
+                f.system_id,
+                from()
+            );
+            return false;
+        }
+        let Some(signer) = &self.signer else { return true };
+        let refusal = match signer.check(&f.raw, f.message_id) {
+            Ok(()) => return true,
+            Err(r) => r,
+        };
+        let counter = match refusal {
+            Refusal::Unsigned => &self.stats.unsigned,
+            Refusal::BadSignature => &self.stats.bad_signature,
+            Refusal::Replayed => &self.stats.replayed,
+        };
+        // The first refusal of each kind is told; the counters tell the rest.
+        if counter.fetch_add(1, Ordering::Relaxed) == 0 {
+            eprintln!("gcs: dropped {} frame from system {} on {}: {refusal}", f.name(), f.system_id, from());
+        }
+        false
     }
 
     pub fn sent(&self, bytes: usize) {

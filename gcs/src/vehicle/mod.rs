@@ -109,6 +109,8 @@ pub struct Hub {
     pub state: Arc<Mutex<VehicleState>>,
     system_id: u8,
     sequence: Arc<AtomicU8>,
+    /// With a signing key, the station's frames are signed.
+    signer: Option<crate::signing::Signer>,
 }
 
 impl Hub {
@@ -118,7 +120,15 @@ impl Hub {
         store: Store,
         system_id: u8,
     ) -> Self {
-        let hub = Self { to_router, events, store, state: Default::default(), system_id, sequence: Default::default() };
+        let hub = Self {
+            to_router,
+            events,
+            store,
+            state: Default::default(),
+            system_id,
+            sequence: Default::default(),
+            signer: None,
+        };
         let (state, mut rx) = (hub.state.clone(), hub.subscribe());
         tokio::spawn(async move {
             loop {
@@ -132,6 +142,12 @@ impl Hub {
         hub
     }
 
+    /// Sign every frame the station sends with this key.
+    pub fn with_signer(mut self, signer: Option<crate::signing::Signer>) -> Self {
+        self.signer = signer;
+        self
+    }
+
     pub fn subscribe(&self) -> broadcast::Receiver<Arc<Frame>> {
         self.events.subscribe()
     }
@@ -139,7 +155,11 @@ impl Hub {
     /// Send one of the ground station's messages through the router.
     pub async fn send(&self, msg: m::MavMessage) {
         let seq = self.sequence.fetch_add(1, Ordering::Relaxed);
-        let frame = Arc::new(Frame::encode(self.system_id, GCS_COMPONENT, seq, msg));
+        let mut frame = Frame::encode(self.system_id, GCS_COMPONENT, seq, msg);
+        if let Some(s) = &self.signer {
+            s.sign(&mut frame.raw);
+        }
+        let frame = Arc::new(frame);
         let _ = self.to_router.send(Inbound { route: Route { endpoint: INTERNAL, peer: None }, frame }).await;
     }
 

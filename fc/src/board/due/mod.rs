@@ -27,10 +27,9 @@ use crate::drivers::flash_store::TwoBankStore;
 use crate::drivers::mpu6050::{self, Mpu6050};
 use crate::firmware::Firmware;
 use crate::hal::{ByteLink, Imu, Motors, ParamStorage, RcInput};
-use crate::vehicle::VehicleConfig;
+use crate::vehicle::{IMAGE_LEN, VehicleConfig};
 use atsam3x8e as pac;
 use common::airframe::Airframe;
-use common::param::ParamSet;
 use cortex_m::peripheral::{DWT, NVIC};
 use pac::Interrupt;
 use pac::generic::{Reg, W, Writable};
@@ -80,7 +79,7 @@ pub fn run() -> ! {
     let mut uart = uart::Uart::new(dp.UART, &dp.PIOA, &dp.PMC);
 
     let mut store = TwoBankStore::new(flash::ParamFlash::new(dp.EFC1));
-    let mut image = [0u8; ParamSet::encoded_len()];
+    let mut image = [0u8; IMAGE_LEN];
     let stored = store.load(&mut image).unwrap_or(0);
     // Two PARAM_VALUEs per sample: what 115200 baud carries next to telemetry.
     let cfg = VehicleConfig { params_per_step: 2, ..VehicleConfig::default() };
