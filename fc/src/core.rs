@@ -439,6 +439,11 @@ impl FlightCore {
         }
         self.armed = false;
         self.failsafe = None;
+        // A new flight starts from no thrust and no source, whatever the
+        // last flight's asked: a setpoint must come again after arming.
+        self.setpoint.thrust = 0.0;
+        self.setpoint.rate_frd_rad_s = [0.0; 3];
+        self.source = Source::None;
         self.push_event(CoreEvent::Disarmed);
         Ok(())
     }

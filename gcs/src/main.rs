@@ -100,6 +100,7 @@ async fn run(cfg: Config) -> Result<(), String> {
     tokio::spawn(router::run(router_rx, endpoints, events.clone(), taps));
     let hub = Hub::new(to_router, events, Store::spawn(store_rx), cfg.system_id).with_signer(signer.clone());
     hub.spawn_heartbeat();
+    gcs::vehicle::setpoint::spawn(hub.clone());
     params::spawn_fetcher(hub.clone());
     let records = Records::new(cfg.data_dir.join("records"), vehicle_link.to_string(), airframe)
         .map_err(|e| format!("records: {e}"))?;

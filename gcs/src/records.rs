@@ -268,6 +268,7 @@ impl Records {
                             sp.thrust = hover / st.deg.to_radians().cos();
                         }
                     }
+                    hub.held.set(sp.message(sys, comp));
                     hub.send(sp.message(sys, comp)).await;
                 }
                 f = rx.recv() => {
@@ -307,9 +308,11 @@ impl Records {
                 }
             }
         }
-        // Back to level when a step test ends.
+        // Back to level when a step test ends, and held there.
         if step_axis.is_some() {
-            hub.send(Setpoint { roll_deg: 0.0, pitch_deg: 0.0, yaw_deg: 0.0, thrust: hover }.message(sys, comp)).await;
+            let level = Setpoint { roll_deg: 0.0, pitch_deg: 0.0, yaw_deg: 0.0, thrust: hover }.message(sys, comp);
+            hub.held.set(level.clone());
+            hub.send(level).await;
         }
         let mut gaps = Vec::new();
         let mut k = 0;

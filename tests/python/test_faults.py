@@ -660,9 +660,6 @@ def test_a_late_duplicate_of_an_older_param_set_does_not_revert_a_newer_value(si
     assert watcher.param_read("PP_OMEGA_N") == 13, "the vehicle went back to 12.5 after 13 was confirmed"
 
 
-@pytest.mark.xfail(strict=True, reason="daemon bug: the first PARAM_VALUE of the name after its PARAM_SET is taken "
-                   "as the answer, so one already in flight with the old value (another client's read, a late "
-                   "duplicate) makes the PUT answer 409 'refused and kept 10' while the vehicle applies 12.5")
 def test_a_put_is_not_answered_by_a_param_value_that_was_already_in_flight(sitl, watcher, start_gcs):
     relay = UdpRelay(("127.0.0.1", sitl.port), Impairment(delay_s=0.05), seed=SEED).start()
     try:

@@ -399,6 +399,30 @@ def test_arm_setpoint_and_kill_over_rest_are_answered_by_the_vehicle(gcs):
     gcs.wait_until("disarmed", lambda: not gcs.get("/vehicle")["armed"], 3)
 
 
+def test_an_api_setpoint_is_held_as_a_stream_and_released_by_a_kill(gcs):
+    # The vehicle fails safe COM_OF_LOSS_T (1 s) after its last setpoint: the
+    # daemon streams the one it was given, so the vehicle flies on it.
+    arm(gcs)
+    setpoint(gcs, 0.33)
+    since = time.time()
+    wait_vehicle_time(gcs, 1.0)
+    setpoint(gcs, HOVER_THRUST, roll_deg=5)
+    wait_vehicle_time(gcs, 3.0)
+    texts = [t["text"] for t in gcs.get("/vehicle")["status_texts"] if t["time"] >= since]
+    assert not [t for t in texts if "Failsafe" in t], f"the held setpoint lapsed: {texts}"
+    att = gcs.get("/attitude")
+    assert abs(att["setpoint"]["roll_deg"] - 5) < 0.01 and abs(att["roll_deg"] - 5) < 1.5, att
+    assert gcs.get("/vehicle")["armed"]
+    r = gcs.request("POST", "/kill")
+    assert r.status == 200, r
+    gcs.wait_until("disarmed", lambda: not gcs.get("/vehicle")["armed"], 3)
+    # Released: armed again, nothing is streamed, so nothing holds the thrust up.
+    arm(gcs)
+    wait_vehicle_time(gcs, 0.5)
+    assert gcs.get("/attitude")["setpoint"]["thrust"] < 0.1, gcs.get("/attitude")
+    gcs.request("POST", "/kill")
+
+
 def test_a_disarm_the_vehicle_refuses_in_flight_is_answered_409_with_the_vehicles_reason(gcs):
     take_off(gcs)
     since = time.time()

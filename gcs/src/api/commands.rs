@@ -12,6 +12,10 @@ use serde_json::{Value, json};
 use std::time::Duration;
 
 async fn arm_disarm(st: &AppState, arm: bool, force: bool) -> ApiResult<Json<Value>> {
+    if !arm {
+        // No setpoint is streamed into a disarm or a kill.
+        st.hub.held.release();
+    }
     let p = [if arm { 1.0 } else { 0.0 }, if force { 21196.0 } else { 0.0 }, 0.0, 0.0, 0.0, 0.0, 0.0];
     match command(&st.hub, m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, p).await {
         Ok((r, reason)) => {
@@ -101,7 +105,9 @@ pub async fn setpoint(State(st): State<AppState>, raw: Bytes) -> ApiResult<Json<
     let (sys, comp) =
         st.hub.vehicle_id().ok_or_else(|| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "no vehicle connected"))?;
     let mut rx = st.hub.subscribe();
-    // Setpoints are a stream in MAVLink: send again until the vehicle shows it.
+    // Setpoints are a stream in MAVLink: held and streamed from now on
+    // (vehicle::setpoint), and sent at once until the vehicle shows it.
+    st.hub.held.set(sp.message(sys, comp));
     let mut taken = None;
     for _ in 0..4 {
         st.hub.send(sp.message(sys, comp)).await;

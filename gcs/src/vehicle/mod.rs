@@ -7,6 +7,7 @@
 
 pub mod commands;
 pub mod params;
+pub mod setpoint;
 pub mod store;
 
 use crate::frame::Frame;
@@ -111,6 +112,8 @@ pub struct Hub {
     sequence: Arc<AtomicU8>,
     /// With a signing key, the station's frames are signed.
     signer: Option<crate::signing::Signer>,
+    /// The attitude setpoint streamed to the vehicle ([`setpoint`]).
+    pub held: setpoint::Held,
 }
 
 impl Hub {
@@ -128,6 +131,7 @@ impl Hub {
             system_id,
             sequence: Default::default(),
             signer: None,
+            held: Default::default(),
         };
         let (state, mut rx) = (hub.state.clone(), hub.subscribe());
         tokio::spawn(async move {
@@ -154,13 +158,18 @@ impl Hub {
 
     /// Send one of the ground station's messages through the router.
     pub async fn send(&self, msg: m::MavMessage) {
+        self.send_checked(msg).await;
+    }
+
+    /// [`Hub::send`], saying whether the router still takes messages.
+    pub async fn send_checked(&self, msg: m::MavMessage) -> bool {
         let seq = self.sequence.fetch_add(1, Ordering::Relaxed);
         let mut frame = Frame::encode(self.system_id, GCS_COMPONENT, seq, msg);
         if let Some(s) = &self.signer {
             s.sign(&mut frame.raw);
         }
         let frame = Arc::new(frame);
-        let _ = self.to_router.send(Inbound { route: Route { endpoint: INTERNAL, peer: None }, frame }).await;
+        self.to_router.send(Inbound { route: Route { endpoint: INTERNAL, peer: None }, frame }).await.is_ok()
     }
 
     /// The ground station's own system id.

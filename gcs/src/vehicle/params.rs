@@ -91,8 +91,13 @@ pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, Set
     let (sys, comp) = hub.vehicle_id().ok_or(SetError::NoVehicle)?;
     let ty = mav_type(meta);
     let mut rx = hub.subscribe();
-    // The vehicle says why it refuses in a STATUSTEXT just before its PARAM_VALUE.
+    // The vehicle says why it refuses in a STATUSTEXT just before its
+    // PARAM_VALUE. Another value with no reason before it is not an answer
+    // to this PARAM_SET: it can be one already on its way (another client's
+    // read, a late duplicate), so the wait goes on for the echo.
     let mut reason: Option<String> = None;
+    let mut unexplained: Option<f32> = None;
+    let matches = |p: &m::PARAM_VALUE_DATA| p.param_type == ty && (p.param_value - v).abs() <= 1e-6 * v.abs().max(1.0);
     for _ in 0..ATTEMPTS {
         hub.send(m::MavMessage::PARAM_SET(m::PARAM_SET_DATA {
             param_value: v,
@@ -104,7 +109,12 @@ pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, Set
         .await;
         let echo = Hub::wait_for(&mut rx, ATTEMPT_TIMEOUT, |f| match &f.message {
             Some(m::MavMessage::PARAM_VALUE(p)) if f.system_id == sys && p.param_id.to_str() == Ok(meta.name) => {
-                Some(p.clone())
+                if matches(p) || reason.is_some() {
+                    Some(p.clone())
+                } else {
+                    unexplained = Some(p.param_value);
+                    None
+                }
             }
             Some(m::MavMessage::STATUSTEXT(t)) if f.system_id == sys => {
                 let text = t.text.to_str().unwrap_or("");
@@ -124,12 +134,17 @@ pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, Set
             index: p.param_index,
             updated: std::time::SystemTime::now(),
         };
-        if p.param_type == ty && (p.param_value - v).abs() <= 1e-6 * v.abs().max(1.0) {
+        if matches(&p) {
             return Ok(entry);
         }
         return Err(SetError::Rejected { current: p.param_value, reason });
     }
-    Err(SetError::Timeout)
+    // Only other values came back, every attempt: the vehicle keeps its own
+    // without saying why.
+    match unexplained {
+        Some(current) => Err(SetError::Rejected { current, reason: None }),
+        None => Err(SetError::Timeout),
+    }
 }
 
 /// Every parameter of the table, joined to the vehicle's values.
