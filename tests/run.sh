@@ -52,6 +52,10 @@ if [[ ! -x .venv/bin/python || "$(cat .venv/requirements.sha256 2>/dev/null)" !=
     .venv/bin/pip install --quiet -r "$requirements"
     echo "$want" >.venv/requirements.sha256
 fi
+step "the firmware's cycle on QEMU -icount (deterministic instruction counts), within budget"
+# About 5 % above what each law costs today: a regression fails the build.
+.venv/bin/python tests/bench/fil_cycles.py --firmware "$FC_QEMU" --fc-sitl "$FC_SITL" --windows 3 \
+    --budget pole-placement=30300,lqr=30100,tvlqr=127700,pid=32300
 step "end-to-end tests against fc-sitl, gcs and the firmware on QEMU (pymavlink, MAVProxy, MAVSDK, rerun, socat)"
 .venv/bin/python -m pytest -q --durations=15 tests/python
 

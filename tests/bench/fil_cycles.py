@@ -7,7 +7,7 @@ tests/python/requirements.txt):
 
     .venv/bin/python tests/bench/fil_cycles.py \
         [--firmware target/thumbv7m-none-eabi/firmware/fc-qemu] [--fc-sitl target/debug/fc-sitl] \
-        [--controllers pole-placement,lqr,tvlqr,pid] [--windows 5]
+        [--controllers pole-placement,lqr,tvlqr,pid] [--windows 5] [--budget pole-placement=30000,...]
 
 For each controller it boots the firmware on QEMU's mps2-an385 (Cortex-M3)
 under `-icount shift=0`, flies it in the loop with `fc-sitl hil-plant` (set
@@ -131,7 +131,15 @@ def main():
     p.add_argument("--fc-sitl", default="target/debug/fc-sitl")
     p.add_argument("--controllers", default=",".join(CONTROLLERS))
     p.add_argument("--windows", type=int, default=5, help="one-second windows in flight per controller")
+    p.add_argument("--budget", default="",
+                   help="CONTROLLER=N,...: fail if a controller's mean instructions per cycle exceed N")
     args = p.parse_args()
+    budget = {}
+    for item in filter(None, args.budget.split(",")):
+        name, _, n = item.partition("=")
+        if name not in CONTROLLERS or not n.isdigit():
+            p.error(f"--budget: {item!r} is not CONTROLLER=INSTRUCTIONS (controllers: {', '.join(CONTROLLERS)})")
+        budget[name] = int(n)
     rows = []
     with tempfile.TemporaryDirectory(prefix="vetor-fil-bench-") as tmp:
         for c in args.controllers.split(","):
@@ -145,6 +153,9 @@ def main():
     for c, mean, worst in rows:
         target = f"< {TARGETS[c]:,}" if c in TARGETS else ""
         print(f"| {c} | {mean:,.0f} | {worst:,} | {100 * mean / DUE_CYCLES_PER_SAMPLE:.1f} % | {target} |")
+    over = [f"{c}: {mean:,.0f} > {budget[c]:,}" for c, mean, _ in rows if c in budget and mean > budget[c]]
+    if over:
+        sys.exit("fil_cycles: over the cycle budget: " + "; ".join(over))
 
 
 if __name__ == "__main__":
