@@ -299,6 +299,21 @@ def test_positive_pitch_setpoint_lifts_the_nose(mav):
 
 # --- other clients and bad input ---------------------------------------------
 
+def test_a_mavlink_1_and_a_mavlink_2_client_at_once_are_each_answered_in_their_own(sitl, mav, param_table):
+    env = {k: v for k, v in os.environ.items() if k != "MAVLINK20"}
+    probe = subprocess.Popen([sys.executable, str(HERE / "mavlink1_probe.py"), str(sitl.port)],
+                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    mark = mav.mark()
+    mav.pump(2.0)  # the MAVLink 2 client keeps talking while the MAVLink 1 one does
+    out, err = probe.communicate(timeout=30)
+    assert probe.returncode == 0, err
+    seen = json.loads(out)
+    assert seen["magic"] == [0xFE] and seen["ATTITUDE"] and seen["PARAM_VALUE"], seen
+    got = mav.messages("ATTITUDE", since=mark)
+    assert len(got) > 100, f"the MAVLink 2 client's stream stopped: {len(got)} ATTITUDE in 2 s"
+    assert {m.get_msgbuf()[0] for m in got} == {0xFD}, "the MAVLink 2 client was switched to MAVLink 1"
+
+
 def test_a_mavlink_1_client_is_answered_in_mavlink_1(sitl, param_table):
     env = {k: v for k, v in os.environ.items() if k != "MAVLINK20"}  # present at all means v2
     out = subprocess.run([sys.executable, str(HERE / "mavlink1_probe.py"), str(sitl.port)],
@@ -373,3 +388,28 @@ def test_garbage_truncated_and_corrupt_frames_neither_stop_nor_fool_the_vehicle(
     assert omega.param_value == f32(param_table["PP_OMEGA_N"]["default"]), "a corrupt PARAM_SET was applied"
     assert not mav.messages("PARAM_VALUE", lambda m: m.param_index == 1, since=mark), \
         "a PARAM_REQUEST_READ with a bad checksum was answered"
+
+
+def test_fc_sitl_reopens_its_serial_device_when_it_comes_back(socat, serial_sitl):
+    def serial_attitude(after_ms, timeout):
+        conn = mavutil.mavlink_connection(str(socat.b), baud=115200, source_system=255, source_component=190)
+        try:
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline:
+                conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                m = conn.recv_match(type="ATTITUDE", blocking=True, timeout=0.2)
+                if m is not None and m.time_boot_ms > after_ms:
+                    return m.time_boot_ms
+            raise AssertionError(f"no ATTITUDE over the serial device within {timeout} s")
+        finally:
+            conn.close()
+
+    before = serial_attitude(0, 5)
+    socat.stop()  # the cable is pulled: the device disappears under fc-sitl
+    time.sleep(1.0)
+    socat.start()  # and comes back under the same name
+    after = serial_attitude(before, 10)
+    log = serial_sitl.log_path.read_text()
+    assert "serial link lost" in log and "reopened" in log, log
+    assert serial_sitl.state() == "running"
+    assert after > before + 1000, "the same vehicle, on its own clock, flew on through the outage"
