@@ -251,11 +251,14 @@ impl Decoder {
                     }
                     let at = self.scan;
                     self.scan += 1;
+                    // Inside a candidate, a refused header is that one's payload.
+                    let covered = self.covered(self.n_candidates, at);
                     match header(&self.buf[at..self.end]) {
                         // Not with the whole header here.
                         Header::Incomplete => {}
-                        Header::Unknown => self.stats.unknown_messages += 1,
-                        Header::Refused => self.stats.bad_headers += 1,
+                        Header::Unknown if !covered => self.stats.unknown_messages += 1,
+                        Header::Refused if !covered => self.stats.bad_headers += 1,
+                        Header::Unknown | Header::Refused => {}
                         Header::Plausible(total) => {
                             // Candidates lie within a frame's length of the oldest.
                             if self.n_candidates < MAX_CANDIDATES {
@@ -279,7 +282,11 @@ impl Decoder {
                 self.stats.frames += 1;
                 return Some((at, total));
             }
-            self.stats.crc_errors += 1;
+            // A false start inside an older candidate is that one's payload
+            // if it proves a frame: not counted as an error of its own.
+            if !self.covered(i, at) {
+                self.stats.crc_errors += 1;
+            }
             self.remove_candidate(i);
         }
     }
@@ -295,6 +302,11 @@ impl Decoder {
             self.end = 0;
             self.scan = 0;
         }
+    }
+
+    /// Whether one of the first `n` candidates spans position `at`.
+    fn covered(&self, n: usize, at: usize) -> bool {
+        self.candidates[..n].iter().any(|&(a, t)| a as usize + t as usize > at)
     }
 
     fn remove_candidate(&mut self, i: usize) {
@@ -554,6 +566,32 @@ mod tests {
         }
         assert!(good >= 40 - (MAX_FRAME_LEN / len + 1), "{good}");
         assert_eq!(n, 0, "random bytes must not pass as frames");
+    }
+
+    /// Start bytes inside good frames (sequence numbers 253 and 254, payload
+    /// bytes) are no errors: a clean stream counts none, in any chunking.
+    #[test]
+    fn a_clean_stream_counts_no_errors() {
+        let mut s = Vec::new();
+        for seq in 0..=255u8 {
+            let version = if seq % 3 == 0 { MavlinkVersion::V1 } else { MavlinkVersion::V2 };
+            let (f, n) = attitude_frame(version, seq, -0.0254 * seq as f32);
+            s.extend_from_slice(&f[..n]);
+        }
+        for chunk in [1, 7, 64, s.len()] {
+            let mut d = Decoder::default();
+            let mut n = 0;
+            for c in s.chunks(chunk) {
+                d.push(c, |_| n += 1);
+            }
+            let st = d.stats();
+            assert_eq!(n, 256, "chunk {chunk}");
+            assert_eq!(
+                (st.crc_errors, st.unknown_messages, st.bad_headers, st.bytes_skipped),
+                (0, 0, 0, 0),
+                "chunk {chunk}: {st:?}"
+            );
+        }
     }
 
     /// Every byte of a stream of start bytes is refused on its header: no

@@ -138,6 +138,9 @@ pub const UDP_LINK_ID: u8 = 1;
 /// datagrams at 100 Hz, well above any MAVLink link's rate).
 const RX_BUDGET_PER_SAMPLE: usize = 64;
 
+/// Bytes queued for the serial device at most (about 0.35 s at 115200 baud).
+const SERIAL_TX_MAX: usize = 4096;
+
 /// Learned UDP clients kept at once (fixed `--udpout` destinations besides).
 pub const MAX_CLIENTS: usize = 16;
 /// Datagrams longer than this are counted (and still decoded whole: the
@@ -409,6 +412,9 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
     let mut clients: Vec<Client> = udpout.iter().map(|a| Client::new(*a, now, true)).collect();
     let mut udp_stats = UdpStats::default();
     let mut serial_decoder = Box::<Decoder>::default();
+    // Frames waiting for the serial device, and those it had no room for.
+    let mut serial_tx: Vec<u8> = Vec::with_capacity(SERIAL_TX_MAX);
+    let mut serial_tx_dropped = 0u64;
     eprintln!(
         "fc-sitl: vehicle {} on udp {}{}, airframe {}, parameters in {}{}",
         args.system_id,
@@ -505,12 +511,27 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
                     let _ = socket.send_to(&frame[..n], c.addr);
                 }
             }
-            if let Some((port, enc)) = &mut serial
+            if let Some((_, enc)) = &mut serial
                 && let Some(n) = vehicle.encode(&msg, enc, &mut frame)
             {
-                // A full serial buffer drops telemetry rather than stalling the loop.
-                let _ = port.write(&frame[..n]);
+                // Whole frames only: a slow device drops frames (counted),
+                // never sends half of one.
+                if serial_tx.len() + n <= SERIAL_TX_MAX {
+                    serial_tx.extend_from_slice(&frame[..n]);
+                } else {
+                    serial_tx_dropped += 1;
+                }
             }
+        }
+        if let Some((port, _)) = &mut serial {
+            // What the device takes now; the rest of a frame goes first next time.
+            match port.write(&serial_tx) {
+                Ok(n) => drop(serial_tx.drain(..n)),
+                Err(e) if matches!(e.kind(), std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock) => {}
+                Err(_) => {}
+            }
+        } else {
+            serial_tx.clear();
         }
         if vehicle.store_pending()
             && let Some(n) = vehicle.take_param_image(&mut image)
@@ -536,7 +557,8 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
     let rx = v.rx_stats();
     Ok(format!(
         "fc-sitl: stopped at {:.2} s: {} frames in, {} checksum errors, {} unknown, {} bad headers; \
-         udp: {} datagrams ignored (no valid frame from an unknown address), {} oversize, {} clients evicted\n",
+         udp: {} datagrams ignored (no valid frame from an unknown address), {} oversize, {} clients evicted; \
+         serial: {} frames dropped (device too slow)\n",
         sim_time_us as f64 * 1e-6,
         rx.frames,
         rx.crc_errors,
@@ -545,5 +567,6 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
         udp_stats.ignored,
         udp_stats.oversize,
         udp_stats.evicted,
+        serial_tx_dropped,
     ))
 }
