@@ -28,13 +28,12 @@ import argparse
 import os
 import sys
 import tempfile
-import threading
 import time
 
 os.environ["MAVLINK20"] = "1"
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "python"))
 
-from fil import Fil  # noqa: E402
+from fil import Fil, GroundStation as Gcs  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 mavlink = mavutil.mavlink
@@ -42,30 +41,6 @@ CONTROLLERS = ["pole-placement", "lqr", "tvlqr", "pid"]
 HOVER_THRUST = 0.2749
 DUE_CYCLES_PER_SAMPLE = 840_000
 TARGETS = {"pole-placement": 30_000, "tvlqr": 140_000}
-
-
-class Gcs:
-    def __init__(self, port):
-        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
-        self.lock = threading.Lock()
-        self.stop = threading.Event()
-        threading.Thread(target=self._beat, daemon=True).start()
-
-    def _beat(self):
-        while not self.stop.is_set():
-            self.send(self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0))
-            self.stop.wait(0.5)
-
-    def send(self, msg):
-        with self.lock:
-            self.conn.mav.send(msg)
-
-    def recv(self, types, timeout):
-        return self.conn.recv_match(type=types, blocking=True, timeout=timeout)
-
-    def close(self):
-        self.stop.set()
-        self.conn.close()
 
 
 def quaternion_roll(roll_rad):

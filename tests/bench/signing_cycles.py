@@ -26,45 +26,18 @@ import hashlib
 import os
 import sys
 import tempfile
-import threading
 import time
 
 os.environ["MAVLINK20"] = "1"
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "python"))
 
-from fil import Fil  # noqa: E402
+from fil import Fil, GroundStation as Gcs  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 mavlink = mavutil.mavlink
 PASSPHRASE = "vetor-bench-passphrase"
 ATTITUDE = mavlink.MAVLINK_MSG_ID_ATTITUDE
 DUE_CYCLES_PER_SAMPLE = 840_000
-
-
-class Gcs:
-    def __init__(self, port, key):
-        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
-        if key:
-            self.conn.setup_signing(key, sign_outgoing=True, link_id=1)
-        self.lock = threading.Lock()
-        self.stop = threading.Event()
-        threading.Thread(target=self._beat, daemon=True).start()
-
-    def _beat(self):
-        while not self.stop.is_set():
-            self.send(self.conn.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0))
-            self.stop.wait(0.5)
-
-    def send(self, msg):
-        with self.lock:
-            self.conn.mav.send(msg)
-
-    def recv(self, types, timeout):
-        return self.conn.recv_match(type=types, blocking=True, timeout=timeout)
-
-    def close(self):
-        self.stop.set()
-        self.conn.close()
 
 
 def loop_avg(gcs, windows, signed):

@@ -8,6 +8,7 @@ import os
 import shutil
 import socket
 import subprocess
+import threading
 import time
 
 QEMU_MACHINE = "mps2-an385"
@@ -102,3 +103,36 @@ def wait_for(what, predicate, timeout, interval=0.05):
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout} s waiting for {what}")
         time.sleep(interval)
+
+
+class GroundStation:
+    """A pymavlink ground station on the plant's UDP port for the benches:
+    a GCS heartbeat every 0.5 s from its own thread, sends under a lock,
+    and MAVLink 2 signing with `key` (32 bytes) if given."""
+
+    def __init__(self, port, key=None):
+        from pymavlink import mavutil
+        self.mavlink = mavutil.mavlink
+        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
+        if key:
+            self.conn.setup_signing(key, sign_outgoing=True, link_id=1)
+        self.lock = threading.Lock()
+        self.stop = threading.Event()
+        threading.Thread(target=self._beat, daemon=True).start()
+
+    def _beat(self):
+        m = self.mavlink
+        while not self.stop.is_set():
+            self.send(self.conn.mav.heartbeat_encode(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+            self.stop.wait(0.5)
+
+    def send(self, msg):
+        with self.lock:
+            self.conn.mav.send(msg)
+
+    def recv(self, types, timeout):
+        return self.conn.recv_match(type=types, blocking=True, timeout=timeout)
+
+    def close(self):
+        self.stop.set()
+        self.conn.close()
