@@ -59,8 +59,12 @@ pub fn dot_f32(a: &[f32], b: &[f32]) -> f32 {
     for (&x, &y) in a.iter().zip(b) {
         let (x, y) = (x.to_bits(), y.to_bits());
         let (ex, ey) = ((x >> 23) & 0xFF, (y >> 23) & 0xFF);
+        // Zeros and subnormals first: they took no part in the maximum.
+        if ex == 0 || ey == 0 {
+            continue;
+        }
         let shift = exp_max as u32 - (ex + ey);
-        if ex == 0 || ey == 0 || shift >= 48 {
+        if shift >= 48 {
             continue;
         }
         let (mx, my) = ((x & 0x7F_FFFF) | 0x80_0000, (y & 0x7F_FFFF) | 0x80_0000);
@@ -134,6 +138,17 @@ mod tests {
                 assert!((got - want).abs() <= tol, "n={n}: got {got:e}, want {want:e} (tol {tol:e})\n{a:?}\n{b:?}");
             }
         }
+    }
+
+    /// Subnormal inputs count as zero (flushed, as on hardware that flushes
+    /// them), whatever they multiply, and do not upset the alignment of the
+    /// other products (found by fuzzing the parameter image: a design with
+    /// such a product panicked).
+    #[test]
+    fn a_subnormal_beside_a_large_factor_is_flushed_without_overflow() {
+        let tiny = f32::from_bits(1);
+        assert_eq!(dot_f32(&[tiny, 1.0], &[f32::MAX, 2.0]), 2.0);
+        assert_eq!(dot_f32(&[1.0e-10, tiny], &[1.0e-10, f32::MAX]), 1.0e-10 * 1.0e-10);
     }
 
     #[test]
