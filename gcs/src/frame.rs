@@ -18,6 +18,9 @@ pub struct Frame {
     pub message: Option<MavMessage>,
     /// Wall-clock arrival time.
     pub received: SystemTime,
+    /// The endpoint it came in on ([`crate::router::INTERNAL`] for the
+    /// station's own): only the vehicle link speaks for the vehicle.
+    pub source: crate::router::EndpointId,
 }
 
 impl Frame {
@@ -31,7 +34,13 @@ impl Frame {
             message_id: f.message_id,
             message: MavMessage::parse(f.version, f.message_id, f.payload).ok(),
             received: SystemTime::now(),
+            source: crate::router::INTERNAL,
         }
+    }
+
+    /// Whether it came in on the vehicle link.
+    pub fn from_vehicle_link(&self) -> bool {
+        self.source == crate::router::VEHICLE_LINK
     }
 
     /// Encode one of our own messages.
@@ -48,6 +57,7 @@ impl Frame {
             message_id: msg.message_id(),
             message: Some(msg),
             received: SystemTime::now(),
+            source: crate::router::INTERNAL,
         }
     }
 

@@ -6,7 +6,7 @@
 //! streams, telemetry log).
 
 use crate::frame::Frame;
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -16,6 +16,8 @@ pub type EndpointId = usize;
 
 /// The ground station's own messages enter the router from here.
 pub const INTERNAL: EndpointId = 0;
+/// The vehicle link (`--link`, or the built-in SITL) is the first endpoint.
+pub const VEHICLE_LINK: EndpointId = 1;
 
 /// Where a frame came from: an endpoint and, for UDP servers, the peer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -35,7 +37,6 @@ pub struct Inbound {
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Peers {
     All,
-    AllExcept(SocketAddr),
     Only(Vec<SocketAddr>),
 }
 
@@ -43,7 +44,6 @@ impl Peers {
     pub fn includes(&self, p: &SocketAddr) -> bool {
         match self {
             Peers::All => true,
-            Peers::AllExcept(x) => x != p,
             Peers::Only(v) => v.contains(p),
         }
     }
@@ -74,6 +74,13 @@ pub struct EndpointStats {
     pub replayed: AtomicU64,
     /// SETUP_SIGNING frames received (never forwarded).
     pub setup_signing_dropped: AtomicU64,
+    /// UDP servers: datagrams from unknown addresses with no valid frame,
+    /// peers dropped for a new one past the cap, and the peers now.
+    pub ignored_datagrams: AtomicU64,
+    pub peers_evicted: AtomicU64,
+    /// UDP servers: newcomers turned away while every peer was established.
+    pub peers_refused: AtomicU64,
+    pub peers: AtomicU64,
     pub connected: AtomicBool,
     rate_mark: std::sync::Mutex<Option<RateMark>>,
 }
@@ -115,6 +122,8 @@ impl EndpointStats {
             "sequence_gaps": g(&self.seq_gaps),
             "unsigned": g(&self.unsigned), "bad_signature": g(&self.bad_signature), "replayed": g(&self.replayed),
             "setup_signing_dropped": g(&self.setup_signing_dropped),
+            "ignored_datagrams": g(&self.ignored_datagrams), "peers_evicted": g(&self.peers_evicted),
+            "peers_refused": g(&self.peers_refused), "peers": g(&self.peers),
         })
     }
 }
@@ -128,10 +137,14 @@ pub struct Endpoint {
     pub stats: Arc<EndpointStats>,
 }
 
+/// Routes remembered per system, the most recent first: a system reached
+/// through many spoofed addresses cannot grow the table.
+pub const ROUTES_PER_SYSTEM: usize = 8;
+
 /// Routing state: where each system has been seen, last sequence numbers.
 #[derive(Debug, Default)]
 pub struct Table {
-    seen: HashMap<u8, HashSet<Route>>,
+    seen: HashMap<u8, Vec<Route>>,
     last_seq: HashMap<(EndpointId, u8, u8), u8>,
 }
 
@@ -140,7 +153,15 @@ impl Table {
     /// source's previous frame on this endpoint.
     pub fn learn(&mut self, route: Route, frame: &Frame) -> u64 {
         // The ground station's own system is learned too: replies to it stay inside.
-        self.seen.entry(frame.system_id).or_default().insert(route);
+        let routes = self.seen.entry(frame.system_id).or_default();
+        match routes.iter().position(|r| *r == route) {
+            Some(0) => {}
+            Some(i) => routes[..=i].rotate_right(1),
+            None => {
+                routes.insert(0, route);
+                routes.truncate(ROUTES_PER_SYSTEM);
+            }
+        }
         let key = (route.endpoint, frame.system_id, frame.component_id);
         // Frames skipped, modulo 256: a restarted sender may count once as a
         // gap, a loss of 256 or more in a row is undercounted (rx counts tell).
@@ -169,11 +190,11 @@ impl Table {
                         continue;
                     }
                 }
-                None => match from.peer {
-                    Some(p) if from.endpoint == ep => Peers::AllExcept(p),
-                    _ if from.endpoint == ep => continue,
-                    _ => Peers::All,
-                },
+                // Never back out of the endpoint it came in on, even to the
+                // other peers of a UDP server (as mavlink-router): no peer's
+                // broadcast is multiplied by the number of peers.
+                None if from.endpoint == ep => continue,
+                None => Peers::All,
             };
             if ep == from.endpoint && from.peer.is_none() {
                 continue;
@@ -236,10 +257,26 @@ mod tests {
         t.learn(vehicle, &hb);
         let d = t.destinations(vehicle, &hb, &[1, 2, 3]);
         assert_eq!(d, vec![(2, Peers::All), (3, Peers::All)]);
-        // From a peer of a UDP server: the other peers of that server get it.
+        // From a peer of a UDP server: not back into that server, so a
+        // broadcast is never sent once per peer.
         let client = Route { endpoint: 3, peer: Some(addr(5000)) };
         let d = t.destinations(client, &hb, &[1, 2, 3]);
-        assert_eq!(d, vec![(1, Peers::All), (2, Peers::All), (3, Peers::AllExcept(addr(5000)))]);
+        assert_eq!(d, vec![(1, Peers::All), (2, Peers::All)]);
+    }
+
+    #[test]
+    fn a_system_seen_through_many_addresses_keeps_only_its_latest_routes() {
+        let mut t = Table::default();
+        let hb = frame(255, m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA::default()));
+        for port in 0..10_000 {
+            t.learn(Route { endpoint: 3, peer: Some(addr(port)) }, &hb);
+        }
+        let routes = &t.seen[&255];
+        assert_eq!(routes.len(), ROUTES_PER_SYSTEM);
+        assert_eq!(routes[0].peer, Some(addr(9_999)), "the most recent first");
+        // Seen again, a route moves to the front without growing the list.
+        t.learn(Route { endpoint: 3, peer: Some(addr(9_995)) }, &hb);
+        assert_eq!((t.seen[&255].len(), t.seen[&255][0].peer), (ROUTES_PER_SYSTEM, Some(addr(9_995))));
     }
 
     #[test]
@@ -268,13 +305,13 @@ mod tests {
             target_component: 0,
         }));
         assert_eq!(t.destinations(vehicle, &reply_to, &[1, 2, 3]), vec![(3, Peers::Only(vec![addr(5000)]))]);
-        // Unknown target: everywhere else.
+        // Unknown target: every other endpoint.
         let mut unknown = set.clone();
         unknown.message = Some(m::MavMessage::PARAM_REQUEST_LIST(m::PARAM_REQUEST_LIST_DATA {
             target_system: 42,
             target_component: 0,
         }));
-        assert_eq!(t.destinations(from, &unknown, &[1, 2, 3]).len(), 3);
+        assert_eq!(t.destinations(from, &unknown, &[1, 2, 3]), vec![(1, Peers::All), (2, Peers::All)]);
     }
 
     #[test]

@@ -824,12 +824,23 @@ def test_the_router_gives_a_clients_frames_to_the_others_never_back_and_a_target
 
 
 def test_a_udpin_peer_silent_for_10_s_is_forgotten(gcs, gcs_client):
-    mav = gcs_client(gcs, heartbeat=False)  # made itself known with one PARAM_REQUEST_READ
+    mav = gcs_client(gcs, heartbeat=False)  # made itself known with a PARAM_REQUEST_READ
+    for _ in range(3):  # established (3 frames): it keeps the full 10 s
+        mav.send(mav.mav.param_request_read_encode(1, 1, b"PP_ZETA", -1))
     last_sent = time.time()
     mav.pump(11.5)
     heard = [m._timestamp - last_sent for m in mav.messages("ATTITUDE")]
     assert heard and 9.0 <= heard[-1] <= 10.5, \
         f"the last ATTITUDE came {heard[-1] if heard else None} s after the client fell silent"
+
+
+def test_a_udpin_peer_that_sent_one_frame_is_forgotten_after_its_probation(gcs, gcs_client):
+    mav = gcs_client(gcs, heartbeat=False)
+    mark = mav.mark()
+    mav.pump(4.0)
+    heard = [m._timestamp - mav.messages("ATTITUDE", since=mark)[0]._timestamp
+             for m in mav.messages("ATTITUDE", since=mark)]
+    assert heard and heard[-1] <= 2.0, f"a one-frame peer still heard the stream {heard[-1]:.2f} s later"
 
 
 def test_a_given_token_is_the_one_the_api_wants_and_is_not_written_to_the_data_dir(start_gcs):

@@ -113,7 +113,7 @@ pub async fn setpoint(State(st): State<AppState>, raw: Bytes) -> ApiResult<Json<
         st.hub.send(sp.message(sys, comp)).await;
         taken = crate::vehicle::Hub::wait_for(&mut rx, Duration::from_millis(500), |f| match &f.message {
             Some(m::MavMessage::ATTITUDE_TARGET(t))
-                if f.system_id == sys && (t.thrust as f64 - sp.thrust).abs() < 1e-3 =>
+                if f.from_vehicle_link() && f.system_id == sys && (t.thrust as f64 - sp.thrust).abs() < 1e-3 =>
             {
                 Some(t.clone())
             }

@@ -47,6 +47,12 @@ pub async fn vehicle(State(st): State<AppState>) -> Json<Value> {
         "params": { "received": s.params.len(), "count": s.param_count },
         "status_texts": texts,
         "link": st.link.as_str(),
+        // Everything else that sent a heartbeat: listed, never the vehicle.
+        "other_systems": s.others.iter().map(|(sys, o)| json!({
+            "system_id": sys, "component_id": o.component_id, "type": format!("{:?}", o.mavtype),
+            "autopilot": format!("{:?}", o.autopilot), "endpoint": o.endpoint,
+            "heartbeat_age_s": o.at.elapsed().as_secs_f64(),
+        })).collect::<Vec<_>>(),
     }))
 }
 

@@ -33,11 +33,16 @@ pub struct Wiring {
 }
 
 impl Wiring {
-    /// Decode bytes and hand every frame that passes to the router.
-    pub async fn ingest(&self, decoder: &mut Decoder, peer: Option<SocketAddr>, bytes: &[u8]) {
+    /// Decode bytes and hand every frame that passes to the router; how
+    /// many did.
+    pub async fn ingest(&self, decoder: &mut Decoder, peer: Option<SocketAddr>, bytes: &[u8]) -> usize {
         let before = decoder.stats();
         let mut frames = Vec::new();
-        decoder.push(bytes, |f| frames.push(Frame::from_checked(&f)));
+        decoder.push(bytes, |f| {
+            let mut frame = Frame::from_checked(&f);
+            frame.source = self.id;
+            frames.push(frame)
+        });
         let after = decoder.stats();
         let s = &self.stats;
         s.rx_bytes.fetch_add(bytes.len() as u64, Ordering::Relaxed);
@@ -45,13 +50,15 @@ impl Wiring {
         s.crc_errors.fetch_add((after.crc_errors - before.crc_errors) as u64, Ordering::Relaxed);
         s.unknown_messages.fetch_add((after.unknown_messages - before.unknown_messages) as u64, Ordering::Relaxed);
         frames.retain(|f| self.admit(f, peer));
+        let passed = frames.len();
         for frame in frames {
             let frame = Arc::new(frame);
             let route = Route { endpoint: self.id, peer };
             if self.to_router.send(Inbound { route, frame }).await.is_err() {
-                return;
+                break;
             }
         }
+        passed
     }
 
     /// Whether a received frame goes on: SETUP_SIGNING never does; with a

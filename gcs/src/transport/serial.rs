@@ -32,7 +32,9 @@ pub fn spawn(path: String, baud: u32, w: Wiring, mut rx: mpsc::Receiver<Outbound
                 'open: loop {
                     match port.read(&mut buf) {
                         Ok(0) => {}
-                        Ok(n) => handle.block_on(w.ingest(&mut dec, None, &buf[..n])),
+                        Ok(n) => {
+                            handle.block_on(w.ingest(&mut dec, None, &buf[..n]));
+                        }
                         Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
                         Err(_) => break 'open,
                     }

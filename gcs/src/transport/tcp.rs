@@ -27,7 +27,9 @@ pub async fn run(addr: SocketAddr, w: Wiring, mut rx: mpsc::Receiver<Outbound>) 
             tokio::select! {
                 n = r.read(&mut buf) => match n {
                     Ok(0) | Err(_) => break,
-                    Ok(n) => w.ingest(&mut dec, None, &buf[..n]).await,
+                    Ok(n) => {
+                        w.ingest(&mut dec, None, &buf[..n]).await;
+                    }
                 },
                 out = rx.recv() => match out {
                     None => return,

@@ -41,7 +41,10 @@ pub async fn command(
         let ack = Hub::wait_for(&mut rx, Duration::from_secs(1), |f| match &f.message {
             // Only the answer to us: an ACK addressed to another client is not ours.
             Some(m::MavMessage::COMMAND_ACK(a))
-                if f.system_id == sys && a.command == command && (a.target_system == 0 || a.target_system == me) =>
+                if f.from_vehicle_link()
+                    && f.system_id == sys
+                    && a.command == command
+                    && (a.target_system == 0 || a.target_system == me) =>
             {
                 Some(a.result)
             }
@@ -53,7 +56,9 @@ pub async fn command(
                 return Ok((r, None));
             }
             let why = Hub::wait_for(&mut rx, Duration::from_millis(300), |f| match &f.message {
-                Some(m::MavMessage::STATUSTEXT(t)) if f.system_id == sys => t.text.to_str().ok().map(str::to_string),
+                Some(m::MavMessage::STATUSTEXT(t)) if f.from_vehicle_link() && f.system_id == sys => {
+                    t.text.to_str().ok().map(str::to_string)
+                }
                 _ => None,
             })
             .await;

@@ -108,7 +108,9 @@ pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, Set
         }))
         .await;
         let echo = Hub::wait_for(&mut rx, ATTEMPT_TIMEOUT, |f| match &f.message {
-            Some(m::MavMessage::PARAM_VALUE(p)) if f.system_id == sys && p.param_id.to_str() == Ok(meta.name) => {
+            Some(m::MavMessage::PARAM_VALUE(p))
+                if f.from_vehicle_link() && f.system_id == sys && p.param_id.to_str() == Ok(meta.name) =>
+            {
                 if matches(p) || reason.is_some() {
                     Some(p.clone())
                 } else {
@@ -116,7 +118,7 @@ pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, Set
                     None
                 }
             }
-            Some(m::MavMessage::STATUSTEXT(t)) if f.system_id == sys => {
+            Some(m::MavMessage::STATUSTEXT(t)) if f.from_vehicle_link() && f.system_id == sys => {
                 let text = t.text.to_str().unwrap_or("");
                 if text.contains(meta.name) {
                     let why = text.strip_prefix(meta.name).map(|r| r.trim_start_matches([':', ' '])).unwrap_or(text);

@@ -1,6 +1,11 @@
 //! The vehicle store: the latest message of each type per (system,
 //! component), with its count and measured rate. One task owns it and
 //! answers queries (an actor), so the router never waits on readers.
+//!
+//! Bounded whatever is sent to the station: at most [`MAX_ENTRIES`]
+//! entries (the longest silent gives way, never one of the vehicle's), each
+//! history growing only as its message comes, and entries silent for
+//! [`MAX_AGE`] forgotten; so `/api/v1/messages` answers in bounded time and size.
 
 use crate::frame::Frame;
 use serde_json::{Value, json};
@@ -12,6 +17,11 @@ use tokio::sync::{mpsc, oneshot};
 /// Arrival times kept per message type for the rate.
 const RATE_WINDOW: usize = 256;
 const RATE_SPAN: Duration = Duration::from_secs(2);
+/// Entries kept at most: every message of the vehicle and its ground
+/// stations many times over.
+pub const MAX_ENTRIES: usize = 1024;
+/// Entries silent this long are forgotten.
+pub const MAX_AGE: Duration = Duration::from_secs(60);
 
 #[derive(Debug)]
 struct Entry {
@@ -70,15 +80,38 @@ impl Store {
         let (tx, mut queries) = mpsc::channel::<Query>(64);
         tokio::spawn(async move {
             let mut map: BTreeMap<(u8, u8, u32), Entry> = BTreeMap::new();
+            let mut last_sweep = Instant::now();
             loop {
                 tokio::select! {
                     f = frames.recv() => {
                         let Some(f) = f else { return };
                         let now = Instant::now();
-                        let e = map.entry((f.system_id, f.component_id, f.message_id)).or_insert_with(|| Entry {
+                        if now.duration_since(last_sweep) > Duration::from_secs(1) {
+                            map.retain(|_, e| e.arrivals.back().is_some_and(|t| now.duration_since(*t) < MAX_AGE));
+                            last_sweep = now;
+                        }
+                        let key = (f.system_id, f.component_id, f.message_id);
+                        if !map.contains_key(&key) && map.len() >= MAX_ENTRIES {
+                            // Room for it: the longest silent entry not from the vehicle link goes.
+                            let victim = map
+                                .iter()
+                                .filter(|(_, e)| !e.latest.from_vehicle_link())
+                                .min_by_key(|(_, e)| e.arrivals.back().copied())
+                                .map(|(k, _)| *k);
+                            match victim {
+                                Some(k) => { map.remove(&k); }
+                                None if !f.from_vehicle_link() => continue,
+                                None => {
+                                    let k = map.iter().min_by_key(|(_, e)| e.arrivals.back().copied()).map(|(k, _)| *k);
+                                    if let Some(k) = k { map.remove(&k); }
+                                }
+                            }
+                        }
+                        let e = map.entry(key).or_insert_with(|| Entry {
                             latest: f.clone(),
                             count: 0,
-                            arrivals: VecDeque::with_capacity(RATE_WINDOW),
+                            // Grown as the message comes: one sent once costs one slot.
+                            arrivals: VecDeque::new(),
                         });
                         e.latest = f;
                         e.count += 1;
