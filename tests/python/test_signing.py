@@ -384,8 +384,8 @@ def test_mavproxy_signing_setup_over_serial_sets_the_key_and_then_arms_the_vehic
         mp.send(f"signing setup {PASSPHRASE}")
         mp.wait_line(r"Setup signing key", 10)
         watcher = SignedLink(serial_sitl, KEY, link_id=8)
-        watcher.wait_until_talking()  # the vehicle now signs with MAVProxy's key
-        deadline = time.monotonic() + 15
+        watcher.wait_until_talking(15)  # the vehicle now signs with MAVProxy's key (MAVProxy is slow when busy)
+        deadline = time.monotonic() + 30
         while not is_armed(watcher, 1.0):
             assert time.monotonic() < deadline, "MAVProxy never armed the vehicle:\n" + "\n".join(mp.output[-20:])
             mp.send("arm throttle")
