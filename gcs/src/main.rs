@@ -77,11 +77,13 @@ async fn run(cfg: Config) -> Result<(), String> {
     let (store_tx, store_rx) = mpsc::unbounded_channel();
     let (tlog_tx, tlog_rx) = mpsc::unbounded_channel();
     let mut taps = vec![store_tx, tlog_tx];
+    #[cfg(feature = "rerun")]
+    let mut live = None;
     if let Some(url) = &cfg.rerun {
         #[cfg(feature = "rerun")]
         {
             let (tx, rx) = mpsc::unbounded_channel();
-            gcs::rerun_sink::spawn_live(url, rx)?;
+            live = Some(gcs::rerun_sink::spawn_live(url, rx)?);
             taps.push(tx);
         }
         #[cfg(not(feature = "rerun"))]
@@ -89,12 +91,13 @@ async fn run(cfg: Config) -> Result<(), String> {
     }
     let started =
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
-    gcs::tlog::spawn(
+    let tlog = gcs::tlog::spawn(
         cfg.data_dir.join("tlogs"),
         format!("session-{}", utc_stamp(started)),
         cfg.tlog_rotate_mib << 20,
         tlog_rx,
-    );
+    )
+    .map_err(|e| format!("telemetry log: {e}"))?;
     let stats: Vec<(String, Arc<EndpointStats>)> =
         endpoints.iter().map(|e| (e.name.clone(), e.stats.clone())).collect();
     tokio::spawn(router::run(router_rx, endpoints, events.clone(), taps));
@@ -104,6 +107,8 @@ async fn run(cfg: Config) -> Result<(), String> {
     params::spawn_fetcher(hub.clone());
     let records = Records::new(cfg.data_dir.join("records"), vehicle_link.to_string(), airframe)
         .map_err(|e| format!("records: {e}"))?;
+    #[cfg(feature = "rerun")]
+    let records = records.with_rerun(live);
     let state = AppState {
         hub,
         token: Arc::new(token),
@@ -111,6 +116,7 @@ async fn run(cfg: Config) -> Result<(), String> {
         records,
         link: Arc::new(vehicle_link.to_string()),
         signing: signer.is_some(),
+        tlog: tlog.status(),
     };
     let app = api::router(state);
     let listener = tokio::net::TcpListener::bind(cfg.http).await.map_err(|e| format!("HTTP {}: {e}", cfg.http))?;
@@ -131,5 +137,7 @@ async fn run(cfg: Config) -> Result<(), String> {
         _ = shutdown() => eprintln!("gcs: stopping"),
     }
     drop(sitl);
+    // What came before the stop is on the disk before the process ends.
+    tlog.close(Duration::from_secs(3));
     Ok(())
 }

@@ -5,6 +5,8 @@
 //! Samples sit on the grid `t0 + k * period`; a grid point with no ATTITUDE
 //! is a gap, reported and never filled in. Files are written atomically
 //! (temporary file, then rename): a failed write leaves nothing half done.
+//! One record at a time; it can be cancelled, and however it ends (stored,
+//! failed, cancelled, even a panic) the slot is freed.
 
 use crate::api::commands::Setpoint;
 use crate::frame::Frame;
@@ -13,10 +15,11 @@ use common::record::{RecordSample, to_csv};
 use fc::sitl::metrics::{Step, axis_metrics};
 use mavlink::dialects::common as m;
 use serde_json::{Value, json};
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
-use tokio::sync::broadcast;
+use tokio::sync::{broadcast, oneshot, watch};
 
 /// What to record.
 #[derive(Clone, Debug, serde::Deserialize)]
@@ -53,16 +56,33 @@ fn default_step_at() -> f64 {
 
 /// The vehicle's ATTITUDE period: records sample on its multiples.
 pub const TELEMETRY_PERIOD_S: f64 = 0.01;
+/// Bounds of a request: the samples one record holds (12 MB of CSV), the
+/// slowest sampling worth a record, and the longest record, so that one
+/// request cannot hold the recorder for long.
+pub const MAX_SAMPLES: usize = 100_000;
+pub const MAX_PERIOD_S: f64 = 1.0;
+pub const MAX_DURATION_S: f64 = 600.0;
 
 impl RecordRequest {
     pub fn validate(&self) -> Result<Option<usize>, String> {
-        if !(1..=100_000).contains(&self.samples) {
-            return Err("samples must be 1..=100000".into());
+        if !(1..=MAX_SAMPLES).contains(&self.samples) {
+            return Err(format!("samples must be 1..={MAX_SAMPLES} (asked {})", self.samples));
         }
         let ratio = self.period_s / TELEMETRY_PERIOD_S;
-        if !self.period_s.is_finite() || ratio < 1.0 - 1e-9 || (ratio - ratio.round()).abs() > 1e-6 {
+        if !(TELEMETRY_PERIOD_S - 1e-9..=MAX_PERIOD_S + 1e-9).contains(&self.period_s)
+            || (ratio - ratio.round()).abs() > 1e-6
+        {
             return Err(format!(
-                "period_s must be a multiple of the vehicle's ATTITUDE period ({TELEMETRY_PERIOD_S} s)"
+                "period_s must be {TELEMETRY_PERIOD_S}..={MAX_PERIOD_S} s and a multiple of the vehicle's \
+                 ATTITUDE period ({TELEMETRY_PERIOD_S} s); asked {}",
+                self.period_s
+            ));
+        }
+        let duration = self.samples as f64 * self.period_s;
+        if duration > MAX_DURATION_S + 1e-9 {
+            return Err(format!(
+                "a record lasts at most {MAX_DURATION_S} s (samples x period_s); {} x {} is {duration} s",
+                self.samples, self.period_s
             ));
         }
         match &self.step {
@@ -75,7 +95,6 @@ impl RecordRequest {
                 if !s.deg.is_finite() || s.deg.abs() > 45.0 {
                     return Err("step deg must be finite and within +-45".into());
                 }
-                let duration = self.samples as f64 * self.period_s;
                 if !s.at_s.is_finite() || s.at_s < 0.0 || s.at_s >= duration {
                     return Err(format!("step at_s must be within the record (0..{duration} s)"));
                 }
@@ -83,17 +102,123 @@ impl RecordRequest {
             }
         }
     }
+
+    /// How long the record may take in wall time before it is given up:
+    /// half again its length, and 5 s for the vehicle to answer.
+    fn deadline(&self) -> Duration {
+        Duration::from_secs_f64(self.samples as f64 * self.period_s * 1.5 + 5.0)
+    }
 }
+
+/// Frames lost from one sender, counted from its sequence numbers (modulo
+/// 256). A duplicate (the same number again) or a late frame (up to 127
+/// behind) is no loss; a late frame that had been counted lost is taken
+/// back. A jump of more than 128 ahead is read as a late frame too.
+#[derive(Clone, Debug, Default)]
+pub struct SequenceLoss {
+    last: Option<u8>,
+    /// Numbers skipped and not yet seen, within the last 128.
+    missing: [u64; 4],
+    lost: u64,
+}
+
+impl SequenceLoss {
+    fn mark(&mut self, seq: u8, missing: bool) -> bool {
+        let (word, bit) = (seq as usize / 64, 1u64 << (seq % 64));
+        let was = self.missing[word] & bit != 0;
+        if missing {
+            self.missing[word] |= bit;
+        } else {
+            self.missing[word] &= !bit;
+        }
+        was
+    }
+
+    pub fn see(&mut self, seq: u8) {
+        let Some(last) = self.last else {
+            self.last = Some(seq);
+            return;
+        };
+        let ahead = seq.wrapping_sub(last);
+        if ahead == 0 {
+            return;
+        }
+        if ahead > 128 {
+            if self.mark(seq, false) {
+                self.lost -= 1;
+            }
+            return;
+        }
+        for k in 1..ahead {
+            self.mark(last.wrapping_add(k), true);
+        }
+        self.mark(seq, false);
+        self.lost += u64::from(ahead - 1);
+        self.last = Some(seq);
+    }
+
+    /// Forget the sender's position: after frames this side did not see,
+    /// the next number says nothing about the link.
+    pub fn restart(&mut self) {
+        self.last = None;
+        self.missing = [0; 4];
+    }
+
+    pub fn lost(&self) -> u64 {
+        self.lost
+    }
+}
+
+/// The record being taken.
+#[derive(Debug)]
+struct Active {
+    info: Value,
+    cancel: Option<oneshot::Sender<()>>,
+    /// Closed when the record's task has freed the slot.
+    done: watch::Receiver<()>,
+}
+
+/// How records that were not stored ended, the latest last.
+const ENDINGS_KEPT: usize = 64;
 
 /// The record store and the one record being taken.
 #[derive(Clone, Debug)]
 pub struct Records {
     dir: PathBuf,
-    active: Arc<Mutex<Option<Value>>>,
+    active: Arc<Mutex<Option<Active>>>,
+    /// (id, why) of records that failed or were cancelled in this session.
+    endings: Arc<Mutex<VecDeque<(String, String)>>>,
     link: String,
     airframe: String,
-    /// rerun viewer to send each record to as well.
-    rerun_url: Option<String>,
+    /// The live rerun stream (`--rerun`): each record goes there too.
+    #[cfg(feature = "rerun")]
+    live: Option<rerun::RecordingStream>,
+}
+
+/// Frees the record slot however the record's task ends, a panic included.
+struct Slot {
+    active: Arc<Mutex<Option<Active>>>,
+    _done: watch::Sender<()>,
+}
+
+impl Drop for Slot {
+    fn drop(&mut self) {
+        // A poisoned lock still holds the slot: free it all the same.
+        *self.active.lock().unwrap_or_else(|e| e.into_inner()) = None;
+    }
+}
+
+/// Why a record was not stored.
+#[derive(Debug)]
+enum Ended {
+    Cancelled,
+    Failed(String),
+}
+
+impl From<String> for Ended {
+    fn from(e: String) -> Self {
+        Ended::Failed(e)
+    }
 }
 
 fn now_unix() -> f64 {
@@ -143,12 +268,22 @@ struct Latest {
 impl Records {
     pub fn new(dir: PathBuf, link: String, airframe: String) -> std::io::Result<Self> {
         std::fs::create_dir_all(&dir)?;
-        Ok(Self { dir, active: Default::default(), link, airframe, rerun_url: None })
+        Ok(Self {
+            dir,
+            active: Default::default(),
+            endings: Default::default(),
+            link,
+            airframe,
+            #[cfg(feature = "rerun")]
+            live: None,
+        })
     }
 
-    /// Also send every record to a rerun viewer.
-    pub fn with_rerun(mut self, url: Option<String>) -> Self {
-        self.rerun_url = url;
+    /// Also send every record to the live rerun stream, as the entity tree
+    /// `records/<id>/`.
+    #[cfg(feature = "rerun")]
+    pub fn with_rerun(mut self, live: Option<rerun::RecordingStream>) -> Self {
+        self.live = live;
         self
     }
 
@@ -158,7 +293,24 @@ impl Records {
 
     /// The record in progress, if any.
     pub fn active(&self) -> Option<Value> {
-        self.active.lock().expect("records").clone()
+        self.active.lock().expect("records").as_ref().map(|a| a.info.clone())
+    }
+
+    /// Why record `id` was not stored, if it failed (its `.error` file) or
+    /// was cancelled in this session.
+    pub fn ending(&self, id: &str) -> Option<String> {
+        if let Some(e) = self.path(id, "error").and_then(|p| std::fs::read_to_string(p).ok()) {
+            return Some(format!("failed: {e}"));
+        }
+        self.endings.lock().expect("records").iter().rev().find(|(i, _)| i == id).map(|(_, why)| why.clone())
+    }
+
+    fn ended(&self, id: &str, why: String) {
+        let mut e = self.endings.lock().expect("records");
+        if e.len() == ENDINGS_KEPT {
+            e.pop_front();
+        }
+        e.push_back((id.to_string(), why));
     }
 
     /// Metadata of every stored record, newest first.
@@ -187,7 +339,12 @@ impl Records {
     }
 
     pub fn delete(&self, id: &str) -> bool {
-        let mut any = false;
+        let mut any = {
+            let mut e = self.endings.lock().expect("records");
+            let before = e.len();
+            e.retain(|(i, _)| i != id);
+            e.len() != before
+        };
         for ext in ["csv", "json", "tlog", "rrd", "error"] {
             if let Some(p) = self.path(id, ext) {
                 any |= std::fs::remove_file(p).is_ok();
@@ -208,25 +365,68 @@ impl Records {
         let id = format!("rec-{}-{:03}", utc_stamp(created), ((created.fract()) * 1000.0) as u32);
         let info = json!({"id": id, "status": "recording", "samples": req.samples, "period_s": req.period_s,
             "expected_duration_s": req.samples as f64 * req.period_s, "step": req.step.as_ref().map(|s| json!({"axis": s.axis, "deg": s.deg, "at_s": s.at_s}))});
+        let (cancel_tx, cancel_rx) = oneshot::channel();
+        let (done_tx, done_rx) = watch::channel(());
         {
             let mut a = self.active.lock().expect("records");
-            if a.is_some() {
-                return Err((409, "a record is already being taken".into()));
+            if let Some(a) = a.as_ref() {
+                let busy = a.info["id"].as_str().unwrap_or("");
+                return Err((
+                    409,
+                    format!("record {busy} is being taken (POST /api/v1/records/{busy}/cancel ends it)"),
+                ));
             }
-            *a = Some(info.clone());
+            *a = Some(Active { info: info.clone(), cancel: Some(cancel_tx), done: done_rx });
         }
+        let slot = Slot { active: self.active.clone(), _done: done_tx };
         let this = self.clone();
         let rx = hub.subscribe();
         tokio::spawn(async move {
-            let outcome = this.take(hub, rx, (sys, comp), req, step_axis, &id, created).await;
-            let mut a = this.active.lock().expect("records");
-            *a = None;
-            if let Err(e) = outcome {
-                eprintln!("gcs: record {id} failed: {e}");
-                let _ = std::fs::write(this.dir.join(format!("{id}.error")), e);
+            let outcome = this.take(hub, rx, cancel_rx, (sys, comp), req, step_axis, &id, created).await;
+            match outcome {
+                Ok(()) => {}
+                Err(Ended::Cancelled) => {
+                    eprintln!("gcs: record {id} cancelled");
+                    this.ended(&id, "cancelled".into());
+                }
+                Err(Ended::Failed(e)) => {
+                    eprintln!("gcs: record {id} failed: {e}");
+                    let _ = std::fs::write(this.dir.join(format!("{id}.error")), &e);
+                    this.ended(&id, format!("failed: {e}"));
+                }
             }
+            // The ending is known before the slot is free.
+            drop(slot);
         });
         Ok(info)
+    }
+
+    /// Cancel record `id` if it is the one being taken: nothing of it is
+    /// stored, a step test's setpoint goes back to level. Answers once the
+    /// slot is free.
+    pub async fn cancel(&self, id: &str) -> Result<Value, (u16, String)> {
+        let mut done = {
+            let mut a = self.active.lock().expect("records");
+            match a.as_mut() {
+                Some(a) if a.info["id"] == id => {
+                    if let Some(c) = a.cancel.take() {
+                        let _ = c.send(());
+                    }
+                    a.info["status"] = json!("cancelling");
+                    a.done.clone()
+                }
+                _ if self.path(id, "json").is_some() => {
+                    return Err((409, format!("record '{id}' is finished, not in progress")));
+                }
+                _ => return Err((404, format!("no record '{id}' in progress"))),
+            }
+        };
+        // The task stops at its next wake-up (a frame, a 20 ms tick): the
+        // sender side closes when the slot is free.
+        match tokio::time::timeout(Duration::from_secs(5), done.changed()).await {
+            Ok(_) => Ok(json!({ "cancelled": id })),
+            Err(_) => Err((504, format!("record '{id}' was asked to stop and has not yet"))),
+        }
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -234,22 +434,25 @@ impl Records {
         &self,
         hub: Hub,
         mut rx: broadcast::Receiver<Arc<Frame>>,
+        mut cancel: oneshot::Receiver<()>,
         (sys, comp): (u8, u8),
         req: RecordRequest,
         step_axis: Option<usize>,
         id: &str,
         created: f64,
-    ) -> Result<(), String> {
+    ) -> Result<(), Ended> {
         let hover =
             hub.state.lock().expect("vehicle state").param("THR_HOVER").map(|p| p.value as f64).unwrap_or(0.2749);
         let period_ms = (req.period_s * 1000.0).round() as i64;
         let mut samples: Vec<Option<RecordSample>> = vec![None; req.samples];
         let mut latest = Latest::default();
         let mut t0: Option<i64> = None;
-        let mut last_seq: Option<u8> = None;
-        let mut seq_gaps = 0u64;
-        let deadline =
-            tokio::time::Instant::now() + Duration::from_secs_f64(req.samples as f64 * req.period_s * 1.5 + 5.0);
+        // Every frame of the vehicle's on its link, not only ATTITUDE: the
+        // sequence numbers count them all.
+        let mut link_loss = SequenceLoss::default();
+        let mut missed_here = 0u64;
+        let mut cancelled = false;
+        let deadline = tokio::time::Instant::now() + req.deadline();
         let mut tlog = Vec::new();
         let mut setpoint_tick = tokio::time::interval(Duration::from_millis(20));
         // The step comes on the record's timeline, the vehicle's clock: a
@@ -259,6 +462,7 @@ impl Records {
         loop {
             tokio::select! {
                 _ = tokio::time::sleep_until(deadline) => break,
+                _ = &mut cancel => { cancelled = true; break }
                 _ = setpoint_tick.tick(), if step_axis.is_some() => {
                     let st = req.step.as_ref().expect("step");
                     let mut sp = Setpoint { roll_deg: 0.0, pitch_deg: 0.0, yaw_deg: 0.0, thrust: hover };
@@ -274,10 +478,14 @@ impl Records {
                 f = rx.recv() => {
                     let f = match f {
                         Ok(f) => f,
-                        Err(broadcast::error::RecvError::Lagged(n)) => { seq_gaps += n; continue }
+                        // Frames this task fell behind on are no loss on the link.
+                        Err(broadcast::error::RecvError::Lagged(n)) => { missed_here += n; link_loss.restart(); continue }
                         Err(_) => break,
                     };
                     if f.system_id != sys { continue }
+                    if f.component_id == comp && f.from_vehicle_link() {
+                        link_loss.see(f.sequence);
+                    }
                     if t0.is_some() {
                         crate::tlog::record(&f, &mut tlog);
                     }
@@ -285,11 +493,6 @@ impl Records {
                         Some(m::MavMessage::ATTITUDE_TARGET(t)) => latest.target = Some(t.clone()),
                         Some(m::MavMessage::SERVO_OUTPUT_RAW(s)) => latest.servo = Some(s.clone()),
                         Some(m::MavMessage::ATTITUDE(a)) => {
-                            if let Some(prev) = last_seq {
-                                let gap = f.sequence.wrapping_sub(prev).wrapping_sub(1) as u64;
-                                seq_gaps += gap;
-                            }
-                            last_seq = Some(f.sequence);
                             let t = a.time_boot_ms as i64;
                             let start = *t0.get_or_insert(t);
                             let off = t - start;
@@ -314,6 +517,9 @@ impl Records {
             hub.held.set(level.clone());
             hub.send(level).await;
         }
+        if cancelled {
+            return Err(Ended::Cancelled);
+        }
         let mut gaps = Vec::new();
         let mut k = 0;
         while k < samples.len() {
@@ -330,7 +536,7 @@ impl Records {
         }
         let rows: Vec<RecordSample> = samples.into_iter().flatten().collect();
         if rows.is_empty() {
-            return Err("no ATTITUDE arrived from the vehicle".into());
+            return Err(Ended::Failed("no ATTITUDE arrived from the vehicle".into()));
         }
         let metrics = match (step_axis, &req.step) {
             (Some(axis), Some(st)) => {
@@ -360,43 +566,56 @@ impl Records {
             "airframe": self.airframe, "controller": controller, "gains": gains, "link": self.link,
             "vehicle": {"system_id": sys, "component_id": comp},
             "samples_requested": req.samples, "sample_count": rows.len(), "period_s": req.period_s,
-            "start_time_boot_ms": t0, "gaps": gaps, "sequence_gaps": seq_gaps,
+            "start_time_boot_ms": t0, "gaps": gaps, "sequence_gaps": link_loss.lost(), "frames_missed_by_station": missed_here,
             "step": req.step.as_ref().map(|s| json!({"axis": s.axis, "deg": s.deg, "at_s": s.at_s})),
             "metrics": metrics,
             "columns": common::record::CSV_HEADER.split(',').collect::<Vec<_>>(),
             "files": {"csv": format!("{id}.csv"), "json": format!("{id}.json"), "tlog": format!("{id}.tlog"),
                 "rrd": cfg!(feature = "rerun").then(|| format!("{id}.rrd"))},
         });
+        #[cfg(feature = "rerun")]
+        let t0_s = t0.unwrap_or(0) as f64 / 1000.0;
+        // Made again if it went away while the daemon ran.
+        std::fs::create_dir_all(&self.dir)
+            .map_err(|e| format!("cannot make the records directory {}: {e}", self.dir.display()))?;
         let csv_path = self.dir.join(format!("{id}.csv"));
         write_atomic(&csv_path, to_csv(&rows).as_bytes())
             .map_err(|e| format!("cannot write {}: {e}", csv_path.display()))?;
         let tlog_path = self.dir.join(format!("{id}.tlog"));
         if let Err(e) = write_atomic(&tlog_path, &tlog) {
             let _ = std::fs::remove_file(&csv_path);
-            return Err(format!("cannot write {}: {e}", tlog_path.display()));
+            return Err(format!("cannot write {}: {e}", tlog_path.display()).into());
         }
         #[cfg(feature = "rerun")]
         {
-            let (path, id2, rows2, url) =
-                (self.dir.join(format!("{id}.rrd")), id.to_string(), rows.clone(), self.rerun_url.clone());
-            let t0_s = t0.unwrap_or(0) as f64 / 1000.0;
-            tokio::task::spawn_blocking(move || {
-                crate::rerun_sink::write_record(&path, &id2, &rows2, t0_s, url.as_deref())
-            })
-            .await
-            .map_err(|e| e.to_string())?
-            .map_err(|e| {
-                let _ = std::fs::remove_file(&csv_path);
-                let _ = std::fs::remove_file(&tlog_path);
-                format!("cannot write {id}.rrd: {e}")
-            })?;
+            let (path, id2, rows2) = (self.dir.join(format!("{id}.rrd")), id.to_string(), rows.clone());
+            tokio::task::spawn_blocking(move || crate::rerun_sink::write_record(&path, &id2, &rows2, t0_s))
+                .await
+                .map_err(|e| e.to_string())?
+                .map_err(|e| {
+                    let _ = std::fs::remove_file(&csv_path);
+                    let _ = std::fs::remove_file(&tlog_path);
+                    format!("cannot write {id}.rrd: {e}")
+                })?;
         }
         let json_path = self.dir.join(format!("{id}.json"));
         if let Err(e) = write_atomic(&json_path, serde_json::to_string_pretty(&meta).expect("json").as_bytes()) {
             for ext in ["csv", "tlog", "rrd"] {
                 let _ = std::fs::remove_file(self.dir.join(format!("{id}.{ext}")));
             }
-            return Err(format!("cannot write {}: {e}", json_path.display()));
+            return Err(format!("cannot write {}: {e}", json_path.display()).into());
+        }
+        // Stored: the viewer gets it as well, off the runtime (the SDK
+        // blocks when its queue is full), and its trouble is no failure of
+        // the record.
+        #[cfg(feature = "rerun")]
+        if let Some(live) = self.live.clone() {
+            let id = id.to_string();
+            tokio::task::spawn_blocking(move || {
+                if let Err(e) = crate::rerun_sink::send_live_record(&live, &id, &rows, t0_s) {
+                    eprintln!("gcs: record {id} not sent to the rerun viewer: {e}");
+                }
+            });
         }
         Ok(())
     }
@@ -452,6 +671,72 @@ mod tests {
         assert!(r(r#"{"samples": 0}"#).is_err());
         assert!(r(r#"{"step": {"axis": "spin", "deg": 10}}"#).unwrap_err().contains("roll, pitch or yaw"));
         assert!(serde_json::from_str::<RecordRequest>(r#"{"sample": 5}"#).is_err());
+    }
+
+    #[test]
+    fn requests_past_the_bounds_are_refused_naming_the_bound() {
+        let r = |s: &str| serde_json::from_str::<RecordRequest>(s).unwrap().validate();
+        // 1e15 s periods: the deadline of such a record does not fit a Duration.
+        assert!(r(r#"{"samples": 100000, "period_s": 1e15}"#).unwrap_err().contains("period_s must be 0.01..=1 s"));
+        assert!(r(r#"{"period_s": 1.01}"#).unwrap_err().contains("period_s must be 0.01..=1 s"));
+        assert!(r(r#"{"period_s": 0}"#).unwrap_err().contains("period_s must be 0.01..=1 s"));
+        assert!(r(r#"{"samples": 100001}"#).unwrap_err().contains("samples must be 1..=100000"));
+        assert!(r(r#"{"samples": 60001}"#).unwrap_err().contains("at most 600 s"));
+        assert!(r(r#"{"samples": 601, "period_s": 1}"#).unwrap_err().contains("at most 600 s"));
+        // The largest of each are taken, and their deadline is finite.
+        for ok in
+            [r#"{"samples": 60000}"#, r#"{"samples": 600, "period_s": 1}"#, r#"{"samples": 100000, "period_s": 0.01}"#]
+        {
+            let req = serde_json::from_str::<RecordRequest>(ok).unwrap();
+            if req.samples as f64 * req.period_s <= MAX_DURATION_S {
+                assert_eq!(req.validate(), Ok(None), "{ok}");
+                assert!(req.deadline() <= Duration::from_secs(905), "{ok}");
+            }
+        }
+        assert_eq!(r(r#"{"samples": 3000, "period_s": 0.2}"#), Ok(None));
+    }
+
+    fn lost(seqs: impl IntoIterator<Item = u8>) -> u64 {
+        let mut l = SequenceLoss::default();
+        for s in seqs {
+            l.see(s);
+        }
+        l.lost()
+    }
+
+    #[test]
+    fn sequence_loss_counts_frames_skipped_across_the_wrap() {
+        assert_eq!(lost((0..=255).chain(0..=255).chain(0..10)), 0);
+        assert_eq!(lost([250, 251, 253, 2, 3]), 1 + 4);
+        // 128 ahead is a loss of 127; further ahead reads as a late frame.
+        assert_eq!(lost([0, 128]), 127);
+        assert_eq!(lost([0, 129, 1]), 0);
+    }
+
+    #[test]
+    fn duplicates_and_reordered_frames_are_no_loss() {
+        assert_eq!(lost([1, 2, 2, 3, 3, 3, 4]), 0);
+        // 5 comes after 6 and 7: counted lost at 6, taken back when it comes.
+        assert_eq!(lost([3, 4, 6, 7, 5, 8]), 0);
+        // A late duplicate of a frame already seen changes nothing.
+        assert_eq!(lost([3, 4, 5, 6, 4, 7]), 0);
+        // 10 and 11 never come: 2 lost, whatever arrives late around them.
+        assert_eq!(lost([8, 9, 13, 12, 14, 9, 15]), 2);
+        // Late across the wrap.
+        assert_eq!(lost([254, 0, 1, 255, 2]), 0);
+    }
+
+    #[test]
+    fn after_a_restart_the_next_number_is_no_loss() {
+        let mut l = SequenceLoss::default();
+        for s in [1, 2, 4] {
+            l.see(s);
+        }
+        l.restart();
+        for s in [90, 91] {
+            l.see(s);
+        }
+        assert_eq!(l.lost(), 1);
     }
 
     #[test]

@@ -2,7 +2,9 @@
 //! record saved as `.rrd` beside its CSV. One entity path per quantity
 //! (`attitude/roll/measured`, `attitude/roll/setpoint`, `rates/p/measured`,
 //! `motors/1`, ...), on the `vehicle_time` timeline (the vehicle's
-//! time_boot_ms). Angles are in degrees here: this is a viewer.
+//! time_boot_ms). Angles are in degrees here: this is a viewer. In the live
+//! recording each stored record is the tree `records/<id>/` of the same
+//! paths, on the same timeline as the telemetry it was taken from.
 //!
 //! The SDK blocks when its queues are full, so logging runs on a thread of
 //! its own, never on the router's path.
@@ -26,8 +28,9 @@ fn log(rec: &RecordingStream, path: &str, v: f64) {
 }
 
 /// Stream live telemetry of `rx` to the viewer at `url` (checked here: a
-/// bad URL is an error at start, not a silent loss).
-pub fn spawn_live(url: &str, mut rx: mpsc::UnboundedReceiver<Arc<Frame>>) -> Result<(), String> {
+/// bad URL is an error at start, not a silent loss). Returns the live
+/// stream, for the records.
+pub fn spawn_live(url: &str, mut rx: mpsc::UnboundedReceiver<Arc<Frame>>) -> Result<RecordingStream, String> {
     // The SDK blocks inside its connect: build the stream on the logging thread.
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let url = url.to_string();
@@ -36,7 +39,8 @@ pub fn spawn_live(url: &str, mut rx: mpsc::UnboundedReceiver<Arc<Frame>>) -> Res
         .spawn(move || {
             let rec = match RecordingStreamBuilder::new(APP).recording_name("live").connect_grpc_opts(url.clone()) {
                 Ok(rec) => {
-                    let _ = ready_tx.send(Ok(()));
+                    rec.set_log_time_enabled(false);
+                    let _ = ready_tx.send(Ok(rec.clone()));
                     rec
                 }
                 Err(e) => {
@@ -44,7 +48,6 @@ pub fn spawn_live(url: &str, mut rx: mpsc::UnboundedReceiver<Arc<Frame>>) -> Res
                     return;
                 }
             };
-            rec.set_log_time_enabled(false);
             while let Some(f) = rx.blocking_recv() {
                 let Some(msg) = &f.message else { continue };
                 match msg {
@@ -99,9 +102,11 @@ pub fn record_columns(rows: &[RecordSample]) -> Vec<(String, Vec<f64>)> {
     cols
 }
 
-fn send_record(rec: &RecordingStream, rows: &[RecordSample], t0_s: f64) -> Result<(), String> {
+/// Send a record's columns, each under `prefix`.
+fn send_record(rec: &RecordingStream, prefix: &str, rows: &[RecordSample], t0_s: f64) -> Result<(), String> {
     let times: Vec<f64> = rows.iter().map(|r| t0_s + r.time_s).collect();
     for (path, values) in record_columns(rows) {
+        let path = format!("{prefix}{path}");
         // Unknown values (NaN) are left out rather than drawn as zeros.
         let (t, v): (Vec<f64>, Vec<f64>) =
             times.iter().zip(&values).filter(|(_, v)| v.is_finite()).map(|(t, v)| (*t, *v)).unzip();
@@ -115,20 +120,13 @@ fn send_record(rec: &RecordingStream, rows: &[RecordSample], t0_s: f64) -> Resul
     Ok(())
 }
 
-/// Write a record as `.rrd` (atomically: a temporary file, then rename), and
-/// send it to the viewer at `live_url` too if one is set. Blocks: call it
-/// off the async runtime.
-pub fn write_record(
-    path: &Path,
-    id: &str,
-    rows: &[RecordSample],
-    t0_s: f64,
-    live_url: Option<&str>,
-) -> Result<(), String> {
+/// Write a record as `.rrd` (atomically: a temporary file, then rename).
+/// Blocks: call it off the async runtime.
+pub fn write_record(path: &Path, id: &str, rows: &[RecordSample], t0_s: f64) -> Result<(), String> {
     let tmp = path.with_extension("rrd.tmp");
     let result = (|| {
         let rec = RecordingStreamBuilder::new(APP).recording_name(id).save(&tmp).map_err(|e| e.to_string())?;
-        send_record(&rec, rows, t0_s)?;
+        send_record(&rec, "", rows, t0_s)?;
         rec.flush_with_timeout(Duration::from_secs(10)).map_err(|e| e.to_string())?;
         drop(rec);
         std::fs::rename(&tmp, path).map_err(|e| e.to_string())
@@ -136,13 +134,13 @@ pub fn write_record(
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
-    result?;
-    if let Some(url) = live_url
-        && let Ok(rec) = RecordingStreamBuilder::new(APP).recording_name(id).connect_grpc_opts(url.to_string())
-    {
-        send_record(&rec, rows, t0_s)?;
-        // A viewer that is not there must not hold the record back for long.
-        let _ = rec.flush_with_timeout(Duration::from_secs(3));
-    }
-    Ok(())
+    result
+}
+
+/// Send a stored record to the live stream as `records/<id>/...`. Blocks
+/// (at most a few seconds for a viewer that is not there): call it off the
+/// async runtime.
+pub fn send_live_record(live: &RecordingStream, id: &str, rows: &[RecordSample], t0_s: f64) -> Result<(), String> {
+    send_record(live, &format!("records/{id}/"), rows, t0_s)?;
+    live.flush_with_timeout(Duration::from_secs(3)).map_err(|e| e.to_string())
 }

@@ -28,6 +28,7 @@ fn app() -> (axum::Router, mpsc::Receiver<gcs::router::Inbound>) {
         records,
         link: Arc::new("udp:test".into()),
         signing: false,
+        tlog: Default::default(),
     };
     (router(state), rx)
 }
@@ -118,6 +119,14 @@ async fn setpoints_and_records_are_validated() {
         ("/api/v1/setpoint", r#"{"thrust": 1.5}"#, "thrust"),
         ("/api/v1/records", r#"{"period_s": 0.003}"#, "multiple"),
         ("/api/v1/records", r#"{"step": {"axis": "up", "deg": 5}}"#, "roll, pitch or yaw"),
+        // The bounds, each named: a period of 1e15 s would hold the recorder for ever.
+        ("/api/v1/records", r#"{"samples": 100000, "period_s": 1e15}"#, "period_s must be 0.01..=1 s"),
+        ("/api/v1/records", r#"{"period_s": 2}"#, "period_s must be 0.01..=1 s"),
+        ("/api/v1/records", r#"{"period_s": -0.01}"#, "period_s must be 0.01..=1 s"),
+        ("/api/v1/records", r#"{"samples": 100001}"#, "samples must be 1..=100000"),
+        ("/api/v1/records", r#"{"samples": 0}"#, "samples must be 1..=100000"),
+        ("/api/v1/records", r#"{"samples": 1000, "period_s": 0.61}"#, "at most 600 s"),
+        ("/api/v1/records", r#"{"samples": 100000}"#, "at most 600 s"),
     ] {
         let (app, _rx) = app();
         let req = Request::builder()
@@ -130,6 +139,18 @@ async fn setpoints_and_records_are_validated() {
         assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{path} {body}: {v}");
         assert!(v["error"].as_str().unwrap().contains(needle), "{v}");
     }
+}
+
+#[tokio::test]
+async fn a_cancel_needs_the_token_and_names_the_record_in_progress() {
+    let cancel = || Request::builder().method("POST").uri("/api/v1/records/rec-none/cancel");
+    let (app, _rx) = app();
+    assert_eq!(call(app, cancel().body(Body::empty()).unwrap()).await.0, StatusCode::UNAUTHORIZED);
+    let (app, _rx) = self::app();
+    let req = cancel().header("authorization", format!("Bearer {TOKEN}")).body(Body::empty()).unwrap();
+    let (s, v) = call(app, req).await;
+    assert_eq!(s, StatusCode::NOT_FOUND);
+    assert_eq!(v["error"], "no record 'rec-none' in progress");
 }
 
 #[tokio::test]

@@ -315,7 +315,8 @@ class Gcs:
     vehicle. It keeps every line it prints, so a wait can look for one
     (pass `since=gcs.mark()` taken before the event)."""
 
-    def __init__(self, exe, tmp_path, name="gcs", link=None, clients=1, token=None, data_dir=None, extra_args=()):
+    def __init__(self, exe, tmp_path, name="gcs", link=None, clients=1, token=None, data_dir=None, extra_args=(),
+                 preexec_fn=None):
         self.exe = exe
         self.data_dir = data_dir or tmp_path / f"{name}-data"
         self.given_token = token
@@ -324,6 +325,7 @@ class Gcs:
         self.udpin_ports = [free_udp_port() for _ in range(clients)]
         self.link = link
         self.extra_args = list(extra_args)
+        self.preexec_fn = preexec_fn  # run in the child before exec, e.g. to set a resource limit
         self.proc = None
         self.lines = []
         self._lines_changed = threading.Condition()
@@ -342,7 +344,8 @@ class Gcs:
         if self.given_token:
             args += ["--token", self.given_token]
         self.proc = subprocess.Popen(args + self.extra_args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, text=True, errors="replace")
+                                     stderr=subprocess.STDOUT, text=True, errors="replace",
+                                     preexec_fn=self.preexec_fn)
         self.started_at = time.time()
         self._reader = threading.Thread(target=self._read, args=(self.proc.stdout,), daemon=True)
         self._reader.start()

@@ -1,6 +1,8 @@
 """gcs and rerun: live telemetry streamed to a headless rerun server over
 gRPC, and each flight record saved as an .rrd that reads back in
-rerun-sdk 0.36.3 with one entity path per quantity on the vehicle's clock."""
+rerun-sdk 0.36.3 with one entity path per quantity on the vehicle's clock,
+and streamed to the server too, as the tree records/<id>/ beside the live
+telemetry."""
 
 import os
 import subprocess
@@ -10,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from conftest import free_tcp_port
+from test_gcs import take_record
 
 # Imported, not skipped: a moved API must fail the suite (rerun-sdk is pinned).
 import rerun.experimental as rr_exp  # noqa: E402
@@ -94,3 +97,26 @@ def test_live_telemetry_reaches_the_rerun_server(start_gcs, rerun_server):
     n, times = rows(live, "/attitude/roll/measured")
     assert 0.009 < (times[-1] - times[0]) / (n - 1) < 0.011, "ATTITUDE at 100 Hz on vehicle_time"
     assert rows(live, "/motors/4")[0] > 5
+
+
+def test_a_record_streams_to_the_live_server_as_the_tree_records_id_on_vehicle_time(start_gcs, rerun_server):
+    url, live = rerun_server
+    gcs = start_gcs(extra_args=["--rerun", url])
+    meta = take_record(gcs, {"samples": 150, "period_s": 0.01})
+    rec_id = meta["id"]
+    csv = gcs.request("GET", f"/records/{rec_id}.csv", token=False).text.strip().splitlines()
+    header = csv[0].split(",")
+    cells = [line.split(",") for line in csv[1:]]
+    tree = f"/records/{rec_id}"
+    gcs.wait_until("the record in the live recording",
+                   lambda: live.exists() and rows(live, f"{tree}/attitude/roll/measured")[0] == meta["sample_count"],
+                   timeout=20, interval=0.5)
+    # Each sample at its own vehicle time: the record's start time_boot_ms plus its time_s.
+    t0 = meta["start_time_boot_ms"] / 1000
+    _, times = rows(live, f"{tree}/attitude/roll/measured")
+    expected = [t0 + float(c[header.index("time_s")]) for c in cells]
+    assert max(abs(a - b) for a, b in zip(times, expected)) < 1e-6 and len(times) == len(expected)
+    for entity, col in [("attitude/pitch/setpoint", "pitch_sp_rad"), ("rates/r/measured", "r_rad_s"),
+                        ("motors/1", "esc1_us"), ("thrust/setpoint", "thrust")]:
+        known = sum(1 for c in cells if c[header.index(col)] != "")
+        assert known > 0 and rows(live, f"{tree}/{entity}")[0] == known, (entity, known)

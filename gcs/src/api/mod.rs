@@ -35,6 +35,8 @@ pub struct AppState {
     pub link: Arc<String>,
     /// Whether MAVLink signing is on (`--signing-key`).
     pub signing: bool,
+    /// The session telemetry log's state, write errors included.
+    pub tlog: Arc<crate::tlog::TlogStatus>,
 }
 
 /// An error answer: status and a message saying what was wrong.
@@ -112,6 +114,7 @@ pub fn router(state: AppState) -> Router {
         .route("/kill", post(commands::kill))
         .route("/records", post(records::start).get(records::list))
         .route("/records/{id}", get(records::get).delete(records::delete))
+        .route("/records/{id}/cancel", post(records::cancel))
         .route("/openapi.json", get(openapi::document))
         .fallback(not_found)
         .layer(middleware::from_fn_with_state(state.clone(), guard))

@@ -1,5 +1,5 @@
-//! Flight records: start, list, get (metadata or a file: .csv, .json, .tlog,
-//! .rrd), delete.
+//! Flight records: start, cancel, list, get (metadata or a file: .csv,
+//! .json, .tlog, .rrd), delete.
 
 use super::{ApiError, ApiResult, AppState, body};
 use crate::records::RecordRequest;
@@ -14,8 +14,18 @@ pub async fn start(State(st): State<AppState>, raw: Bytes) -> ApiResult<(StatusC
     let req: RecordRequest = if raw.is_empty() { body(b"{}")? } else { body(&raw)? };
     match st.records.start(st.hub.clone(), req) {
         Ok(info) => Ok((StatusCode::ACCEPTED, Json(info))),
-        Err((code, msg)) => Err(ApiError::new(StatusCode::from_u16(code).unwrap_or(StatusCode::BAD_REQUEST), msg)),
+        Err(e) => Err(refused(e)),
     }
+}
+
+fn refused((code, msg): (u16, String)) -> ApiError {
+    ApiError::new(StatusCode::from_u16(code).unwrap_or(StatusCode::BAD_REQUEST), msg)
+}
+
+/// `POST /records/{id}/cancel`: the record in progress, by its id (a stale
+/// page cannot cancel the next one).
+pub async fn cancel(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Json<Value>> {
+    st.records.cancel(&id).await.map(Json).map_err(refused)
 }
 
 pub async fn list(State(st): State<AppState>) -> Json<Value> {
@@ -28,7 +38,13 @@ pub async fn get(State(st): State<AppState>, Path(id): Path<String>) -> ApiResul
         Some((s, e)) if ["csv", "json", "tlog", "rrd"].contains(&e) => (s.to_string(), Some(e)),
         _ => (id.clone(), None),
     };
-    let not_found = || ApiError::new(StatusCode::NOT_FOUND, format!("no record '{stem}'"));
+    let not_found = || {
+        let why = match st.records.ending(&stem) {
+            Some(why) => format!("record '{stem}' was not stored: {why}"),
+            None => format!("no record '{stem}'"),
+        };
+        ApiError::new(StatusCode::NOT_FOUND, why)
+    };
     let path = st.records.path(&stem, ext.unwrap_or("json")).ok_or_else(not_found)?;
     let data = tokio::fs::read(&path).await.map_err(|_| not_found())?;
     let ctype = match ext {

@@ -108,6 +108,7 @@ pub async fn link(State(st): State<AppState>) -> Json<Value> {
         "crc_errors": vehicle.crc_errors.load(Ordering::Relaxed),
         "sequence_gaps": vehicle.seq_gaps.load(Ordering::Relaxed),
         "signing": st.signing,
+        "tlog": st.tlog.json(),
         "endpoints": eps,
     }))
 }
