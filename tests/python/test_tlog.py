@@ -96,9 +96,8 @@ def small_disk(tmp_path):
     tlogs = tmp_path / "gcs-data" / "tlogs"
     tlogs.mkdir(parents=True)
     r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(tlogs)], capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs ({r.stderr.strip()}); "
-                    "test_past_the_file_size_limit_... tests the same without privileges")
+    # The suite runs as root (CI and the developers' machines): a failed mount is a failure, not a skip.
+    assert r.returncode == 0, f"cannot mount a tmpfs for the full-disk test: {r.stderr.strip()}"
     try:
         ballast = tlogs / "ballast"
         with open(ballast, "wb") as f:
