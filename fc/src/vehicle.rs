@@ -672,7 +672,8 @@ impl Vehicle {
         self.now_us = input.time_us;
         if let Some(s) = &mut self.signing {
             let (t0, at_us) = s.clock;
-            s.signing.advance_to(t0 + input.time_us.saturating_sub(at_us) / 10);
+            // A key's initial timestamp is the peer's to choose: never overflow on it.
+            s.signing.advance_to(t0.saturating_add(input.time_us.saturating_sub(at_us) / 10));
         }
         let out = self.core.step(input);
         self.flush_events();
