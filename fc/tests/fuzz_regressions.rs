@@ -24,7 +24,11 @@ fn replay(target: &str, check: fn(&[u8])) {
     let corpus = inputs(&root.join("fuzz/corpus").join(target));
     let mut failed = Vec::new();
     for path in crashes.iter().chain(&corpus) {
-        let data = std::fs::read(path).unwrap();
+        // A fuzzer running on the corpus replaces files as it minimises them.
+        let data = match std::fs::read(path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            r => r.unwrap(),
+        };
         if catch_unwind(AssertUnwindSafe(|| check(&data))).is_err() {
             failed.push(path.strip_prefix(root).unwrap_or(path).display().to_string());
         }

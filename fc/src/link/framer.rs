@@ -223,9 +223,14 @@ impl Decoder {
     /// Events are taken in the order of the byte that brings them, as if the
     /// bytes came one at a time: a header is judged when its last byte is
     /// here, a candidate checked when its last byte is. So the candidate
-    /// that ends first and checks is the frame whatever the chunking (a
-    /// frame inside a longer candidate wins over it, as it would on a serial
-    /// link), and candidates that began before it are dropped.
+    /// that ends first and checks is the frame whatever the chunking, and
+    /// candidates that began before it are dropped. The choice: a frame is
+    /// never held back behind a truncated one (which would wait for bytes
+    /// that may not come), at the price that a valid frame wholly inside
+    /// another's payload is taken instead of it. That needs a known id, a
+    /// length that fits it and a matching CRC-16 in the payload, which
+    /// honest traffic all but never holds; a signed link refuses the inner
+    /// frame anyway.
     fn next_frame(&mut self) -> Option<(usize, usize)> {
         loop {
             // Bytes that cannot start a frame, skipped in one go.
@@ -656,5 +661,39 @@ mod tests {
     fn mavlink1_cannot_carry_large_ids() {
         let mut out = [0u8; MAX_FRAME_LEN];
         assert_eq!(encode_frame(&mut out, MavlinkVersion::V1, 0, 1, 1, 300, 217, &[0; 22]), None);
+    }
+
+    #[test]
+    fn a_frame_wholly_inside_another_is_taken_instead_of_it() {
+        // The price of never holding a frame behind a truncated one: a
+        // STATUSTEXT whose text is a whole ATTITUDE frame decodes as the
+        // ATTITUDE, however the bytes arrive.
+        use mavlink::dialects::common::STATUSTEXT_DATA;
+        let (inner, m) = attitude_frame(MavlinkVersion::V2, 7, 0.5);
+        let mut text = [0u8; 50];
+        text[..m].copy_from_slice(&inner[..m]);
+        let data = STATUSTEXT_DATA { text: text.into(), ..STATUSTEXT_DATA::DEFAULT };
+        let mut payload = [0u8; 255];
+        let n = data.ser(MavlinkVersion::V2, &mut payload);
+        let mut outer = [0u8; MAX_FRAME_LEN];
+        let len = encode_frame(
+            &mut outer,
+            MavlinkVersion::V2,
+            0,
+            1,
+            1,
+            STATUSTEXT_DATA::ID,
+            STATUSTEXT_DATA::EXTRA_CRC,
+            &payload[..n],
+        )
+        .unwrap();
+        for chunk in [1, 5, len] {
+            let mut d = Decoder::default();
+            let mut got = Vec::new();
+            for c in outer[..len].chunks(chunk) {
+                d.push(c, |f| got.push((f.message_id, f.raw.to_vec())));
+            }
+            assert_eq!(got, [(ATTITUDE_DATA::ID, inner[..m].to_vec())], "chunks of {chunk}");
+        }
     }
 }

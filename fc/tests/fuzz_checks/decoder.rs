@@ -34,19 +34,12 @@ pub fn check(data: &[u8]) {
         }
         eprintln!("{:?}", whole.stats);
     }
-    // Known while open (VETOR_FUZZ_KNOWN=chunking): a frame inside another
-    // frame's bytes comes out when the bytes arrive in pieces, the outer one
-    // when they arrive whole. Every other difference still fails.
-    let nested = super::known("chunking")
-        && [&whole, &bytewise, &chunked].iter().any(|d| d.frames.iter().any(|f| nests_a_frame(f)));
-    if !nested {
-        assert_eq!(whole.frames, bytewise.frames, "whole vs byte at a time: different frames");
-        assert_eq!(whole.frames, chunked.frames, "whole vs chunks {sizes:?}: different frames");
-    }
+    assert_eq!(whole.frames, bytewise.frames, "whole vs byte at a time: different frames");
+    assert_eq!(whole.frames, chunked.frames, "whole vs chunks {sizes:?}: different frames");
 }
 
 /// Whether a frame holds another frame after its first byte.
-fn nests_a_frame(raw: &[u8]) -> bool {
+pub fn nests_a_frame(raw: &[u8]) -> bool {
     let mut n = 0;
     Decoder::default().push(&raw[1..], |_| n += 1);
     n > 0

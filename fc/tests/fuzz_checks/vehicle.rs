@@ -15,7 +15,9 @@
 //!   one `receive` (up to 128 times for the stick-rate messages, 4 for the
 //!   rest);
 //! - steps of 10 ms with a level IMU (up to 500 at once), or with a fuzz IMU
-//!   reading within the MPU-6050's ranges, a failed read, or an RC frame;
+//!   reading within the MPU-6050's ranges or a failed read; or with sticks
+//!   at the sample rate (the receiver's frames, or RC_CHANNELS_OVERRIDE or
+//!   MANUAL_CONTROL received before each sample); at most 200 per input;
 //! - a jump of the clock (link loss);
 //! - `pop` + `encode` of everything queued;
 //! - `take_param_image` and loading it back.
@@ -50,9 +52,11 @@ use std::sync::OnceLock;
 
 const STEP_US: u64 = 10_000;
 const G: f32 = 9.80665;
-/// Bounds per input, so that one input runs in milliseconds.
-const MAX_STEPS: usize = 1500;
-const MAX_RX_BYTES: usize = 64 * 1024;
+/// Bounds per input, so that one input runs in about a millisecond (the
+/// clock jump reaches the long timeouts without the steps between).
+const MAX_STEPS: usize = 200;
+const MAX_RX_BYTES: usize = 8 * 1024;
+const MAX_STORES: usize = 2;
 /// The stick gesture holds for a second (less the float sum's rounding).
 const GESTURE_MIN_US: u64 = 990_000;
 
@@ -131,6 +135,7 @@ struct Run {
     first_rc_us: Option<u64>,
     steps: usize,
     rx_bytes: usize,
+    stores: usize,
     seq: u8,
     encoder: Encoder,
     af: Airframe,
@@ -149,6 +154,7 @@ pub fn check(data: &[u8]) {
         first_rc_us: None,
         steps: 0,
         rx_bytes: 0,
+        stores: 0,
         seq: 0,
         encoder: Encoder::default(),
         af: Airframe::quad_plus(),
@@ -180,10 +186,23 @@ pub fn check(data: &[u8]) {
                 run.steps(n, |_| imu, |_| None);
             }
             5 => {
-                // RC frames from the receiver, one per sample.
+                // Sticks at the sample rate: the receiver's frames, or
+                // RC_CHANNELS_OVERRIDE or MANUAL_CONTROL received before each sample.
                 let n = 1 + b.u8() as usize;
-                let frame = RcFrame { pulses_us: core::array::from_fn(|_| pulse(&mut b)) };
-                run.steps(n, |_| Ok(LEVEL), |_| Some(frame));
+                let mode = b.u8() % 3;
+                let pulses_us = core::array::from_fn(|_| pulse(&mut b));
+                if mode == 0 {
+                    run.steps(n, |_| Ok(LEVEL), |_| Some(RcFrame { pulses_us }));
+                } else {
+                    for _ in 0..n {
+                        if run.steps == MAX_STEPS {
+                            break;
+                        }
+                        let bytes = run.sticks(mode == 2, pulses_us);
+                        arm_command |= run.receive(&bytes, link2);
+                        run.steps(1, |_| Ok(LEVEL), |_| None);
+                    }
+                }
             }
             6 => match b.u8() % 3 {
                 0 => run.now_us += b.u8() as u64 * 100_000,
@@ -366,6 +385,42 @@ impl Run {
         }
     }
 
+    /// One frame of sticks: RC_CHANNELS_OVERRIDE with `pulses_us`, or the
+    /// same as MANUAL_CONTROL (x pitch, y roll, z throttle, r yaw).
+    fn sticks(&mut self, manual: bool, pulses_us: [u16; 6]) -> Vec<u8> {
+        let mut buf = [0u8; 255];
+        let (id, n) = if manual {
+            let s = |p: u16| ((p as i32 - 1500) * 2).clamp(-1000, 1000) as i16;
+            let d = m::MANUAL_CONTROL_DATA {
+                x: s(pulses_us[1]),
+                y: s(pulses_us[0]),
+                z: (pulses_us[2] as i32 - 1000).clamp(0, 1000) as i16,
+                r: s(pulses_us[3]),
+                target: 1,
+                ..m::MANUAL_CONTROL_DATA::DEFAULT
+            };
+            (m::MANUAL_CONTROL_DATA::ID, d.ser(MavlinkVersion::V2, &mut buf))
+        } else {
+            let d = m::RC_CHANNELS_OVERRIDE_DATA {
+                chan1_raw: pulses_us[0],
+                chan2_raw: pulses_us[1],
+                chan3_raw: pulses_us[2],
+                chan4_raw: pulses_us[3],
+                chan5_raw: pulses_us[4],
+                chan6_raw: pulses_us[5],
+                target_system: 1,
+                target_component: 1,
+                ..m::RC_CHANNELS_OVERRIDE_DATA::DEFAULT
+            };
+            (m::RC_CHANNELS_OVERRIDE_DATA::ID, d.ser(MavlinkVersion::V2, &mut buf))
+        };
+        let mut out = [0u8; MAX_FRAME_LEN];
+        let extra = crc_extra(id).unwrap_or(0);
+        let len = encode_frame(&mut out, MavlinkVersion::V2, self.seq, 255, 190, id, extra, &buf[..n]).unwrap_or(0);
+        self.seq = self.seq.wrapping_add(1);
+        out[..len].to_vec()
+    }
+
     /// Frames of one message, repeated.
     fn frames(&mut self, b: &mut Bytes<'_>) -> Vec<u8> {
         let flags = b.u8();
@@ -395,6 +450,10 @@ impl Run {
     }
 
     fn store(&mut self) {
+        if self.stores == MAX_STORES {
+            return;
+        }
+        self.stores += 1;
         let mut buf = [0u8; fc::vehicle::IMAGE_LEN];
         let n = self.v.take_param_image(&mut buf).expect("the image fits IMAGE_LEN");
         assert!(!self.v.store_pending());
@@ -412,14 +471,26 @@ impl Run {
                 continue;
             };
             let mut d = Decoder::default();
-            let mut got = 0;
+            let mut got = Vec::new();
             d.push(&out[..n], |f| {
-                got += 1;
-                assert_eq!(f.raw, &out[..n], "{msg:?}: the decoder took another frame");
                 super::decoder::recheck(&f);
-                check_message(&msg, f.version, f.message_id, f.payload);
+                got.push(f.raw.to_vec());
+                if f.raw == &out[..n] {
+                    check_message(&msg, f.version, f.message_id, f.payload);
+                }
             });
-            assert_eq!(got, 1, "{msg:?} encoded as {n} bytes that decode to {got} frames");
+            // The decoder takes the candidate that ends first (nothing is
+            // held behind a truncated frame): when the payload holds a whole
+            // valid frame, that inner frame comes out instead, and only then.
+            let inner = super::decoder::nests_a_frame(&out[..n]);
+            if inner {
+                assert!(
+                    !got.is_empty() && got.iter().all(|g| g.len() < n),
+                    "{msg:?}: a frame inside; decoded {got:02x?}"
+                );
+            } else {
+                assert_eq!(got, [out[..n].to_vec()], "{msg:?} encoded as {n} bytes decodes to other frames");
+            }
         }
     }
 }
