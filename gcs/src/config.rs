@@ -73,15 +73,28 @@ pub struct Config {
     /// Leave out the default endpoints udpout:127.0.0.1:14550 (QGroundControl) and udpin:127.0.0.1:14551.
     #[arg(long)]
     pub no_default_endpoints: bool,
-    /// HTTP API and dashboard address.
+    /// HTTP API and dashboard address (loopback unless --http-public).
     #[arg(long, default_value = "127.0.0.1:8080")]
     pub http: SocketAddr,
+    /// Allow --http on an address other than loopback: anyone who can reach
+    /// it can try the API, so every API request then needs the token, reads too.
+    #[arg(long)]
+    pub http_public: bool,
+    /// A host name the API answers to besides IP addresses and localhost
+    /// (repeatable): other Host headers are refused, against DNS rebinding.
+    #[arg(long = "allow-host", value_name = "NAME")]
+    pub allow_hosts: Vec<String>,
     /// Records, telemetry logs and the API token live here.
     #[arg(long, default_value = "gcs-data")]
     pub data_dir: PathBuf,
-    /// API token for requests that change the vehicle or delete data (default: generated and stored in the data dir).
+    /// API token for requests that change the vehicle or delete data
+    /// (default: generated and stored in the data dir). Visible to other
+    /// users in `ps`: prefer --token-file or the GCS_TOKEN environment variable.
     #[arg(long)]
     pub token: Option<String>,
+    /// Read the API token from this file (mode 0600, not a symbolic link).
+    #[arg(long, value_name = "FILE")]
+    pub token_file: Option<PathBuf>,
     /// Stream telemetry and records to a rerun viewer (e.g. rerun+http://127.0.0.1:9876/proxy).
     #[arg(long)]
     pub rerun: Option<String>,

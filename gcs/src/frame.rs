@@ -21,6 +21,9 @@ pub struct Frame {
     /// The endpoint it came in on ([`crate::router::INTERNAL`] for the
     /// station's own): only the vehicle link speaks for the vehicle.
     pub source: crate::router::EndpointId,
+    /// The stream's JSON form, made by the first subscriber that needs it
+    /// and shared by the others.
+    json: std::sync::OnceLock<Box<str>>,
 }
 
 impl Frame {
@@ -35,6 +38,7 @@ impl Frame {
             message: MavMessage::parse(f.version, f.message_id, f.payload).ok(),
             received: SystemTime::now(),
             source: crate::router::INTERNAL,
+            json: std::sync::OnceLock::new(),
         }
     }
 
@@ -58,6 +62,7 @@ impl Frame {
             message: Some(msg),
             received: SystemTime::now(),
             source: crate::router::INTERNAL,
+            json: std::sync::OnceLock::new(),
         }
     }
 
@@ -67,6 +72,22 @@ impl Frame {
             Some(m) => (m.target_system_id().unwrap_or(0), m.target_component_id().unwrap_or(0)),
             None => (0, 0),
         }
+    }
+
+    /// The frame as the API's message stream sends it, serialised once
+    /// however many streams send it.
+    pub fn json(&self) -> &str {
+        self.json.get_or_init(|| {
+            let time = self.received.duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
+            serde_json::json!({
+                "time": time,
+                "system_id": self.system_id, "component_id": self.component_id, "sequence": self.sequence,
+                "name": self.name(), "id": self.message_id,
+                "message": self.message.as_ref().map(|m| serde_json::to_value(m).unwrap_or(serde_json::Value::Null)),
+            })
+            .to_string()
+            .into()
+        })
     }
 
     pub fn name(&self) -> &'static str {

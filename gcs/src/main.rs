@@ -31,7 +31,20 @@ async fn shutdown() {
 
 async fn run(cfg: Config) -> Result<(), String> {
     std::fs::create_dir_all(&cfg.data_dir).map_err(|e| format!("data dir {}: {e}", cfg.data_dir.display()))?;
-    let (token, new) = gcs::auth::token(&cfg.data_dir, cfg.token.as_deref()).map_err(|e| format!("API token: {e}"))?;
+    if !cfg.http.ip().is_loopback() && !cfg.http_public {
+        return Err(format!(
+            "--http {}: not a loopback address, so others on the network could reach the API; \
+             add --http-public to allow it (every API request then needs the token)",
+            cfg.http
+        ));
+    }
+    let env_token = std::env::var(gcs::auth::TOKEN_ENV).ok();
+    let sources =
+        gcs::auth::Sources { file: cfg.token_file.as_deref(), env: env_token.as_deref(), arg: cfg.token.as_deref() };
+    if cfg.token.is_some() && cfg.token_file.is_none() && env_token.is_none() {
+        eprintln!("gcs: warning: --token is visible to other users in `ps`; prefer --token-file or GCS_TOKEN");
+    }
+    let (token, new) = gcs::auth::token(&cfg.data_dir, sources).map_err(|e| format!("API token: {e}"))?;
     if new {
         println!("gcs: API token (stored in {}): {token}", cfg.data_dir.join(gcs::auth::TOKEN_FILE).display());
     }
@@ -74,17 +87,17 @@ async fn run(cfg: Config) -> Result<(), String> {
         transport::spawn(spec, wiring, rx).map_err(|e| format!("endpoint {spec}: {e}"))?;
         endpoints.push(Endpoint { id: i + 1, name: spec.to_string(), tx, stats });
     }
-    let (store_tx, store_rx) = mpsc::unbounded_channel();
-    let (tlog_tx, tlog_rx) = mpsc::unbounded_channel();
-    let mut taps = vec![store_tx, tlog_tx];
+    let (store_tap, store_rx) = router::Tap::new("store", router::TAP_CAPACITY);
+    let (tlog_tap, tlog_rx) = router::Tap::new("tlog", router::TAP_CAPACITY);
+    let mut taps = vec![store_tap, tlog_tap];
     #[cfg(feature = "rerun")]
     let mut live = None;
     if let Some(url) = &cfg.rerun {
         #[cfg(feature = "rerun")]
         {
-            let (tx, rx) = mpsc::unbounded_channel();
+            let (tap, rx) = router::Tap::new("rerun", router::TAP_CAPACITY);
             live = Some(gcs::rerun_sink::spawn_live(url, rx)?);
-            taps.push(tx);
+            taps.push(tap);
         }
         #[cfg(not(feature = "rerun"))]
         return Err(format!("--rerun {url}: this gcs was built without the rerun feature"));
@@ -100,6 +113,8 @@ async fn run(cfg: Config) -> Result<(), String> {
     .map_err(|e| format!("telemetry log: {e}"))?;
     let stats: Vec<(String, Arc<EndpointStats>)> =
         endpoints.iter().map(|e| (e.name.clone(), e.stats.clone())).collect();
+    let channels: Vec<(&'static str, Arc<router::ChannelStats>)> =
+        taps.iter().map(|t| (t.name, t.stats.clone())).collect();
     tokio::spawn(router::run(router_rx, endpoints, events.clone(), taps));
     let hub = Hub::new(to_router, events, Store::spawn(store_rx), cfg.system_id).with_signer(signer.clone());
     hub.spawn_heartbeat();
@@ -111,19 +126,29 @@ async fn run(cfg: Config) -> Result<(), String> {
     let records = records.with_rerun(live);
     let state = AppState {
         hub,
-        token: Arc::new(token),
+        access: Arc::new(api::access::Access {
+            token,
+            reads_need_token: !cfg.http.ip().is_loopback(),
+            hosts: cfg.allow_hosts.clone(),
+        }),
         endpoints: Arc::new(stats),
         records,
         link: Arc::new(vehicle_link.to_string()),
         signing: signer.is_some(),
         tlog: tlog.status(),
+        channels: Arc::new(channels),
+        streams: Default::default(),
     };
+    let state_public = state.access.reads_need_token;
     let app = api::router(state);
     let listener = tokio::net::TcpListener::bind(cfg.http).await.map_err(|e| format!("HTTP {}: {e}", cfg.http))?;
     println!(
         "gcs: vehicle link {vehicle_link}; routing to {}",
         specs[1..].iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
     );
+    if state_public {
+        println!("gcs: the API listens beyond loopback: every API request needs the token");
+    }
     if signer.is_some() {
         println!("gcs: MAVLink signing on: own frames signed, unsigned and badly signed frames dropped");
     }

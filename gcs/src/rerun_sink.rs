@@ -30,7 +30,7 @@ fn log(rec: &RecordingStream, path: &str, v: f64) {
 /// Stream live telemetry of `rx` to the viewer at `url` (checked here: a
 /// bad URL is an error at start, not a silent loss). Returns the live
 /// stream, for the records.
-pub fn spawn_live(url: &str, mut rx: mpsc::UnboundedReceiver<Arc<Frame>>) -> Result<RecordingStream, String> {
+pub fn spawn_live(url: &str, mut rx: mpsc::Receiver<Arc<Frame>>) -> Result<RecordingStream, String> {
     // The SDK blocks inside its connect: build the stream on the logging thread.
     let (ready_tx, ready_rx) = std::sync::mpsc::channel();
     let url = url.to_string();

@@ -137,6 +137,50 @@ pub struct Endpoint {
     pub stats: Arc<EndpointStats>,
 }
 
+/// Frames a tap holds before it drops: a second at 16 k msg/s.
+pub const TAP_CAPACITY: usize = 16384;
+
+/// Counters of one internal channel, for `/api/v1/link`.
+#[derive(Debug, Default)]
+pub struct ChannelStats {
+    pub capacity: usize,
+    /// Frames dropped because the consumer had not kept up.
+    pub dropped: AtomicU64,
+}
+
+impl ChannelStats {
+    pub fn new(capacity: usize) -> Arc<Self> {
+        Arc::new(Self { capacity, dropped: AtomicU64::new(0) })
+    }
+
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::json!({ "capacity": self.capacity, "dropped": self.dropped.load(Ordering::Relaxed) })
+    }
+}
+
+/// A consumer of every frame (message store, telemetry log, rerun): a
+/// bounded queue. A consumer that falls behind loses frames, counted,
+/// and never holds up the routing or grows memory.
+#[derive(Debug)]
+pub struct Tap {
+    pub name: &'static str,
+    tx: mpsc::Sender<Arc<Frame>>,
+    pub stats: Arc<ChannelStats>,
+}
+
+impl Tap {
+    pub fn new(name: &'static str, capacity: usize) -> (Self, mpsc::Receiver<Arc<Frame>>) {
+        let (tx, rx) = mpsc::channel(capacity);
+        (Self { name, tx, stats: ChannelStats::new(capacity) }, rx)
+    }
+
+    fn send(&self, frame: Arc<Frame>) {
+        if let Err(mpsc::error::TrySendError::Full(_)) = self.tx.try_send(frame) {
+            self.stats.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
 /// Routes remembered per system, the most recent first: a system reached
 /// through many spoofed addresses cannot grow the table.
 pub const ROUTES_PER_SYSTEM: usize = 8;
@@ -210,7 +254,7 @@ pub async fn run(
     mut rx: mpsc::Receiver<Inbound>,
     endpoints: Vec<Endpoint>,
     events: broadcast::Sender<Arc<Frame>>,
-    taps: Vec<mpsc::UnboundedSender<Arc<Frame>>>,
+    taps: Vec<Tap>,
 ) {
     let mut table = Table::default();
     let ids: Vec<EndpointId> = endpoints.iter().map(|e| e.id).collect();
@@ -229,7 +273,7 @@ pub async fn run(
                 }
             }
             for t in &taps {
-                let _ = t.send(frame.clone());
+                t.send(frame.clone());
             }
             let _ = events.send(frame);
         }
@@ -312,6 +356,27 @@ mod tests {
             target_component: 0,
         }));
         assert_eq!(t.destinations(from, &unknown, &[1, 2, 3]), vec![(1, Peers::All), (2, Peers::All)]);
+    }
+
+    #[test]
+    fn a_tap_that_falls_behind_drops_and_counts_never_blocks() {
+        let (tap, mut rx) = Tap::new("store", 2);
+        let hb = Arc::new(frame(1, m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA::default())));
+        for _ in 0..5 {
+            tap.send(hb.clone());
+        }
+        assert_eq!(tap.stats.dropped.load(Ordering::Relaxed), 3);
+        assert!(rx.try_recv().is_ok() && rx.try_recv().is_ok() && rx.try_recv().is_err());
+        assert_eq!(tap.stats.json()["capacity"], 2);
+    }
+
+    #[test]
+    fn a_frame_is_serialised_once_for_every_stream() {
+        let hb = Arc::new(frame(1, m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA::default())));
+        let (a, b) = (hb.clone(), hb.clone());
+        assert!(std::ptr::eq(a.json(), b.json()), "each stream made its own copy");
+        let v: serde_json::Value = serde_json::from_str(a.json()).unwrap();
+        assert_eq!((v["name"].as_str(), v["system_id"].as_u64()), (Some("HEARTBEAT"), Some(1)));
     }
 
     #[test]

@@ -321,7 +321,7 @@ impl Writer {
         }
     }
 
-    async fn run(&mut self, mut rx: mpsc::UnboundedReceiver<Arc<Frame>>, mut stop: oneshot::Receiver<()>) {
+    async fn run(&mut self, mut rx: mpsc::Receiver<Arc<Frame>>, mut stop: oneshot::Receiver<()>) {
         let mut tick = tokio::time::interval(WRITE_EVERY);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         let mut batch = Vec::with_capacity(256);
@@ -371,12 +371,7 @@ impl Tlog {
 
 /// Write the frames of `rx` under `dir` as parts `stem.tlog`, `stem-1.tlog`,
 /// ..., each at most `rotate_bytes` (but for a single larger record).
-pub fn spawn(
-    dir: PathBuf,
-    stem: String,
-    rotate_bytes: u64,
-    rx: mpsc::UnboundedReceiver<Arc<Frame>>,
-) -> io::Result<Tlog> {
+pub fn spawn(dir: PathBuf, stem: String, rotate_bytes: u64, rx: mpsc::Receiver<Arc<Frame>>) -> io::Result<Tlog> {
     let status = Arc::new(TlogStatus::default());
     let mut writer = Writer::new(dir, stem, rotate_bytes, Box::new(create_new), status.clone());
     let (stop_tx, stop_rx) = oneshot::channel();
@@ -548,15 +543,15 @@ mod tests {
     fn frames_reach_the_file_within_a_second_with_none_after_them_and_all_at_close() {
         let dir = temp_dir("timer");
         let rt = tokio::runtime::Builder::new_current_thread().build().unwrap();
-        let (tx, rx) = mpsc::unbounded_channel();
+        let (tx, rx) = mpsc::channel(64);
         let tlog = rt.block_on(async { spawn(dir.clone(), "s".into(), 1 << 20, rx) }).unwrap();
         for k in 0..10 {
-            tx.send(Arc::new(frame(k))).unwrap();
+            tx.try_send(Arc::new(frame(k))).unwrap();
         }
         std::thread::sleep(Duration::from_millis(700));
         assert_eq!(values(&dir.join("s.tlog")), (0..10).collect::<Vec<_>>(), "not written out on the timer");
         for k in 10..20 {
-            tx.send(Arc::new(frame(k))).unwrap();
+            tx.try_send(Arc::new(frame(k))).unwrap();
         }
         tlog.close(Duration::from_secs(3));
         assert_eq!(values(&dir.join("s.tlog")), (0..20).collect::<Vec<_>>(), "not written out at close");

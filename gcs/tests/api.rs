@@ -17,18 +17,20 @@ const TOKEN: &str = "test-token-123";
 fn app() -> (axum::Router, mpsc::Receiver<gcs::router::Inbound>) {
     let (to_router, rx) = mpsc::channel(16);
     let (events, _) = broadcast::channel(16);
-    let (_store_tx, store_rx) = mpsc::unbounded_channel();
+    let (_store_tx, store_rx) = mpsc::channel(16);
     let hub = Hub::new(to_router, events, Store::spawn(store_rx), 254);
     let dir = std::env::temp_dir().join(format!("vetor-api-{}-{:?}", std::process::id(), std::thread::current().id()));
     let records = Records::new(dir, "test".into(), "quad-plus".into()).unwrap();
     let state = AppState {
         hub,
-        token: Arc::new(TOKEN.into()),
+        access: Arc::new(gcs::api::access::Access::local(TOKEN)),
         endpoints: Arc::new(vec![("udp:test".into(), Default::default())]),
         records,
         link: Arc::new("udp:test".into()),
         signing: false,
         tlog: Default::default(),
+        channels: Default::default(),
+        streams: Default::default(),
     };
     (router(state), rx)
 }

@@ -23,7 +23,8 @@ const ui = {
 
 async function api(method, path, body, rawText) {
   const opt = { method, headers: {} };
-  if (method !== 'GET') opt.headers.Authorization = 'Bearer ' + ui.token;
+  // Writes always need it; reads too when gcs listens beyond loopback.
+  if (method !== 'GET' || ui.token) opt.headers.Authorization = 'Bearer ' + ui.token;
   if (body !== undefined) {
     opt.body = rawText ? body : JSON.stringify(body);
     opt.headers['Content-Type'] = rawText ? 'text/plain' : 'application/json';
@@ -123,8 +124,10 @@ function onMessage(m) {
 
 function connectStream() {
   const proto = location.protocol === 'https:' ? 'wss:' : 'ws:';
+  // A WebSocket cannot carry headers: the token, if any, goes in the query.
+  const auth = ui.token ? '&access_token=' + encodeURIComponent(ui.token) : '';
   const ws = new WebSocket(proto + '//' + location.host + API + '/stream?filter=' +
-    encodeURIComponent('^(ATTITUDE|ATTITUDE_TARGET|SERVO_OUTPUT_RAW)$'));
+    encodeURIComponent('^(ATTITUDE|ATTITUDE_TARGET|SERVO_OUTPUT_RAW)$') + auth);
   ws.onmessage = (ev) => {
     try { onMessage(JSON.parse(ev.data)); } catch (_) { /* a lag notice or partial message */ }
   };
@@ -404,7 +407,8 @@ async function waitRecord(id) {
 }
 
 async function fetchCsv(id) {
-  const r = await fetch(API + '/records/' + id + '.csv');
+  const r = await fetch(API + '/records/' + id + '.csv',
+    { headers: ui.token ? { Authorization: 'Bearer ' + ui.token } : {} });
   if (!r.ok) throw new Error('cannot read ' + id + '.csv');
   const lines = (await r.text()).trim().split('\n');
   const head = lines.shift().split(',');

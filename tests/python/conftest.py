@@ -316,12 +316,13 @@ class Gcs:
     (pass `since=gcs.mark()` taken before the event)."""
 
     def __init__(self, exe, tmp_path, name="gcs", link=None, clients=1, token=None, data_dir=None, extra_args=(),
-                 preexec_fn=None):
+                 preexec_fn=None, http_host="127.0.0.1"):
         self.exe = exe
         self.data_dir = data_dir or tmp_path / f"{name}-data"
         self.given_token = token
         self.log_path = tmp_path / f"{name}.log"
         self.http_port = free_tcp_port()
+        self.http_host = http_host
         self.udpin_ports = [free_udp_port() for _ in range(clients)]
         self.link = link
         self.extra_args = list(extra_args)
@@ -335,23 +336,26 @@ class Gcs:
         return f"http://127.0.0.1:{self.http_port}"
 
     def start(self, wait_vehicle=True, timeout=10.0):
-        args = [self.exe, "--data-dir", str(self.data_dir), "--http", f"127.0.0.1:{self.http_port}",
+        args = [self.exe, "--data-dir", str(self.data_dir), "--http", f"{self.http_host}:{self.http_port}",
                 "--no-default-endpoints"]
         for port in self.udpin_ports:
             args += ["--endpoint", f"udpin:127.0.0.1:{port}"]
         if self.link:
             args += ["--link", self.link]
+        env = dict(os.environ)
+        env.pop("GCS_TOKEN", None)
         if self.given_token:
-            args += ["--token", self.given_token]
+            env["GCS_TOKEN"] = self.given_token  # out of `ps`'s sight, as a user should
         self.proc = subprocess.Popen(args + self.extra_args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT, text=True, errors="replace",
-                                     preexec_fn=self.preexec_fn)
+                                     preexec_fn=self.preexec_fn, env=env)
         self.started_at = time.time()
         self._reader = threading.Thread(target=self._read, args=(self.proc.stdout,), daemon=True)
         self._reader.start()
         ready = self.wait_line(r"gcs: dashboard and API on (http://\S+/)", timeout, since=0)
-        assert ready.match[1] == f"{self.url}/", ready.text
-        self.token = self.given_token or (self.data_dir / "api-token").read_text().strip()
+        assert ready.match[1] == f"http://{self.http_host}:{self.http_port}/", ready.text
+        stored = self.data_dir / "api-token"
+        self.token = self.given_token or (stored.read_text().strip() if stored.exists() else None)
         if wait_vehicle:
             self.wait_vehicle()
 

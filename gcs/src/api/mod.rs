@@ -1,21 +1,24 @@
 //! The HTTP API under `/api/v1` (JSON), described at `/api/v1/openapi.json`.
 //!
-//! Reads are open on localhost; every request that changes the vehicle or
-//! deletes data needs `Authorization: Bearer TOKEN`, and cross-origin writes
-//! are refused. Bodies are size-limited.
+//! Access rules come first ([`access`]): on loopback reads are open and
+//! every request that changes the vehicle or deletes data needs
+//! `Authorization: Bearer TOKEN`; beyond loopback reads need it too. Bodies
+//! are size-limited, streams capped ([`stream`]).
 
+pub mod access;
 pub mod commands;
 pub mod openapi;
 pub mod params;
 pub mod records;
+pub mod stream;
 pub mod telemetry;
 
 use crate::records::Records;
-use crate::router::EndpointStats;
+use crate::router::{ChannelStats, EndpointStats};
 use crate::vehicle::Hub;
-use axum::extract::{DefaultBodyLimit, Request, State};
-use axum::http::{HeaderMap, Method, StatusCode, header};
-use axum::middleware::{self, Next};
+use axum::extract::DefaultBodyLimit;
+use axum::http::StatusCode;
+use axum::middleware;
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post, put};
 use axum::{Json, Router};
@@ -29,7 +32,7 @@ pub const BODY_LIMIT: usize = 256 * 1024;
 #[derive(Clone, Debug)]
 pub struct AppState {
     pub hub: Hub,
-    pub token: Arc<String>,
+    pub access: Arc<access::Access>,
     pub endpoints: Arc<Vec<(String, Arc<EndpointStats>)>>,
     pub records: Records,
     pub link: Arc<String>,
@@ -37,6 +40,9 @@ pub struct AppState {
     pub signing: bool,
     /// The session telemetry log's state, write errors included.
     pub tlog: Arc<crate::tlog::TlogStatus>,
+    /// The router's taps (store, telemetry log, rerun) and their drops.
+    pub channels: Arc<Vec<(&'static str, Arc<ChannelStats>)>>,
+    pub streams: Arc<stream::Streams>,
 }
 
 /// An error answer: status and a message saying what was wrong.
@@ -62,35 +68,6 @@ pub fn body<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> ApiResult<T> {
     serde_json::from_slice(bytes).map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, format!("bad JSON body: {e}")))
 }
 
-fn same_origin(headers: &HeaderMap) -> bool {
-    let Some(origin) = headers.get(header::ORIGIN).and_then(|v| v.to_str().ok()) else { return true };
-    let host = headers.get(header::HOST).and_then(|v| v.to_str().ok()).unwrap_or("");
-    origin.split_once("://").map(|(_, h)| h.trim_end_matches('/')) == Some(host)
-}
-
-async fn guard(State(st): State<AppState>, req: Request, next: Next) -> Response {
-    let writes = !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
-    if writes {
-        if !same_origin(req.headers()) {
-            return ApiError::new(StatusCode::FORBIDDEN, "cross-origin requests may not change anything")
-                .into_response();
-        }
-        let token = req
-            .headers()
-            .get(header::AUTHORIZATION)
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "));
-        if token != Some(st.token.as_str()) {
-            return ApiError::new(
-                StatusCode::UNAUTHORIZED,
-                "this request needs 'Authorization: Bearer TOKEN' (see the data directory's token file)",
-            )
-            .into_response();
-        }
-    }
-    next.run(req).await
-}
-
 async fn not_found() -> ApiError {
     ApiError::new(StatusCode::NOT_FOUND, "no such API route; see /api/v1/openapi.json")
 }
@@ -103,7 +80,7 @@ pub fn router(state: AppState) -> Router {
         .route("/messages/{name}", get(telemetry::message))
         .route("/attitude", get(telemetry::attitude))
         .route("/link", get(telemetry::link))
-        .route("/stream", get(telemetry::stream))
+        .route("/stream", get(stream::stream))
         .route("/params", get(params::list))
         .route("/params/{name}", put(params::set).get(params::get))
         .route("/params.params", get(params::export))
@@ -117,7 +94,10 @@ pub fn router(state: AppState) -> Router {
         .route("/records/{id}/cancel", post(records::cancel))
         .route("/openapi.json", get(openapi::document))
         .fallback(not_found)
-        .layer(middleware::from_fn_with_state(state.clone(), guard))
         .layer(DefaultBodyLimit::max(BODY_LIMIT));
-    Router::new().nest("/api/v1", api).merge(crate::web::router()).with_state(state)
+    Router::new()
+        .nest("/api/v1", api)
+        .merge(crate::web::router())
+        .layer(middleware::from_fn_with_state(state.clone(), access::guard))
+        .with_state(state)
 }

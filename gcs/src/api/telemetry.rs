@@ -1,21 +1,13 @@
-//! Reads: vehicle state, latest messages, attitude, link statistics, and the
-//! full-rate message stream (WebSocket, or Server-Sent Events).
+//! Reads: vehicle state, latest messages, attitude and link statistics.
 
 use super::{ApiError, ApiResult, AppState};
-use crate::frame::Frame;
 use axum::Json;
-use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
-use axum::extract::{FromRequestParts, Path, Query, State};
+use axum::extract::{Path, State};
 use axum::http::StatusCode;
-use axum::http::request::Parts;
-use axum::response::sse::{Event, KeepAlive, Sse};
-use axum::response::{IntoResponse, Response};
 use mavlink::MessageData;
 use mavlink::dialects::common as m;
 use serde_json::{Value, json};
-use std::sync::Arc;
 use std::sync::atomic::Ordering;
-use tokio::sync::broadcast;
 
 pub async fn vehicle(State(st): State<AppState>) -> Json<Value> {
     let s = st.hub.state.lock().expect("vehicle state");
@@ -101,6 +93,9 @@ pub async fn link(State(st): State<AppState>) -> Json<Value> {
         })
         .collect();
     let vehicle = &st.endpoints[0].1;
+    let mut channels: serde_json::Map<String, Value> =
+        st.channels.iter().map(|(name, c)| (name.to_string(), c.json())).collect();
+    channels.insert("streams".into(), st.streams.json());
     Json(json!({
         "vehicle_link": st.link.as_str(),
         "rx_rate_hz": eps[0]["rx_rate_hz"],
@@ -109,86 +104,7 @@ pub async fn link(State(st): State<AppState>) -> Json<Value> {
         "sequence_gaps": vehicle.seq_gaps.load(Ordering::Relaxed),
         "signing": st.signing,
         "tlog": st.tlog.json(),
+        "channels": channels,
         "endpoints": eps,
     }))
-}
-
-#[derive(Debug, serde::Deserialize)]
-pub struct StreamQuery {
-    filter: Option<String>,
-}
-
-/// The stream's JSON form of a frame.
-pub fn frame_json(f: &Frame) -> Value {
-    json!({
-        "time": f.received.duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0),
-        "system_id": f.system_id, "component_id": f.component_id, "sequence": f.sequence,
-        "name": f.name(), "id": f.message_id,
-        "message": f.message.as_ref().map(|m| serde_json::to_value(m).unwrap_or(Value::Null)),
-    })
-}
-
-/// WebSocket when asked for an upgrade, Server-Sent Events otherwise.
-pub async fn stream(State(st): State<AppState>, Query(q): Query<StreamQuery>, parts: Parts) -> Response {
-    let filter = match q.filter.as_deref().map(regex::Regex::new).transpose() {
-        Ok(f) => f,
-        Err(e) => return ApiError::new(StatusCode::BAD_REQUEST, format!("bad filter regex: {e}")).into_response(),
-    };
-    let rx = st.hub.subscribe();
-    let mut parts = parts;
-    match WebSocketUpgrade::from_request_parts(&mut parts, &()).await {
-        Ok(ws) => ws.on_upgrade(move |socket| ws_loop(socket, rx, filter)).into_response(),
-        Err(_) => sse(rx, filter).into_response(),
-    }
-}
-
-fn wanted(f: &Frame, filter: &Option<regex::Regex>) -> bool {
-    filter.as_ref().is_none_or(|r| r.is_match(f.name()))
-}
-
-async fn ws_loop(mut socket: WebSocket, mut rx: broadcast::Receiver<Arc<Frame>>, filter: Option<regex::Regex>) {
-    loop {
-        tokio::select! {
-            f = rx.recv() => match f {
-                Ok(f) if wanted(&f, &filter) => {
-                    if socket.send(Message::Text(frame_json(&f).to_string().into())).await.is_err() {
-                        return;
-                    }
-                }
-                Ok(_) => {}
-                Err(broadcast::error::RecvError::Lagged(n)) => {
-                    let note = json!({"lagged": n}).to_string();
-                    if socket.send(Message::Text(note.into())).await.is_err() {
-                        return;
-                    }
-                }
-                Err(broadcast::error::RecvError::Closed) => return,
-            },
-            m = socket.recv() => match m {
-                None | Some(Err(_)) | Some(Ok(Message::Close(_))) => return,
-                _ => {}
-            },
-        }
-    }
-}
-
-fn sse(
-    rx: broadcast::Receiver<Arc<Frame>>,
-    filter: Option<regex::Regex>,
-) -> Sse<impl futures_util::Stream<Item = Result<Event, std::convert::Infallible>>> {
-    let stream = futures_util::stream::unfold(rx, move |mut rx| {
-        let filter = filter.clone();
-        async move {
-            loop {
-                match rx.recv().await {
-                    Ok(f) if wanted(&f, &filter) => {
-                        return Some((Ok(Event::default().event(f.name()).data(frame_json(&f).to_string())), rx));
-                    }
-                    Ok(_) | Err(broadcast::error::RecvError::Lagged(_)) => {}
-                    Err(broadcast::error::RecvError::Closed) => return None,
-                }
-            }
-        }
-    });
-    Sse::new(stream).keep_alive(KeepAlive::default())
 }

@@ -76,7 +76,7 @@ impl std::fmt::Debug for Query {
 
 impl Store {
     /// Start the task; it reads frames from `frames`.
-    pub fn spawn(mut frames: mpsc::UnboundedReceiver<Arc<Frame>>) -> Self {
+    pub fn spawn(mut frames: mpsc::Receiver<Arc<Frame>>) -> Self {
         let (tx, mut queries) = mpsc::channel::<Query>(64);
         tokio::spawn(async move {
             let mut map: BTreeMap<(u8, u8, u32), Entry> = BTreeMap::new();
