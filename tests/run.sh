@@ -40,8 +40,8 @@ python3 tests/fw_size.py "$firmware/fc-qemu" --flash-max 131072 --ram-max 49152
 python3 tests/bench/decoder_icount.py "$firmware/fc-qemu-bench" --max 200
 step "unit and integration tests"
 cargo test --workspace
-step "fuzzing: every target of fc for a bounded time from the committed corpus (cargo fuzz, libFuzzer)"
-bash fc/fuzz/run.sh "${FUZZ_SECONDS:-20}"
+step "fuzzing: every target of fc and gcs for a bounded time from the committed corpus (cargo fuzz, libFuzzer)"
+bash tests/fuzz.sh "${FUZZ_SECONDS:-20}"
 # The end-to-end tests use the same (debug) binaries: no second build.
 cargo build --workspace --bins
 export FC_SITL="$target/debug/fc-sitl" GCS="$target/debug/gcs" FC_QEMU="$firmware/fc-qemu"

@@ -6,35 +6,11 @@
 
 mod fuzz_checks;
 
-use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::path::{Path, PathBuf};
+#[path = "fuzz_checks/replay.rs"]
+mod fuzz_replay;
 
-fn inputs(dir: &Path) -> Vec<PathBuf> {
-    let Ok(entries) = std::fs::read_dir(dir) else { return Vec::new() };
-    let mut files: Vec<PathBuf> = entries.map(|e| e.unwrap().path()).filter(|p| p.is_file()).collect();
-    files.sort();
-    files
-}
-
-/// Every crash and corpus input of `target`; fails naming each input that
-/// breaks a check.
 fn replay(target: &str, check: fn(&[u8])) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let crashes = inputs(&root.join("tests/fuzz_regressions").join(target));
-    let corpus = inputs(&root.join("fuzz/corpus").join(target));
-    let mut failed = Vec::new();
-    for path in crashes.iter().chain(&corpus) {
-        // A fuzzer running on the corpus replaces files as it minimises them.
-        let data = match std::fs::read(path) {
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
-            r => r.unwrap(),
-        };
-        if catch_unwind(AssertUnwindSafe(|| check(&data))).is_err() {
-            failed.push(path.strip_prefix(root).unwrap_or(path).display().to_string());
-        }
-    }
-    assert!(failed.is_empty(), "{target}: {} input(s) fail (panics above): {failed:#?}", failed.len());
-    eprintln!("{target}: {} crash inputs and {} corpus inputs replayed", crashes.len(), corpus.len());
+    fuzz_replay::replay(std::path::Path::new(env!("CARGO_MANIFEST_DIR")), target, check);
 }
 
 #[test]

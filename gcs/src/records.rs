@@ -105,7 +105,7 @@ impl RecordRequest {
 
     /// How long the record may take in wall time before it is given up:
     /// half again its length, and 5 s for the vehicle to answer.
-    fn deadline(&self) -> Duration {
+    pub fn deadline(&self) -> Duration {
         Duration::from_secs_f64(self.samples as f64 * self.period_s * 1.5 + 5.0)
     }
 }

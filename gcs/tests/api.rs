@@ -180,3 +180,21 @@ async fn reads_are_open_and_the_api_is_described() {
         StatusCode::SERVICE_UNAVAILABLE
     );
 }
+
+#[tokio::test]
+async fn refusals_before_any_handler_are_json_errors_too() {
+    let get = |uri: &str| Request::builder().uri(uri).body(Body::empty()).unwrap();
+    let (s, v) = call(app().0, get("/api/v1/params/%FF")).await;
+    assert_eq!(s, StatusCode::BAD_REQUEST);
+    assert!(v["error"].as_str().unwrap().contains("UTF-8"), "{v}");
+    let (s, v) = call(app().0, get("/api/v1/stream?filter=a&filter=b")).await;
+    assert_eq!(s, StatusCode::BAD_REQUEST);
+    assert!(v["error"].as_str().unwrap().contains("duplicate field"), "{v}");
+    let big = put("/api/v1/params/PP_OMEGA_N")
+        .header("authorization", format!("Bearer {TOKEN}"))
+        .body(Body::from(vec![b'a'; 300_000]))
+        .unwrap();
+    let (s, v) = call(app().0, big).await;
+    assert_eq!(s, StatusCode::PAYLOAD_TOO_LARGE);
+    assert!(v["error"].as_str().unwrap().contains("length limit"), "{v}");
+}

@@ -38,11 +38,13 @@ pub fn check(data: &[u8]) {
     assert_eq!(whole.frames, chunked.frames, "whole vs chunks {sizes:?}: different frames");
 }
 
-/// Whether a frame holds another frame after its first byte.
+/// Whether a frame holds another valid frame after its first byte that
+/// ends before it does (one that ends with it loses to the outer frame,
+/// the older of two that end together).
 pub fn nests_a_frame(raw: &[u8]) -> bool {
-    let mut n = 0;
-    Decoder::default().push(&raw[1..], |_| n += 1);
-    n > 0
+    let mut earlier = false;
+    Decoder::default().push(&raw[1..], |f| earlier |= !raw.ends_with(f.raw));
+    earlier
 }
 
 /// Decode `stream` pushed in chunks of `sizes` (cycled; all zero or none:

@@ -68,6 +68,24 @@ pub fn body<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> ApiResult<T> {
     serde_json::from_slice(bytes).map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, format!("bad JSON body: {e}")))
 }
 
+/// Refusals made before a handler runs (a path that is not UTF-8, a body
+/// over the limit, a repeated query parameter) come as plain text from
+/// axum's extractors: turned into the API's JSON error, words kept.
+async fn json_errors(req: axum::extract::Request, next: middleware::Next) -> Response {
+    let resp = next.run(req).await;
+    let plain = resp
+        .headers()
+        .get(axum::http::header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.starts_with("text/plain"));
+    if !(resp.status().is_client_error() && plain) {
+        return resp;
+    }
+    let status = resp.status();
+    let text = axum::body::to_bytes(resp.into_body(), 4096).await.unwrap_or_default();
+    ApiError::new(status, String::from_utf8_lossy(&text).trim().to_string()).into_response()
+}
+
 async fn not_found() -> ApiError {
     ApiError::new(StatusCode::NOT_FOUND, "no such API route; see /api/v1/openapi.json")
 }
@@ -94,7 +112,8 @@ pub fn router(state: AppState) -> Router {
         .route("/records/{id}/cancel", post(records::cancel))
         .route("/openapi.json", get(openapi::document))
         .fallback(not_found)
-        .layer(DefaultBodyLimit::max(BODY_LIMIT));
+        .layer(DefaultBodyLimit::max(BODY_LIMIT))
+        .layer(middleware::from_fn(json_errors));
     Router::new()
         .nest("/api/v1", api)
         .merge(crate::web::router())

@@ -176,9 +176,16 @@ pub fn export(hub: &Hub) -> String {
         "# Onboard parameters for Vehicle {sys}\n#\n# Stack: Vetor\n# Vehicle: Multi-Rotor\n#\n# Vehicle-Id Component-Id Name Value Type\n"
     );
     for (name, e) in &st.params {
-        s += &format!("{sys}\t{comp}\t{name}\t{:.18}\t{}\n", e.value, e.param_type as u32);
+        s += &params_line(sys, comp, name, e.value, e.param_type as u32);
     }
     s
+}
+
+/// One line of a `.params` file. The value is written in the shortest form
+/// that reads back to the same `f32` (a fixed count of decimals would turn
+/// a tiny value into 0).
+pub fn params_line(sys: u8, comp: u8, name: &str, value: f32, param_type: u32) -> String {
+    format!("{sys}\t{comp}\t{name}\t{value}\t{param_type}\n")
 }
 
 /// Parse a `.params` file into (name, value) pairs, checking every line

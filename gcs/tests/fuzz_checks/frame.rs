@@ -1,0 +1,37 @@
+//! Received bytes as the station takes them: the flight controller's
+//! decoder, then [`Frame::from_checked`], its name, target and stream
+//! JSON. Checks: nothing panics; the frame keeps its bytes untouched; the
+//! stream JSON is valid and names the frame; a decoded message encodes
+//! back to the same id, and the target it reports is the message's own.
+
+use gcs::frame::Frame;
+use mavlink::Message;
+use mavlink::dialects::common::MavMessage;
+
+pub fn check(data: &[u8]) {
+    let mut d = fc::link::framer::Decoder::default();
+    d.push(data, |f| {
+        let frame = Frame::from_checked(&f);
+        assert_eq!(frame.raw, f.raw, "the frame's bytes were changed");
+        assert_eq!((frame.system_id, frame.message_id), (f.system_id, f.message_id));
+        let v: serde_json::Value = serde_json::from_str(frame.json()).expect("the stream JSON parses");
+        assert_eq!(v["name"], frame.name());
+        assert_eq!(v["id"], frame.message_id);
+        let (sys, comp) = frame.target();
+        match &frame.message {
+            Some(m) => {
+                assert_eq!(m.message_id(), f.message_id);
+                assert_eq!(m.message_name(), frame.name());
+                assert_eq!((sys, comp), (m.target_system_id().unwrap_or(0), m.target_component_id().unwrap_or(0)));
+                assert!(!v["message"].is_null(), "a decoded message has a JSON body");
+                // Serialised again, it parses to the same message.
+                let mut buf = [0u8; 255];
+                let n = m.ser(mavlink::MavlinkVersion::V2, &mut buf);
+                let again =
+                    MavMessage::parse(mavlink::MavlinkVersion::V2, m.message_id(), &buf[..n]).expect("parses again");
+                assert_eq!(&again, m, "serialised and parsed again, the message differs");
+            }
+            None => assert_eq!((sys, comp, frame.name()), (0, 0, "UNKNOWN")),
+        }
+    });
+}
