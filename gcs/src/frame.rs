@@ -74,6 +74,19 @@ impl Frame {
         }
     }
 
+    /// The decoded message as JSON (`None` outside the dialect). A message
+    /// the JSON form cannot hold (a text field that is not UTF-8) comes as
+    /// `{"error", "payload_hex"}`: said, and nothing of it lost.
+    pub fn message_json(&self) -> Option<serde_json::Value> {
+        let m = self.message.as_ref()?;
+        Some(serde_json::to_value(m).unwrap_or_else(|e| {
+            let header = if self.version == MavlinkVersion::V2 { 10 } else { 6 };
+            let payload = self.raw.get(header..header + self.raw.get(1).copied().unwrap_or(0) as usize).unwrap_or(&[]);
+            let hex: String = payload.iter().map(|b| format!("{b:02x}")).collect();
+            serde_json::json!({ "error": format!("{} not shown as JSON: {e}", self.name()), "payload_hex": hex })
+        }))
+    }
+
     /// The frame as the API's message stream sends it, serialised once
     /// however many streams send it.
     pub fn json(&self) -> &str {
@@ -83,7 +96,7 @@ impl Frame {
                 "time": time,
                 "system_id": self.system_id, "component_id": self.component_id, "sequence": self.sequence,
                 "name": self.name(), "id": self.message_id,
-                "message": self.message.as_ref().map(|m| serde_json::to_value(m).unwrap_or(serde_json::Value::Null)),
+                "message": self.message_json(),
             })
             .to_string()
             .into()

@@ -51,7 +51,7 @@ impl Entry {
             "count": self.count,
             "rate_hz": (self.rate_hz(now) * 100.0).round() / 100.0,
             "age_s": self.arrivals.back().map(|t| now.duration_since(*t).as_secs_f64()).unwrap_or(0.0),
-            "latest": self.latest.message.as_ref().map(|m| serde_json::to_value(m).unwrap_or(Value::Null)),
+            "latest": self.latest.message_json(),
         })
     }
 }

@@ -23,7 +23,16 @@ pub fn check(data: &[u8]) {
                 assert_eq!(m.message_id(), f.message_id);
                 assert_eq!(m.message_name(), frame.name());
                 assert_eq!((sys, comp), (m.target_system_id().unwrap_or(0), m.target_component_id().unwrap_or(0)));
-                assert!(!v["message"].is_null(), "a decoded message has a JSON body");
+                // As JSON, or said why not with the payload kept.
+                let body = &v["message"];
+                match serde_json::to_value(m) {
+                    Ok(want) => assert_eq!(body, &want),
+                    Err(_) => assert!(
+                        body["error"].is_string()
+                            && body["payload_hex"].as_str().is_some_and(|h| h.len() == 2 * f.payload.len()),
+                        "{body}"
+                    ),
+                }
                 // Serialised again, it parses to the same message.
                 let mut buf = [0u8; 255];
                 let n = m.ser(mavlink::MavlinkVersion::V2, &mut buf);
