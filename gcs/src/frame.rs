@@ -1,10 +1,27 @@
 //! A MAVLink frame as the ground station handles it: the raw bytes (routed
-//! and logged untouched), the header, and the decoded message if the dialect
-//! knows it.
+//! and logged untouched), the header, and the message, decoded the first
+//! time a consumer asks for it (most routed frames never are: the router
+//! reads a target only from messages that have one).
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MavHeader, MavlinkVersion, Message};
+use std::collections::HashMap;
+use std::sync::OnceLock;
 use std::time::SystemTime;
+
+/// Per message id of the dialect: its name and whether it has a target.
+fn dialect() -> &'static HashMap<u32, (&'static str, bool)> {
+    static TABLE: OnceLock<HashMap<u32, (&'static str, bool)>> = OnceLock::new();
+    TABLE.get_or_init(|| {
+        MavMessage::all_messages()
+            .iter()
+            .map(|&(name, id)| {
+                let targeted = MavMessage::default_message_from_id(id).is_some_and(|m| m.target_system_id().is_some());
+                (id, (name, targeted))
+            })
+            .collect()
+    })
+}
 
 /// A received or generated frame.
 #[derive(Clone, Debug)]
@@ -15,7 +32,8 @@ pub struct Frame {
     pub system_id: u8,
     pub component_id: u8,
     pub message_id: u32,
-    pub message: Option<MavMessage>,
+    /// Decoded on first use; `None` outside the dialect or malformed.
+    message: OnceLock<Option<MavMessage>>,
     /// Wall-clock arrival time.
     pub received: SystemTime,
     /// The endpoint it came in on ([`crate::router::INTERNAL`] for the
@@ -23,7 +41,7 @@ pub struct Frame {
     pub source: crate::router::EndpointId,
     /// The stream's JSON form, made by the first subscriber that needs it
     /// and shared by the others.
-    json: std::sync::OnceLock<Box<str>>,
+    json: OnceLock<Box<str>>,
 }
 
 impl Frame {
@@ -35,10 +53,10 @@ impl Frame {
             system_id: f.system_id,
             component_id: f.component_id,
             message_id: f.message_id,
-            message: MavMessage::parse(f.version, f.message_id, f.payload).ok(),
+            message: OnceLock::new(),
             received: SystemTime::now(),
             source: crate::router::INTERNAL,
-            json: std::sync::OnceLock::new(),
+            json: OnceLock::new(),
         }
     }
 
@@ -59,16 +77,37 @@ impl Frame {
             system_id,
             component_id,
             message_id: msg.message_id(),
-            message: Some(msg),
+            message: OnceLock::from(Some(msg)),
             received: SystemTime::now(),
             source: crate::router::INTERNAL,
-            json: std::sync::OnceLock::new(),
+            json: OnceLock::new(),
         }
     }
 
-    /// `(system, component)` this frame is addressed to; `None` or 0 means everyone.
+    /// The payload as received (MAVLink 2 may have trimmed its zeros).
+    pub fn payload(&self) -> &[u8] {
+        let header = if self.version == MavlinkVersion::V2 { 10 } else { 6 };
+        let len = self.raw.get(1).copied().unwrap_or(0) as usize;
+        self.raw.get(header..header + len).unwrap_or(&[])
+    }
+
+    /// The message, decoded once on the first call.
+    pub fn message(&self) -> Option<&MavMessage> {
+        self.message.get_or_init(|| MavMessage::parse(self.version, self.message_id, self.payload()).ok()).as_ref()
+    }
+
+    /// Whether the message has been decoded yet.
+    pub fn is_decoded(&self) -> bool {
+        self.message.get().is_some()
+    }
+
+    /// `(system, component)` this frame is addressed to; 0 means everyone.
+    /// Only a message with target fields is decoded for it.
     pub fn target(&self) -> (u8, u8) {
-        match &self.message {
+        if !dialect().get(&self.message_id).is_some_and(|d| d.1) {
+            return (0, 0);
+        }
+        match self.message() {
             Some(m) => (m.target_system_id().unwrap_or(0), m.target_component_id().unwrap_or(0)),
             None => (0, 0),
         }
@@ -78,11 +117,9 @@ impl Frame {
     /// the JSON form cannot hold (a text field that is not UTF-8) comes as
     /// `{"error", "payload_hex"}`: said, and nothing of it lost.
     pub fn message_json(&self) -> Option<serde_json::Value> {
-        let m = self.message.as_ref()?;
+        let m = self.message()?;
         Some(serde_json::to_value(m).unwrap_or_else(|e| {
-            let header = if self.version == MavlinkVersion::V2 { 10 } else { 6 };
-            let payload = self.raw.get(header..header + self.raw.get(1).copied().unwrap_or(0) as usize).unwrap_or(&[]);
-            let hex: String = payload.iter().map(|b| format!("{b:02x}")).collect();
+            let hex: String = self.payload().iter().map(|b| format!("{b:02x}")).collect();
             serde_json::json!({ "error": format!("{} not shown as JSON: {e}", self.name()), "payload_hex": hex })
         }))
     }
@@ -103,10 +140,8 @@ impl Frame {
         })
     }
 
+    /// The message's name from its id, without decoding ("UNKNOWN" outside the dialect).
     pub fn name(&self) -> &'static str {
-        match &self.message {
-            Some(m) => m.message_name(),
-            None => "UNKNOWN",
-        }
+        dialect().get(&self.message_id).map_or("UNKNOWN", |d| d.0)
     }
 }

@@ -489,7 +489,7 @@ impl Records {
                     if t0.is_some() {
                         crate::tlog::record(&f, &mut tlog);
                     }
-                    match &f.message {
+                    match f.message() {
                         Some(m::MavMessage::ATTITUDE_TARGET(t)) => latest.target = Some(t.clone()),
                         Some(m::MavMessage::SERVO_OUTPUT_RAW(s)) => latest.servo = Some(s.clone()),
                         Some(m::MavMessage::ATTITUDE(a)) => {

@@ -11,6 +11,7 @@
 
 use crate::frame::Frame;
 use common::record::RecordSample;
+use mavlink::MessageData;
 use mavlink::dialects::common as m;
 use rerun::{RecordingStream, RecordingStreamBuilder, Scalars, TimeColumn};
 use std::path::Path;
@@ -48,8 +49,12 @@ pub fn spawn_live(url: &str, mut rx: mpsc::Receiver<Arc<Frame>>) -> Result<Recor
                     return;
                 }
             };
+            const SHOWN: [u32; 3] = [m::ATTITUDE_DATA::ID, m::ATTITUDE_TARGET_DATA::ID, m::SERVO_OUTPUT_RAW_DATA::ID];
             while let Some(f) = rx.blocking_recv() {
-                let Some(msg) = &f.message else { continue };
+                if !SHOWN.contains(&f.message_id) {
+                    continue;
+                }
+                let Some(msg) = f.message() else { continue };
                 match msg {
                     m::MavMessage::ATTITUDE(a) => {
                         rec.set_time(TIMELINE, Duration::from_millis(a.time_boot_ms as u64));

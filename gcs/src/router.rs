@@ -336,26 +336,42 @@ mod tests {
         t.learn(from, &set);
         assert_eq!(t.destinations(from, &set, &[1, 2, 3]), vec![(1, Peers::All)]);
         // A reply targeted at the client's system goes to that client only.
-        let reply = frame(
+        let reply_to = frame(
             1,
             m::MavMessage::COMMAND_ACK(m::COMMAND_ACK_DATA {
                 command: m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                target_system: 255,
                 ..Default::default()
             }),
         );
-        let mut reply_to = reply.clone();
-        reply_to.message = Some(m::MavMessage::PARAM_REQUEST_LIST(m::PARAM_REQUEST_LIST_DATA {
-            target_system: 255,
-            target_component: 0,
-        }));
+        assert_eq!(reply_to.target(), (255, 0), "COMMAND_ACK's target is a MAVLink 2 extension field");
         assert_eq!(t.destinations(vehicle, &reply_to, &[1, 2, 3]), vec![(3, Peers::Only(vec![addr(5000)]))]);
         // Unknown target: every other endpoint.
-        let mut unknown = set.clone();
-        unknown.message = Some(m::MavMessage::PARAM_REQUEST_LIST(m::PARAM_REQUEST_LIST_DATA {
-            target_system: 42,
-            target_component: 0,
-        }));
+        let unknown = frame(
+            255,
+            m::MavMessage::PARAM_REQUEST_LIST(m::PARAM_REQUEST_LIST_DATA { target_system: 42, target_component: 0 }),
+        );
         assert_eq!(t.destinations(from, &unknown, &[1, 2, 3]), vec![(1, Peers::All), (2, Peers::All)]);
+    }
+
+    #[test]
+    fn routing_a_frame_without_a_target_decodes_nothing() {
+        let mut t = Table::default();
+        let mut raw = Vec::new();
+        let att = m::MavMessage::ATTITUDE(m::ATTITUDE_DATA { roll: 0.5, ..Default::default() });
+        mavlink::write_v2_msg(&mut raw, mavlink::MavHeader { system_id: 1, component_id: 1, sequence: 0 }, &att)
+            .unwrap();
+        let mut d = fc::link::framer::Decoder::default();
+        let mut got = Vec::new();
+        d.push(&raw, |f| got.push(Frame::from_checked(&f)));
+        let f = &got[0];
+        let vehicle = Route { endpoint: 1, peer: None };
+        t.learn(vehicle, f);
+        assert_eq!(t.destinations(vehicle, f, &[1, 2, 3]), vec![(2, Peers::All), (3, Peers::All)]);
+        assert_eq!(f.name(), "ATTITUDE");
+        assert!(!f.is_decoded(), "routing decoded a frame with no target");
+        assert!(matches!(f.message(), Some(m::MavMessage::ATTITUDE(a)) if a.roll == 0.5));
+        assert!(f.is_decoded());
     }
 
     #[test]

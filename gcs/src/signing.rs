@@ -136,7 +136,7 @@ mod tests {
         assert_eq!(f.raw[2], IFLAG_SIGNED);
         let got = decode(&f.raw);
         assert_eq!(got.len(), 1, "the framer checks the new checksum");
-        assert_eq!(got[0].message, f.message);
+        assert_eq!(got[0].message(), f.message());
         assert_eq!(rx.check(&f.raw, 0), Ok(()));
         assert_eq!(rx.check(&f.raw, 0), Err(Refusal::Replayed));
         let mut again = heartbeat();

@@ -111,7 +111,7 @@ pub async fn setpoint(State(st): State<AppState>, raw: Bytes) -> ApiResult<Json<
     let mut taken = None;
     for _ in 0..4 {
         st.hub.send(sp.message(sys, comp)).await;
-        taken = crate::vehicle::Hub::wait_for(&mut rx, Duration::from_millis(500), |f| match &f.message {
+        taken = crate::vehicle::Hub::wait_for(&mut rx, Duration::from_millis(500), |f| match f.message() {
             Some(m::MavMessage::ATTITUDE_TARGET(t))
                 if f.from_vehicle_link() && f.system_id == sys && (t.thrust as f64 - sp.thrust).abs() < 1e-3 =>
             {

@@ -63,10 +63,10 @@ pub async fn message(State(st): State<AppState>, Path(name): Path<String>) -> Ap
 pub async fn attitude(State(st): State<AppState>) -> ApiResult<Json<Value>> {
     let att = st.hub.store.latest(m::ATTITUDE_DATA::ID).await;
     let target = st.hub.store.latest(m::ATTITUDE_TARGET_DATA::ID).await;
-    let Some(Some(m::MavMessage::ATTITUDE(a))) = att.as_ref().map(|f| &f.message) else {
+    let Some(Some(m::MavMessage::ATTITUDE(a))) = att.as_ref().map(|f| f.message()) else {
         return Err(ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "no ATTITUDE received from the vehicle yet"));
     };
-    let sp = target.as_ref().and_then(|f| match &f.message {
+    let sp = target.as_ref().and_then(|f| match f.message() {
         Some(m::MavMessage::ATTITUDE_TARGET(t)) => {
             let e = common::frame::Quat::from_array(t.q).to_euler();
             Some(json!({"roll_deg": e.roll_rad.to_degrees(), "pitch_deg": e.pitch_rad.to_degrees(), "yaw_deg": e.yaw_rad.to_degrees(), "thrust": t.thrust,

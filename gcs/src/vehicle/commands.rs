@@ -38,7 +38,7 @@ pub async fn command(
         }))
         .await;
         let me = hub.system_id();
-        let ack = Hub::wait_for(&mut rx, Duration::from_secs(1), |f| match &f.message {
+        let ack = Hub::wait_for(&mut rx, Duration::from_secs(1), |f| match f.message() {
             // Only the answer to us: an ACK addressed to another client is not ours.
             Some(m::MavMessage::COMMAND_ACK(a))
                 if f.from_vehicle_link()
@@ -55,7 +55,7 @@ pub async fn command(
             if r == m::MavResult::MAV_RESULT_ACCEPTED {
                 return Ok((r, None));
             }
-            let why = Hub::wait_for(&mut rx, Duration::from_millis(300), |f| match &f.message {
+            let why = Hub::wait_for(&mut rx, Duration::from_millis(300), |f| match f.message() {
                 Some(m::MavMessage::STATUSTEXT(t)) if f.from_vehicle_link() && f.system_id == sys => {
                     t.text.to_str().ok().map(str::to_string)
                 }

@@ -12,6 +12,7 @@ pub mod store;
 
 use crate::frame::Frame;
 use crate::router::{INTERNAL, Inbound, Route};
+use mavlink::MessageData;
 use mavlink::dialects::common as m;
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicU8, Ordering};
@@ -78,7 +79,12 @@ impl VehicleState {
     }
 
     fn update(&mut self, f: &Frame) {
-        let Some(msg) = &f.message else { return };
+        // Only these are decoded: every other frame passes untouched.
+        const KEPT: [u32; 3] = [m::HEARTBEAT_DATA::ID, m::PARAM_VALUE_DATA::ID, m::STATUSTEXT_DATA::ID];
+        if !KEPT.contains(&f.message_id) {
+            return;
+        }
+        let Some(msg) = f.message() else { return };
         match msg {
             m::MavMessage::HEARTBEAT(h) => self.heartbeat_from(f, h),
             m::MavMessage::PARAM_VALUE(p) if self.is_vehicle(f) => {

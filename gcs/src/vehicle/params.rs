@@ -107,7 +107,7 @@ pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, Set
             param_type: ty,
         }))
         .await;
-        let echo = Hub::wait_for(&mut rx, ATTEMPT_TIMEOUT, |f| match &f.message {
+        let echo = Hub::wait_for(&mut rx, ATTEMPT_TIMEOUT, |f| match f.message() {
             Some(m::MavMessage::PARAM_VALUE(p))
                 if f.from_vehicle_link() && f.system_id == sys && p.param_id.to_str() == Ok(meta.name) =>
             {

@@ -18,7 +18,7 @@ pub fn check(data: &[u8]) {
         assert_eq!(v["name"], frame.name());
         assert_eq!(v["id"], frame.message_id);
         let (sys, comp) = frame.target();
-        match &frame.message {
+        match frame.message() {
             Some(m) => {
                 assert_eq!(m.message_id(), f.message_id);
                 assert_eq!(m.message_name(), frame.name());
@@ -40,7 +40,11 @@ pub fn check(data: &[u8]) {
                     MavMessage::parse(mavlink::MavlinkVersion::V2, m.message_id(), &buf[..n]).expect("parses again");
                 assert_eq!(&again, m, "serialised and parsed again, the message differs");
             }
-            None => assert_eq!((sys, comp, frame.name()), (0, 0, "UNKNOWN")),
+            None => {
+                assert_eq!((sys, comp), (0, 0));
+                let known = MavMessage::default_message_from_id(f.message_id).map(|m| m.message_name());
+                assert_eq!(frame.name(), known.unwrap_or("UNKNOWN"));
+            }
         }
     });
 }
