@@ -16,6 +16,7 @@ pub mod records;
 #[cfg(feature = "rerun")]
 pub mod rerun_sink;
 pub mod router;
+pub mod sequence;
 pub mod signing;
 pub mod sitl;
 pub mod tlog;

@@ -6,6 +6,7 @@
 //! streams, telemetry log).
 
 use crate::frame::Frame;
+use crate::sequence::SequenceLoss;
 use std::collections::HashMap;
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -185,19 +186,32 @@ impl Tap {
 /// through many spoofed addresses cannot grow the table.
 pub const ROUTES_PER_SYSTEM: usize = 8;
 
-/// Routing state: where each system has been seen, last sequence numbers.
-#[derive(Debug, Default)]
+/// Senders whose losses are counted per endpoint; past this a new one is
+/// not (a sweep of spoofed ids cannot grow the table).
+pub const SOURCES_COUNTED: usize = 4096;
+
+/// Routing state: where each system has been seen, and each sender's
+/// losses on each endpoint.
+#[derive(Debug)]
 pub struct Table {
-    seen: HashMap<u8, Vec<Route>>,
-    last_seq: HashMap<(EndpointId, u8, u8), u8>,
+    /// Routes by system id.
+    seen: Vec<Vec<Route>>,
+    losses: HashMap<(EndpointId, u8, u8), SequenceLoss>,
+}
+
+impl Default for Table {
+    fn default() -> Self {
+        Self { seen: vec![Vec::new(); 256], losses: HashMap::new() }
+    }
 }
 
 impl Table {
-    /// Learn from a frame; returns the sequence numbers skipped since the
-    /// source's previous frame on this endpoint.
-    pub fn learn(&mut self, route: Route, frame: &Frame) -> u64 {
+    /// Learn from a frame; returns the change in frames lost on its
+    /// endpoint (negative when a late frame fills a gap counted before):
+    /// a duplicate or a reordered frame is no loss.
+    pub fn learn(&mut self, route: Route, frame: &Frame) -> i64 {
         // The ground station's own system is learned too: replies to it stay inside.
-        let routes = self.seen.entry(frame.system_id).or_default();
+        let routes = &mut self.seen[frame.system_id as usize];
         match routes.iter().position(|r| *r == route) {
             Some(0) => {}
             Some(i) => routes[..=i].rotate_right(1),
@@ -207,18 +221,21 @@ impl Table {
             }
         }
         let key = (route.endpoint, frame.system_id, frame.component_id);
-        // Frames skipped, modulo 256: a restarted sender may count once as a
-        // gap, a loss of 256 or more in a row is undercounted (rx counts tell).
-        match self.last_seq.insert(key, frame.sequence) {
-            Some(prev) => frame.sequence.wrapping_sub(prev).wrapping_sub(1) as u64,
-            None => 0,
-        }
+        let full = self.losses.len() >= SOURCES_COUNTED;
+        let loss = match self.losses.get_mut(&key) {
+            Some(l) => l,
+            None if full => return 0,
+            None => self.losses.entry(key).or_default(),
+        };
+        let before = loss.lost();
+        loss.see(frame.sequence);
+        loss.lost() as i64 - before as i64
     }
 
     /// Destinations of a frame from `from`: (endpoint, peers) pairs.
     pub fn destinations(&self, from: Route, frame: &Frame, endpoints: &[EndpointId]) -> Vec<(EndpointId, Peers)> {
         let (target_sys, _) = frame.target();
-        let targeted = if target_sys != 0 { self.seen.get(&target_sys) } else { None };
+        let targeted = Some(&self.seen[target_sys as usize]).filter(|r| target_sys != 0 && !r.is_empty());
         let mut out = Vec::new();
         for &ep in endpoints {
             let peers = match targeted {
@@ -263,8 +280,12 @@ pub async fn run(
     while rx.recv_many(&mut batch, 256).await > 0 {
         for Inbound { route, frame } in batch.drain(..) {
             let gap = table.learn(route, &frame);
-            if let Some(ep) = endpoints.iter().find(|e| e.id == route.endpoint) {
-                ep.stats.seq_gaps.fetch_add(gap, Ordering::Relaxed);
+            if let Some(ep) = endpoints.iter().find(|e| e.id == route.endpoint).filter(|_| gap != 0) {
+                if gap > 0 {
+                    ep.stats.seq_gaps.fetch_add(gap as u64, Ordering::Relaxed);
+                } else {
+                    ep.stats.seq_gaps.fetch_sub(gap.unsigned_abs(), Ordering::Relaxed);
+                }
             }
             for (ep, peers) in table.destinations(route, &frame, &ids) {
                 let e = &endpoints[ids.iter().position(|&i| i == ep).expect("known endpoint")];
@@ -315,12 +336,12 @@ mod tests {
         for port in 0..10_000 {
             t.learn(Route { endpoint: 3, peer: Some(addr(port)) }, &hb);
         }
-        let routes = &t.seen[&255];
+        let routes = &t.seen[255];
         assert_eq!(routes.len(), ROUTES_PER_SYSTEM);
         assert_eq!(routes[0].peer, Some(addr(9_999)), "the most recent first");
         // Seen again, a route moves to the front without growing the list.
         t.learn(Route { endpoint: 3, peer: Some(addr(9_995)) }, &hb);
-        assert_eq!((t.seen[&255].len(), t.seen[&255][0].peer), (ROUTES_PER_SYSTEM, Some(addr(9_995))));
+        assert_eq!((t.seen[255].len(), t.seen[255][0].peer), (ROUTES_PER_SYSTEM, Some(addr(9_995))));
     }
 
     #[test]
@@ -405,7 +426,9 @@ mod tests {
         assert_eq!(t.learn(r, &f), 0);
         f.sequence = 5;
         assert_eq!(t.learn(r, &f), 3);
-        f.sequence = 4; // a wrap: 254 skipped
-        assert_eq!(t.learn(r, &f), 254);
+        f.sequence = 5; // a duplicate: no loss
+        assert_eq!(t.learn(r, &f), 0);
+        f.sequence = 3; // late: one of the three counted comes after all
+        assert_eq!(t.learn(r, &f), -1);
     }
 }
