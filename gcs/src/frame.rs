@@ -5,22 +5,29 @@
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MavHeader, MavlinkVersion, Message};
-use std::collections::HashMap;
 use std::sync::OnceLock;
 use std::time::SystemTime;
 
-/// Per message id of the dialect: its name and whether it has a target.
-fn dialect() -> &'static HashMap<u32, (&'static str, bool)> {
-    static TABLE: OnceLock<HashMap<u32, (&'static str, bool)>> = OnceLock::new();
+/// The dialect's messages by id: (id, name, whether it has a target),
+/// sorted by id for a binary search (no hashing on the hot path).
+fn dialect() -> &'static [(u32, &'static str, bool)] {
+    static TABLE: OnceLock<Vec<(u32, &'static str, bool)>> = OnceLock::new();
     TABLE.get_or_init(|| {
-        MavMessage::all_messages()
+        let mut t: Vec<_> = MavMessage::all_messages()
             .iter()
             .map(|&(name, id)| {
                 let targeted = MavMessage::default_message_from_id(id).is_some_and(|m| m.target_system_id().is_some());
-                (id, (name, targeted))
+                (id, name, targeted)
             })
-            .collect()
+            .collect();
+        t.sort_unstable_by_key(|e| e.0);
+        t
     })
+}
+
+fn lookup(id: u32) -> Option<&'static (u32, &'static str, bool)> {
+    let t = dialect();
+    t.binary_search_by_key(&id, |e| e.0).ok().map(|i| &t[i])
 }
 
 /// A received or generated frame.
@@ -104,7 +111,7 @@ impl Frame {
     /// `(system, component)` this frame is addressed to; 0 means everyone.
     /// Only a message with target fields is decoded for it.
     pub fn target(&self) -> (u8, u8) {
-        if !dialect().get(&self.message_id).is_some_and(|d| d.1) {
+        if !lookup(self.message_id).is_some_and(|d| d.2) {
             return (0, 0);
         }
         match self.message() {
@@ -142,6 +149,6 @@ impl Frame {
 
     /// The message's name from its id, without decoding ("UNKNOWN" outside the dialect).
     pub fn name(&self) -> &'static str {
-        dialect().get(&self.message_id).map_or("UNKNOWN", |d| d.0)
+        lookup(self.message_id).map_or("UNKNOWN", |d| d.1)
     }
 }

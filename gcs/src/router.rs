@@ -7,7 +7,7 @@
 
 use crate::frame::Frame;
 use crate::sequence::SequenceLoss;
-use std::collections::HashMap;
+use std::collections::BTreeMap;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -196,12 +196,12 @@ pub const SOURCES_COUNTED: usize = 4096;
 pub struct Table {
     /// Routes by system id.
     seen: Vec<Vec<Route>>,
-    losses: HashMap<(EndpointId, u8, u8), SequenceLoss>,
+    losses: BTreeMap<(EndpointId, u8, u8), SequenceLoss>,
 }
 
 impl Default for Table {
     fn default() -> Self {
-        Self { seen: vec![Vec::new(); 256], losses: HashMap::new() }
+        Self { seen: vec![Vec::new(); 256], losses: BTreeMap::new() }
     }
 }
 
@@ -234,9 +234,22 @@ impl Table {
 
     /// Destinations of a frame from `from`: (endpoint, peers) pairs.
     pub fn destinations(&self, from: Route, frame: &Frame, endpoints: &[EndpointId]) -> Vec<(EndpointId, Peers)> {
+        let mut out = Vec::new();
+        self.destinations_into(from, frame, endpoints, &mut out);
+        out
+    }
+
+    /// [`Self::destinations`] into `out` (cleared first): the router reuses one buffer.
+    pub fn destinations_into(
+        &self,
+        from: Route,
+        frame: &Frame,
+        endpoints: &[EndpointId],
+        out: &mut Vec<(EndpointId, Peers)>,
+    ) {
+        out.clear();
         let (target_sys, _) = frame.target();
         let targeted = Some(&self.seen[target_sys as usize]).filter(|r| target_sys != 0 && !r.is_empty());
-        let mut out = Vec::new();
         for &ep in endpoints {
             let peers = match targeted {
                 Some(routes) => {
@@ -262,7 +275,6 @@ impl Table {
             }
             out.push((ep, peers));
         }
-        out
     }
 }
 
@@ -276,6 +288,7 @@ pub async fn run(
     let mut table = Table::default();
     let ids: Vec<EndpointId> = endpoints.iter().map(|e| e.id).collect();
     let mut batch = Vec::with_capacity(256);
+    let mut dest = Vec::with_capacity(ids.len());
     // Take whatever is waiting at each wake-up: one wake-up per burst, not per frame.
     while rx.recv_many(&mut batch, 256).await > 0 {
         for Inbound { route, frame } in batch.drain(..) {
@@ -287,7 +300,8 @@ pub async fn run(
                     ep.stats.seq_gaps.fetch_sub(gap.unsigned_abs(), Ordering::Relaxed);
                 }
             }
-            for (ep, peers) in table.destinations(route, &frame, &ids) {
+            table.destinations_into(route, &frame, &ids, &mut dest);
+            for (ep, peers) in dest.drain(..) {
                 let e = &endpoints[ids.iter().position(|&i| i == ep).expect("known endpoint")];
                 if e.tx.try_send(Outbound { frame: frame.clone(), peers }).is_err() {
                     e.stats.tx_dropped.fetch_add(1, Ordering::Relaxed);

@@ -30,6 +30,10 @@ pub fn record(f: &Frame, out: &mut Vec<u8>) {
 /// Waiting records are written out this often, or once this many bytes wait:
 /// a write per frame would cost a system call each at high rates.
 const WRITE_EVERY: Duration = Duration::from_millis(200);
+/// The queue is drained on a timer, not woken for each frame (a thread
+/// wake-up per frame cost more than writing it); 50 ms holds 1,500 frames
+/// at 30 k msg/s, well inside the tap's capacity.
+const DRAIN_EVERY: Duration = Duration::from_millis(50);
 const WRITE_AT: usize = 64 * 1024;
 /// What is written is synced to the disk at least this often.
 const SYNC_EVERY: Duration = Duration::from_secs(1);
@@ -324,17 +328,22 @@ impl Writer {
     async fn run(&mut self, mut rx: mpsc::Receiver<Arc<Frame>>, mut stop: oneshot::Receiver<()>) {
         let mut tick = tokio::time::interval(WRITE_EVERY);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-        let mut batch = Vec::with_capacity(256);
+        let mut drain = tokio::time::interval(DRAIN_EVERY);
+        drain.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         loop {
             tokio::select! {
                 _ = &mut stop => break,
-                n = rx.recv_many(&mut batch, 256) => {
-                    if n == 0 {
-                        break;
-                    }
+                _ = drain.tick() => {
                     let now = Instant::now();
-                    for f in batch.drain(..) {
-                        self.push(&f, now);
+                    loop {
+                        match rx.try_recv() {
+                            Ok(f) => self.push(&f, now),
+                            Err(mpsc::error::TryRecvError::Empty) => break,
+                            Err(mpsc::error::TryRecvError::Disconnected) => {
+                                self.close(Instant::now());
+                                return;
+                            }
+                        }
                     }
                 }
                 _ = tick.tick() => self.tick(Instant::now()),
