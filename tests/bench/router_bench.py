@@ -1,13 +1,21 @@
 #!/usr/bin/env python3
-"""Routing benchmark of the `gcs` daemon beside MAVProxy and a plain socat relay.
+"""Routing benchmark of the `gcs` daemon beside mavlink-router, MAVProxy and a plain socat relay.
 
 Run (from the repository root, after `cargo build --release -p gcs`; needs
 socat, `apt-get install socat`, and the .venv of tests/python/requirements.txt,
 nothing more):
 
     .venv/bin/python tests/bench/router_bench.py --gcs target/release/gcs \
-        [--rates 3000,10000,30000] [--seconds 5] [--routers gcs,gcs-udp,mavproxy,socat] \
+        [--mavlink-router PATH] \
+        [--rates 3000,10000,30000] [--seconds 5] [--routers gcs,gcs-udp,mavlink-router,mavproxy,socat] \
         [--wait-idle 1200 --retries 2] [--catchup-ms 2] [--json FILE] [--keep]
+
+mavlink-router is not installed by anything of the project: build it outside
+the repository with tests/bench/mavlink_router.sh (it prints the binary's path)
+and pass that as --mavlink-router; with it, and no --routers, it is measured
+after gcs-udp. For a figure that does not depend on the machine's load,
+tests/bench/router_callgrind.py counts instructions per routed message of gcs
+and mavlink-router under callgrind.
 
 It prints two Markdown tables: one row per (router, rate, receiver) with the
 achieved send rate, the share delivered, losses, duplicates, out-of-order
@@ -43,6 +51,17 @@ Receivers run in their own processes, so the sender is not slowed by them:
     with "name" and "message"; the daemon's {"lagged": n} notes are counted).
   * gcs-udp: the same daemon with the two UDP clients and no WebSocket, to
     show what the WebSocket stream costs.
+  * mavlink-router (tests/bench/mavlink_router.sh builds it): a config file
+    (-c, with -d an empty directory so that nothing of /etc is read) with
+    three UDP endpoints in server mode, the vehicle's port and two client
+    ports, the same topology as gcs's `--link udpin:` and two `udpin:`
+    endpoints; the two UDP clients send their HEARTBEATs to them as to gcs.
+    Its TCP server is off (TcpServerPort = 0), and so is its logging, as by
+    default; its sockets keep the kernel's default buffer sizes (it sets
+    none). `mavlink-router-tlog` is the same with its telemetry log on (Log,
+    LogTelemetry, LogSystemId = 1 so that it starts at the first frame; it
+    writes each frame with two unbuffered write()s), to compare with gcs,
+    which always writes its session tlog.
   * MAVProxy 1.8.75: `--master=udpin:VP --out=udpout:C1 --out=udpout:C2
     --daemon --non-interactive`, its default modules and its telemetry log
     (gcs writes its tlog too). The two UDP receivers are bound to C1 and C2.
@@ -149,6 +168,7 @@ QUIET_CORES = 0.15  # other processes below this count as an idle machine
 DISTURBED_CORES = 0.25  # a trial with more other load than this is marked, and retried with --retries
 SOCK_BUF = 8 << 20  # receivers ask for this much (the kernel caps it at rmem_max)
 CLK_TCK = os.sysconf("SC_CLK_TCK")
+MAVLINK_ROUTER = "/tmp/mavlink-router-build/build/src/mavlink-routerd"  # tests/bench/mavlink_router.sh's default
 
 mono = time.monotonic_ns
 
@@ -579,6 +599,21 @@ def ws_receiver_main(http_port, path, n, ready, last_rx, stop, conn):
 
 # ---------------------------------------------------------------- routers
 
+def mavlink_router_conf(vehicle_port, client_ports, log_dir=None):
+    """mavlink-router's configuration for the bench topology: the vehicle's port and the
+    clients' ports as UDP servers on 127.0.0.1 (as gcs's `udpin:`), no TCP server, and
+    no logging unless log_dir (then only its telemetry log, from the first frame on)."""
+    lines = ["[General]", "TcpServerPort = 0", "ReportStats = false", "DebugLogLevel = info"]
+    if log_dir is not None:
+        Path(log_dir).mkdir(parents=True, exist_ok=True)
+        # LogSystemId: start at once (otherwise it waits for a HEARTBEAT of component 1);
+        # the flight-stack log stays idle (the harness's HEARTBEAT is MAV_AUTOPILOT_GENERIC).
+        lines += [f"Log = {log_dir}", "LogTelemetry = true", "LogMode = always", "LogSystemId = 1"]
+    for name, port in [("vehicle", vehicle_port)] + [(f"client{i + 1}", p) for i, p in enumerate(client_ports)]:
+        lines += ["", f"[UdpEndpoint {name}]", "Mode = Server", "Address = 127.0.0.1", f"Port = {port}"]
+    return "\n".join(lines) + "\n"
+
+
 class Router:
     """One router process for one trial."""
 
@@ -594,7 +629,14 @@ class Router:
         self.hp = free_port(socket.SOCK_STREAM, taken=taken)
         self.log = open(self.tmp / f"{kind}.log", "wb")
         env = dict(os.environ)
-        if kind in ("gcs", "gcs-udp"):
+        if kind in ("mavlink-router", "mavlink-router-tlog"):
+            conf = self.tmp / "mavlink-router.conf"
+            (self.tmp / "conf.d").mkdir(exist_ok=True)
+            conf.write_text(mavlink_router_conf(self.vp, (self.c1, self.c2),
+                                                self.tmp / "mavlink-router-logs" if kind.endswith("-tlog") else None))
+            cmd = [args.mavlink_router, "-c", str(conf), "-d", str(self.tmp / "conf.d")]
+            self.receivers = [("udp1", "client", self.c1), ("udp2", "client", self.c2)]
+        elif kind in ("gcs", "gcs-udp"):
             cmd = [args.gcs, "--link", f"udpin:127.0.0.1:{self.vp}", "--no-default-endpoints",
                    "--endpoint", f"udpin:127.0.0.1:{self.c1}", "--endpoint", f"udpin:127.0.0.1:{self.c2}",
                    "--data-dir", str(self.tmp / "gcs-data"), "--http", f"127.0.0.1:{self.hp}"]
@@ -831,7 +873,9 @@ def report(results, args):
     lines = [f"Router benchmark: {args.seconds:g} s per trial, rates {','.join(map(str, args.rates))} msg/s, "
              f"{os.cpu_count()} CPUs, loopback; MAVLink 2 TIMESYNC, one frame per datagram. "
              f"gcs: {args.gcs} (modified {time.strftime('%Y-%m-%d %H:%M:%S', time.localtime(args.gcs_mtime))}"
-             + (", REPLACED DURING THE RUN" if os.path.getmtime(args.gcs) != args.gcs_mtime else "") + ").", "",
+             + (", REPLACED DURING THE RUN" if os.path.getmtime(args.gcs) != args.gcs_mtime else "") + ")"
+             + (f"; mavlink-router: {args.mavlink_router}" if any(r.startswith("mavlink-router") for r in
+                                                                 args.routers.split(",")) else "") + ".", "",
              f"Other processes before the start: {args.load_before[0]:.2f} cores"
              + ("" if args.load_before[0] < 0.15 else " (" + ", ".join(
                  f"{name} {c:.2f}" for c, _, name in args.load_before[1]) + "): results are disturbed")
@@ -913,10 +957,15 @@ def main():
     ap.add_argument("--gcs", required=True, help="path of the gcs binary (target/release/gcs)")
     ap.add_argument("--rates", default="3000,10000,30000", help="comma-separated msg/s")
     ap.add_argument("--seconds", type=float, default=5.0, help="stream duration per trial")
-    ap.add_argument("--routers", default="gcs,gcs-udp,mavproxy,socat",
-                    help="gcs: 2 UDP clients and a WebSocket; gcs-udp: the 2 UDP clients only")
+    ap.add_argument("--routers", default=None,
+                    help="comma-separated, of gcs (2 UDP clients and a WebSocket), gcs-udp (the 2 UDP "
+                         "clients only), mavlink-router, mavlink-router-tlog (its telemetry log on), "
+                         "mavproxy, socat; default gcs,gcs-udp,mavproxy,socat, with mavlink-router "
+                         "after gcs-udp when --mavlink-router is given")
     ap.add_argument("--mavproxy", default=str(Path(sys.executable).with_name("mavproxy.py")))
     ap.add_argument("--socat", default=shutil.which("socat") or "socat")
+    ap.add_argument("--mavlink-router", metavar="PATH",
+                    help=f"mavlink-routerd, as built by tests/bench/mavlink_router.sh (default {MAVLINK_ROUTER})")
     ap.add_argument("--catchup-ms", type=float, default=2.0,
                     help="the sender sends at most this much of a backlog back to back after a stall (default 2 ms)")
     ap.add_argument("--wait-idle", type=float, default=0.0, metavar="SECONDS",
@@ -930,11 +979,19 @@ def main():
     args = ap.parse_args()
     args.rates = [int(x) for x in args.rates.split(",") if x]
     args.gcs = str(Path(args.gcs).resolve())
+    if args.routers is None:
+        args.routers = ("gcs,gcs-udp,mavlink-router,mavproxy,socat" if args.mavlink_router
+                        else "gcs,gcs-udp,mavproxy,socat")
+    args.mavlink_router = args.mavlink_router or MAVLINK_ROUTER
     routers = [x for x in args.routers.split(",") if x]
+    known = {"gcs", "gcs-udp", "mavlink-router", "mavlink-router-tlog", "mavproxy", "socat"}
+    if set(routers) - known:
+        ap.error(f"unknown routers {sorted(set(routers) - known)}: choose from {sorted(known)}")
     args.gcs_mtime = os.path.getmtime(args.gcs) if os.path.exists(args.gcs) else 0
     if args.seconds <= 0 or args.seconds > 60 or any(r <= 0 or r > 200_000 for r in args.rates):
         ap.error("rates must be in (0, 200000] msg/s and --seconds in (0, 60]")
     for kind, path in (("gcs", args.gcs), ("gcs-udp", args.gcs), ("mavproxy", args.mavproxy),
+                       ("mavlink-router", args.mavlink_router), ("mavlink-router-tlog", args.mavlink_router),
                        ("socat", args.socat)):
         if kind in routers and not (os.access(path, os.X_OK) or (kind == "mavproxy" and os.path.exists(path))):
             ap.error(f"{kind}: {path} not found or not executable")
