@@ -26,7 +26,7 @@ pub fn check(data: &[u8]) {
                 // As JSON, or said why not with the payload kept.
                 let body = &v["message"];
                 match serde_json::to_value(m) {
-                    Ok(want) => assert_eq!(body, &want),
+                    Ok(want) => assert!(same_json(body, &want), "the stream JSON differs:\n{body}\n{want}"),
                     Err(_) => assert!(
                         body["error"].is_string()
                             && body["payload_hex"].as_str().is_some_and(|h| h.len() == 2 * f.payload.len()),
@@ -47,4 +47,22 @@ pub fn check(data: &[u8]) {
             }
         }
     });
+}
+
+/// JSON values equal, numbers as the `f32` or integer they came from
+/// (reading a float back from text may differ in its last `f64` digit).
+fn same_json(a: &serde_json::Value, b: &serde_json::Value) -> bool {
+    use serde_json::Value as V;
+    match (a, b) {
+        (V::Number(x), V::Number(y)) => match (x.as_i64(), y.as_i64(), x.as_u64(), y.as_u64()) {
+            (Some(p), Some(q), _, _) => p == q,
+            (_, _, Some(p), Some(q)) => p == q,
+            _ => x.as_f64().map(|v| v as f32) == y.as_f64().map(|v| v as f32),
+        },
+        (V::Array(x), V::Array(y)) => x.len() == y.len() && x.iter().zip(y).all(|(p, q)| same_json(p, q)),
+        (V::Object(x), V::Object(y)) => {
+            x.len() == y.len() && x.iter().all(|(k, v)| y.get(k).is_some_and(|w| same_json(v, w)))
+        }
+        _ => a == b,
+    }
 }
