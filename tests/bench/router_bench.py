@@ -175,6 +175,15 @@ mono = time.monotonic_ns
 
 # ---------------------------------------------------------------- helpers
 
+
+def stop_processes(procs):
+    """Join the harness's child processes, terminating any that linger."""
+    for p in procs:
+        p.join(3)
+        if p.is_alive():
+            p.terminate()
+            p.join(2)
+
 def free_port(kind=socket.SOCK_DGRAM, taken=()):
     while True:
         with socket.socket(socket.AF_INET, kind) as s:
@@ -847,11 +856,7 @@ def run_trial(ctx, kind, rate, args, frames):
         return res
     finally:
         router.stop()
-        for p in procs:
-            p.join(3)
-            if p.is_alive():
-                p.terminate()
-                p.join(2)
+        stop_processes(procs)
         if args.keep:
             res["tmp"] = tmp
         else:

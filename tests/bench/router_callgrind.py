@@ -290,11 +290,7 @@ def run_one(ctx, kind, n, window_s, args, frames):
             except ProcessLookupError:
                 pass
         log.close()
-        for p in procs:
-            p.join(3)
-            if p.is_alive():
-                p.terminate()
-                p.join(2)
+        rb.stop_processes(procs)
         if args.keep:
             res["tmp"] = str(tmp)
         else:

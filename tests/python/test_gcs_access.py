@@ -173,7 +173,7 @@ def test_a_long_or_huge_filter_is_refused_at_once(gcs):
     assert gcs.get("/link")["channels"]["streams"]["open"] == 0, "a refused stream holds no place"
 
 
-def test_every_tap_is_bounded_and_counts_its_drops(gcs):
+def test_link_shows_every_taps_bound_and_its_drops_none_on_a_quiet_link(gcs):
     ch = gcs.get("/link")["channels"]
     for name in ("store", "tlog"):
         assert ch[name]["capacity"] > 0 and ch[name]["dropped"] == 0, ch
