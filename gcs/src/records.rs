@@ -21,7 +21,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use tokio::sync::{broadcast, oneshot, watch};
 
-pub use crate::sequence::SequenceLoss;
+use crate::sequence::SequenceLoss;
 
 /// What to record.
 #[derive(Clone, Debug, serde::Deserialize)]
