@@ -51,19 +51,73 @@ pub struct Frame {
     json: OnceLock<Box<str>>,
 }
 
-impl Frame {
-    pub fn from_checked(f: &fc::link::framer::Frame<'_>) -> Self {
+/// The name of a message id without decoding ("UNKNOWN" outside the dialect).
+pub fn name_of(message_id: u32) -> &'static str {
+    lookup(message_id).map_or("UNKNOWN", |d| d.1)
+}
+
+/// `(system, component)` a frame is addressed to, 0 meaning everyone: only
+/// a message with target fields is decoded for it.
+pub fn target_of(version: MavlinkVersion, message_id: u32, payload: &[u8]) -> (u8, u8) {
+    if !lookup(message_id).is_some_and(|d| d.2) {
+        return (0, 0);
+    }
+    match MavMessage::parse(version, message_id, payload) {
+        Ok(m) => (m.target_system_id().unwrap_or(0), m.target_component_id().unwrap_or(0)),
+        Err(_) => (0, 0),
+    }
+}
+
+/// A checked frame's header, kept beside its bytes where no [`Frame`] is made.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Header {
+    pub version: MavlinkVersion,
+    pub sequence: u8,
+    pub system_id: u8,
+    pub component_id: u8,
+    pub message_id: u32,
+}
+
+impl From<&fc::link::framer::Frame<'_>> for Header {
+    fn from(f: &fc::link::framer::Frame<'_>) -> Self {
         Self {
-            raw: f.raw.to_vec(),
             version: f.version,
             sequence: f.sequence,
             system_id: f.system_id,
             component_id: f.component_id,
             message_id: f.message_id,
+        }
+    }
+}
+
+impl Frame {
+    pub fn from_checked(f: &fc::link::framer::Frame<'_>) -> Self {
+        Self::from_parts(f.raw.to_vec(), f.into(), crate::router::INTERNAL, SystemTime::now())
+    }
+
+    /// A frame of `raw` bytes with header `h`, from `source`.
+    pub fn from_parts(raw: Vec<u8>, h: Header, source: crate::router::EndpointId, received: SystemTime) -> Self {
+        Self {
+            raw,
+            version: h.version,
+            sequence: h.sequence,
+            system_id: h.system_id,
+            component_id: h.component_id,
+            message_id: h.message_id,
             message: OnceLock::new(),
-            received: SystemTime::now(),
-            source: crate::router::INTERNAL,
+            received,
+            source,
             json: OnceLock::new(),
+        }
+    }
+
+    pub fn header(&self) -> Header {
+        Header {
+            version: self.version,
+            sequence: self.sequence,
+            system_id: self.system_id,
+            component_id: self.component_id,
+            message_id: self.message_id,
         }
     }
 
@@ -149,6 +203,6 @@ impl Frame {
 
     /// The message's name from its id, without decoding ("UNKNOWN" outside the dialect).
     pub fn name(&self) -> &'static str {
-        lookup(self.message_id).map_or("UNKNOWN", |d| d.1)
+        name_of(self.message_id)
     }
 }

@@ -4,15 +4,15 @@ use clap::Parser;
 use gcs::api::{self, AppState};
 use gcs::config::{Config, LinkSpec};
 use gcs::records::{Records, utc_stamp};
-use gcs::router::{self, Endpoint, EndpointStats};
+use gcs::router::{self, EndpointStats};
 use gcs::transport::{self, Wiring};
 use gcs::vehicle::{Hub, params, store::Store};
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::{broadcast, mpsc};
+use tokio::sync::broadcast;
 
-// One thread for all the sockets and the API: at tens of thousands of frames a
-// second, hops between worker threads cost more than the work.
+// One thread for the API and the station's own work; routing has a thread
+// of its own (gcs::router::plane), so neither waits for the other.
 #[tokio::main(flavor = "current_thread")]
 async fn main() {
     if let Err(e) = run(Config::parse()).await {
@@ -70,25 +70,24 @@ async fn run(cfg: Config) -> Result<(), String> {
     }
     specs.extend(cfg.endpoints.iter().cloned());
 
-    let (to_router, router_rx) = mpsc::channel(16384);
+    let (to_router, inlet_rx) = router::Inlet::new(16384).map_err(|e| format!("router: {e}"))?;
     let (events, _) = broadcast::channel(8192);
     let mut endpoints = Vec::new();
     for (i, spec) in specs.iter().enumerate() {
-        let (tx, rx) = mpsc::channel(16384);
-        let stats = Arc::new(EndpointStats::default());
         let wiring = Wiring {
             id: i + 1,
             to_router: to_router.clone(),
-            stats: stats.clone(),
+            stats: Arc::new(EndpointStats::default()),
             peer_timeout: Duration::from_secs_f64(cfg.peer_timeout_s.max(0.5)),
             signer: signer.clone(),
             name: spec.to_string(),
         };
-        transport::spawn(spec, wiring, rx).map_err(|e| format!("endpoint {spec}: {e}"))?;
-        endpoints.push(Endpoint { id: i + 1, name: spec.to_string(), tx, stats });
+        let io = transport::open(spec, &wiring).map_err(|e| format!("endpoint {spec}: {e}"))?;
+        endpoints.push(router::plane::Endpoint { wiring, io });
     }
     let (store_tap, store_rx) = router::Tap::new("store", router::TAP_CAPACITY);
     let (tlog_tap, tlog_rx) = router::Tap::new("tlog", router::TAP_CAPACITY);
+    #[cfg_attr(not(feature = "rerun"), allow(unused_mut))]
     let mut taps = vec![store_tap, tlog_tap];
     #[cfg(feature = "rerun")]
     let mut live = None;
@@ -112,10 +111,12 @@ async fn run(cfg: Config) -> Result<(), String> {
     )
     .map_err(|e| format!("telemetry log: {e}"))?;
     let stats: Vec<(String, Arc<EndpointStats>)> =
-        endpoints.iter().map(|e| (e.name.clone(), e.stats.clone())).collect();
-    let channels: Vec<(&'static str, Arc<router::ChannelStats>)> =
-        taps.iter().map(|t| (t.name, t.stats.clone())).collect();
-    tokio::spawn(router::run(router_rx, endpoints, events.clone(), taps));
+        endpoints.iter().map(|e| (e.wiring.name.clone(), e.wiring.stats.clone())).collect();
+    let (outlet, outlet_rx) = router::Outlet::new(router::DISPATCH_CAPACITY);
+    let mut channels: Vec<(&'static str, Arc<router::ChannelStats>)> = vec![("dispatch", outlet.stats.clone())];
+    channels.extend(taps.iter().map(|t| (t.name, t.stats.clone())));
+    router::plane::spawn(endpoints, inlet_rx, outlet).map_err(|e| format!("router thread: {e}"))?;
+    tokio::spawn(router::dispatch(outlet_rx, events.clone(), taps));
     let hub = Hub::new(to_router, events, Store::spawn(store_rx), cfg.system_id).with_signer(signer.clone());
     hub.spawn_heartbeat();
     gcs::vehicle::setpoint::spawn(hub.clone());

@@ -1,19 +1,17 @@
-//! UDP endpoints. A client (`udp:`, `udpout:`) talks to one fixed address; a
-//! server (`udpin:`) learns its peers from what they send and forgets them
-//! after a silence. Socket buffers are enlarged so that bursts are not lost
-//! in the kernel.
+//! UDP endpoints, driven by the routing thread ([`crate::router::plane`]).
+//! A client (`udp:`, `udpout:`) talks to one fixed address; a server
+//! (`udpin:`) learns its peers from what they send and forgets them after a
+//! silence. Socket buffers are enlarged so that bursts are not lost in the
+//! kernel.
 
 use super::Wiring;
-use crate::router::Outbound;
+use crate::router::Peers;
 use fc::link::framer::Decoder;
 use socket2::{Domain, Protocol, Socket, Type};
 use std::collections::HashMap;
-use std::net::SocketAddr;
-use std::sync::Arc;
+use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::Ordering;
-use std::time::Instant;
-use tokio::net::UdpSocket;
-use tokio::sync::mpsc;
+use std::time::{Duration, Instant};
 
 const SOCKET_BUFFER: usize = 8 << 20;
 
@@ -24,7 +22,7 @@ fn socket(bind: SocketAddr) -> std::io::Result<UdpSocket> {
     let _ = s.set_send_buffer_size(SOCKET_BUFFER);
     s.set_nonblocking(true)?;
     s.bind(&bind.into())?;
-    UdpSocket::from_std(s.into())
+    Ok(s.into())
 }
 
 fn any_port_for(remote: SocketAddr) -> SocketAddr {
@@ -38,40 +36,6 @@ fn any_port_for(remote: SocketAddr) -> SocketAddr {
     SocketAddr::new(ip, 0)
 }
 
-/// A client of one address.
-pub fn spawn_client(remote: SocketAddr, w: Wiring, mut rx: mpsc::Receiver<Outbound>) -> std::io::Result<()> {
-    let sock = Arc::new(socket(any_port_for(remote))?);
-    w.stats.connected.store(true, Ordering::Relaxed);
-    let (rs, ws) = (sock.clone(), sock);
-    let wr = w.clone();
-    tokio::spawn(async move {
-        let mut buf = vec![0u8; 65536];
-        let mut dec = Decoder::default();
-        loop {
-            match rs.recv_from(&mut buf).await {
-                // Only the vehicle's replies count; strays are ignored.
-                Ok((n, from)) if from == remote => {
-                    wr.ingest(&mut dec, None, &buf[..n]).await;
-                }
-                Ok(_) => {}
-                // ICMP "port unreachable" while the vehicle restarts: keep going.
-                Err(_) => tokio::time::sleep(std::time::Duration::from_millis(10)).await,
-            }
-        }
-    });
-    tokio::spawn(async move {
-        let mut batch = Vec::with_capacity(256);
-        while rx.recv_many(&mut batch, 256).await > 0 {
-            for out in batch.drain(..) {
-                if ws.send_to(&out.frame.raw, remote).await.is_ok() {
-                    w.sent(out.frame.raw.len());
-                }
-            }
-        }
-    });
-    Ok(())
-}
-
 /// Peers of a UDP server kept at once, each with its decoder: past this the
 /// longest silent gives way to a new one.
 pub const MAX_PEERS: usize = 64;
@@ -81,7 +45,7 @@ pub const MAX_PEERS: usize = 64;
 const ESTABLISHED_FRAMES: u64 = 3;
 /// A peer not yet established is forgotten after this silence (a spoofed
 /// address sends once): the station is back to normal within it.
-const PROBATION: std::time::Duration = std::time::Duration::from_millis(1500);
+const PROBATION: Duration = Duration::from_millis(1500);
 
 /// A peer of a UDP server: its frame decoder, its valid frames and when it
 /// last sent one.
@@ -92,109 +56,128 @@ struct Peer {
 }
 
 impl Peer {
-    fn expired(&self, now: Instant, timeout: std::time::Duration) -> bool {
+    fn expired(&self, now: Instant, timeout: Duration) -> bool {
         let silent = now.duration_since(self.seen);
         silent >= timeout || (self.frames < ESTABLISHED_FRAMES && silent >= PROBATION)
     }
 }
 
-/// A server that learns its peers: an address becomes a peer with its
-/// first datagram that holds a valid frame (junk from a spoofed address
-/// teaches it nothing), at most [`MAX_PEERS`] at once, forgotten after
-/// `peer_timeout` without a valid frame ([`PROBATION`] before it has sent
-/// [`ESTABLISHED_FRAMES`]). Past the cap a newcomer takes the place of the
-/// peer with the fewest frames among those not established or silent for
-/// [`PROBATION`], or is refused: a flood of new addresses displaces only
-/// itself, never a client that keeps talking.
-pub fn spawn_server(bind: SocketAddr, w: Wiring, mut rx: mpsc::Receiver<Outbound>) -> std::io::Result<()> {
-    let sock = Arc::new(socket(bind)?);
-    w.stats.connected.store(true, Ordering::Relaxed);
-    // The live peers' addresses, for the sending side.
-    let live: Arc<std::sync::Mutex<Vec<SocketAddr>>> = Default::default();
-    let (rs, ws) = (sock.clone(), sock);
-    let (rl, wl) = (live.clone(), live);
-    let wr = w.clone();
-    let timeout = w.peer_timeout;
-    tokio::spawn(async move {
-        let mut buf = vec![0u8; 65536];
-        let mut peers: HashMap<SocketAddr, Peer> = HashMap::new();
-        // Silent peers are forgotten on a timer, whether or not anything arrives.
-        let mut sweep = tokio::time::interval(std::time::Duration::from_millis(250));
-        loop {
-            let got = tokio::select! {
-                r = rs.recv_from(&mut buf) => Some(r),
-                _ = sweep.tick() => None,
-            };
-            let now = Instant::now();
-            let Some(got) = got else {
-                let before = peers.len();
-                peers.retain(|_, p| !p.expired(now, timeout));
-                if peers.len() != before {
-                    *rl.lock().expect("peer list") = peers.keys().copied().collect();
-                    wr.stats.peers.store(peers.len() as u64, Ordering::Relaxed);
-                }
-                continue;
-            };
-            match got {
-                Ok((n, from)) => {
-                    let mut changed = false;
-                    if let Some(peer) = peers.get_mut(&from) {
-                        let frames = wr.ingest(&mut peer.decoder, Some(from), &buf[..n]).await as u64;
-                        if frames > 0 {
-                            peer.frames += frames;
-                            peer.seen = now;
-                        }
-                    } else {
-                        let mut peer = Peer { decoder: Decoder::default(), frames: 0, seen: now };
-                        peer.frames = wr.ingest(&mut peer.decoder, Some(from), &buf[..n]).await as u64;
-                        if peer.frames == 0 {
-                            wr.stats.ignored_datagrams.fetch_add(1, Ordering::Relaxed);
-                        } else if peers.len() < MAX_PEERS {
-                            peers.insert(from, peer);
-                            changed = true;
-                        } else {
-                            let victim = peers
-                                .iter()
-                                .filter(|(_, p)| {
-                                    p.frames < ESTABLISHED_FRAMES || now.duration_since(p.seen) >= PROBATION
-                                })
-                                .min_by_key(|(_, p)| (p.frames, p.seen))
-                                .map(|(a, _)| *a);
-                            match victim {
-                                Some(a) => {
-                                    peers.remove(&a);
-                                    peers.insert(from, peer);
-                                    wr.stats.peers_evicted.fetch_add(1, Ordering::Relaxed);
-                                    changed = true;
-                                }
-                                None => {
-                                    wr.stats.peers_refused.fetch_add(1, Ordering::Relaxed);
-                                }
-                            }
-                        }
-                    }
-                    if changed {
-                        *rl.lock().expect("peer list") = peers.keys().copied().collect();
-                        wr.stats.peers.store(peers.len() as u64, Ordering::Relaxed);
-                    }
-                }
-                Err(_) => tokio::time::sleep(std::time::Duration::from_millis(10)).await,
-            }
-        }
-    });
-    tokio::spawn(async move {
-        let mut batch = Vec::with_capacity(256);
-        while rx.recv_many(&mut batch, 256).await > 0 {
-            // The live peers once per burst, not per frame.
-            let live: Vec<SocketAddr> = wl.lock().expect("peer list").clone();
-            for out in batch.drain(..) {
-                for a in live.iter().filter(|a| out.peers.includes(a)) {
-                    if ws.send_to(&out.frame.raw, *a).await.is_ok() {
-                        w.sent(out.frame.raw.len());
-                    }
+enum Kind {
+    Client { remote: SocketAddr, decoder: Box<Decoder> },
+    Server { peers: HashMap<SocketAddr, Peer>, live: Vec<SocketAddr>, timeout: Duration },
+}
+
+/// A UDP socket and what it knows of the other side.
+pub struct UdpEndpoint {
+    pub sock: UdpSocket,
+    kind: Kind,
+}
+
+impl std::fmt::Debug for UdpEndpoint {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut d = f.debug_struct("UdpEndpoint");
+        d.field("local", &self.sock.local_addr().ok());
+        match &self.kind {
+            Kind::Client { remote, .. } => d.field("remote", remote),
+            Kind::Server { live, .. } => d.field("peers", live),
+        };
+        d.finish()
+    }
+}
+
+impl UdpEndpoint {
+    /// A client of one address.
+    pub fn client(remote: SocketAddr) -> std::io::Result<Self> {
+        Ok(Self { sock: socket(any_port_for(remote))?, kind: Kind::Client { remote, decoder: Box::default() } })
+    }
+
+    /// A server that learns its peers: an address becomes a peer with its
+    /// first datagram that holds a valid frame (junk from a spoofed address
+    /// teaches it nothing), at most [`MAX_PEERS`] at once, forgotten after
+    /// `timeout` without a valid frame ([`PROBATION`] before it has sent
+    /// [`ESTABLISHED_FRAMES`]). Past the cap a newcomer takes the place of
+    /// the peer with the fewest frames among those not established or
+    /// silent for [`PROBATION`], or is refused: a flood of new addresses
+    /// displaces only itself, never a client that keeps talking.
+    pub fn server(bind: SocketAddr, timeout: Duration) -> std::io::Result<Self> {
+        let kind = Kind::Server { peers: HashMap::new(), live: Vec::new(), timeout };
+        Ok(Self { sock: socket(bind)?, kind })
+    }
+
+    /// The peer a datagram from `from` counts as: itself on a server, none
+    /// on a client (its one address).
+    pub fn peer_of(&self, from: SocketAddr) -> Option<SocketAddr> {
+        matches!(self.kind, Kind::Server { .. }).then_some(from)
+    }
+
+    /// Decode a datagram from `from`; every frame that passes goes to `on_frame`.
+    pub fn receive(
+        &mut self,
+        w: &Wiring,
+        from: SocketAddr,
+        bytes: &[u8],
+        now: Instant,
+        mut on_frame: impl FnMut(fc::link::framer::Frame<'_>),
+    ) {
+        match &mut self.kind {
+            // Only the vehicle's replies count; strays are ignored.
+            Kind::Client { remote, decoder } => {
+                if from == *remote {
+                    w.decode(decoder, None, bytes, on_frame);
                 }
             }
+            Kind::Server { peers, live, .. } => {
+                if let Some(peer) = peers.get_mut(&from) {
+                    let frames = w.decode(&mut peer.decoder, Some(from), bytes, &mut on_frame) as u64;
+                    if frames > 0 {
+                        peer.frames += frames;
+                        peer.seen = now;
+                    }
+                    return;
+                }
+                let mut peer = Peer { decoder: Decoder::default(), frames: 0, seen: now };
+                peer.frames = w.decode(&mut peer.decoder, Some(from), bytes, on_frame) as u64;
+                if peer.frames == 0 {
+                    w.stats.ignored_datagrams.fetch_add(1, Ordering::Relaxed);
+                    return;
+                }
+                if peers.len() >= MAX_PEERS {
+                    let victim = peers
+                        .iter()
+                        .filter(|(_, p)| p.frames < ESTABLISHED_FRAMES || now.duration_since(p.seen) >= PROBATION)
+                        .min_by_key(|(_, p)| (p.frames, p.seen))
+                        .map(|(a, _)| *a);
+                    let Some(victim) = victim else {
+                        w.stats.peers_refused.fetch_add(1, Ordering::Relaxed);
+                        return;
+                    };
+                    peers.remove(&victim);
+                    w.stats.peers_evicted.fetch_add(1, Ordering::Relaxed);
+                }
+                peers.insert(from, peer);
+                *live = peers.keys().copied().collect();
+                w.stats.peers.store(peers.len() as u64, Ordering::Relaxed);
+            }
         }
-    });
-    Ok(())
+    }
+
+    /// Forget silent peers.
+    pub fn sweep(&mut self, w: &Wiring, now: Instant) {
+        if let Kind::Server { peers, live, timeout } = &mut self.kind {
+            let before = peers.len();
+            peers.retain(|_, p| !p.expired(now, *timeout));
+            if peers.len() != before {
+                *live = peers.keys().copied().collect();
+                w.stats.peers.store(peers.len() as u64, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Every address a frame for `peers` goes to.
+    pub fn targets(&self, peers: &Peers, mut to: impl FnMut(SocketAddr)) {
+        match &self.kind {
+            Kind::Client { remote, .. } => to(*remote),
+            Kind::Server { live, .. } => live.iter().filter(|a| peers.includes(a)).for_each(|a| to(*a)),
+        }
+    }
 }

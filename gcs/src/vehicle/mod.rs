@@ -11,7 +11,7 @@ pub mod setpoint;
 pub mod store;
 
 use crate::frame::Frame;
-use crate::router::{INTERNAL, Inbound, Route};
+use crate::router::{INTERNAL, Inbound, Inlet, Route};
 use mavlink::MessageData;
 use mavlink::dialects::common as m;
 use std::collections::{BTreeMap, VecDeque};
@@ -19,7 +19,7 @@ use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime};
 use store::Store;
-use tokio::sync::{broadcast, mpsc};
+use tokio::sync::broadcast;
 
 /// Component id of the ground station's messages (MAV_COMP_ID_MISSIONPLANNER).
 pub const GCS_COMPONENT: u8 = 190;
@@ -160,7 +160,7 @@ impl VehicleState {
 /// Shared handle to the vehicle side of the ground station.
 #[derive(Clone, Debug)]
 pub struct Hub {
-    to_router: mpsc::Sender<Inbound>,
+    to_router: Inlet,
     events: broadcast::Sender<Arc<Frame>>,
     pub store: Store,
     pub state: Arc<Mutex<VehicleState>>,
@@ -173,12 +173,7 @@ pub struct Hub {
 }
 
 impl Hub {
-    pub fn new(
-        to_router: mpsc::Sender<Inbound>,
-        events: broadcast::Sender<Arc<Frame>>,
-        store: Store,
-        system_id: u8,
-    ) -> Self {
+    pub fn new(to_router: Inlet, events: broadcast::Sender<Arc<Frame>>, store: Store, system_id: u8) -> Self {
         let hub = Self {
             to_router,
             events,
@@ -225,7 +220,7 @@ impl Hub {
             s.sign(&mut frame.raw);
         }
         let frame = Arc::new(frame);
-        self.to_router.send(Inbound { route: Route { endpoint: INTERNAL, peer: None }, frame }).await.is_ok()
+        self.to_router.send(Inbound { route: Route { endpoint: INTERNAL, peer: None }, frame }).await
     }
 
     /// The ground station's own system id.

@@ -1,17 +1,24 @@
 //! The MAVLink router: every frame from one endpoint goes to the others, as
 //! mavlink-router does it. Never back to its source; a frame addressed to a
 //! system goes only where that system has been seen (everywhere if it has
-//! not been seen yet); broadcast frames go everywhere. Each frame is also
-//! published to the ground station's own subscribers (store, records, API
-//! streams, telemetry log).
+//! not been seen yet); broadcast frames go everywhere.
+//!
+//! Routing runs on a thread of its own ([`plane`]) that owns the UDP
+//! sockets and moves raw frames between them in batches; serial, TCP and
+//! the station's own frames enter through an [`Inlet`]. Every frame is then
+//! handed, a batch at a time, to the ground station's own consumers (store,
+//! records, API streams, telemetry log) by [`dispatch`] on the runtime.
 
-use crate::frame::Frame;
+use crate::frame::{Frame, Header};
 use crate::sequence::SequenceLoss;
 use std::collections::BTreeMap;
 use std::net::SocketAddr;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::time::SystemTime;
 use tokio::sync::{broadcast, mpsc};
+
+pub mod plane;
 
 pub type EndpointId = usize;
 
@@ -129,15 +136,6 @@ impl EndpointStats {
     }
 }
 
-/// An endpoint as the router sees it.
-#[derive(Clone, Debug)]
-pub struct Endpoint {
-    pub id: EndpointId,
-    pub name: String,
-    pub tx: mpsc::Sender<Outbound>,
-    pub stats: Arc<EndpointStats>,
-}
-
 /// Frames a tap holds before it drops: a second at 16 k msg/s.
 pub const TAP_CAPACITY: usize = 16384;
 
@@ -210,6 +208,11 @@ impl Table {
     /// endpoint (negative when a late frame fills a gap counted before):
     /// a duplicate or a reordered frame is no loss.
     pub fn learn(&mut self, route: Route, frame: &Frame) -> i64 {
+        self.learn_header(route, &frame.header())
+    }
+
+    /// [`Self::learn`] from a header alone.
+    pub fn learn_header(&mut self, route: Route, frame: &Header) -> i64 {
         // The ground station's own system is learned too: replies to it stay inside.
         let routes = &mut self.seen[frame.system_id as usize];
         match routes.iter().position(|r| *r == route) {
@@ -247,8 +250,18 @@ impl Table {
         endpoints: &[EndpointId],
         out: &mut Vec<(EndpointId, Peers)>,
     ) {
+        self.destinations_of(from, frame.target().0, endpoints, out);
+    }
+
+    /// [`Self::destinations_into`] for a frame addressed to system `target_sys` (0: everyone).
+    pub fn destinations_of(
+        &self,
+        from: Route,
+        target_sys: u8,
+        endpoints: &[EndpointId],
+        out: &mut Vec<(EndpointId, Peers)>,
+    ) {
         out.clear();
-        let (target_sys, _) = frame.target();
         let targeted = Some(&self.seen[target_sys as usize]).filter(|r| target_sys != 0 && !r.is_empty());
         for &ep in endpoints {
             let peers = match targeted {
@@ -278,39 +291,202 @@ impl Table {
     }
 }
 
-/// Run the router until every sender is gone.
-pub async fn run(
-    mut rx: mpsc::Receiver<Inbound>,
-    endpoints: Vec<Endpoint>,
-    events: broadcast::Sender<Arc<Frame>>,
-    taps: Vec<Tap>,
-) {
-    let mut table = Table::default();
-    let ids: Vec<EndpointId> = endpoints.iter().map(|e| e.id).collect();
-    let mut batch = Vec::with_capacity(256);
-    let mut dest = Vec::with_capacity(ids.len());
-    // Take whatever is waiting at each wake-up: one wake-up per burst, not per frame.
-    while rx.recv_many(&mut batch, 256).await > 0 {
-        for Inbound { route, frame } in batch.drain(..) {
-            let gap = table.learn(route, &frame);
-            if let Some(ep) = endpoints.iter().find(|e| e.id == route.endpoint).filter(|_| gap != 0) {
-                if gap > 0 {
-                    ep.stats.seq_gaps.fetch_add(gap as u64, Ordering::Relaxed);
-                } else {
-                    ep.stats.seq_gaps.fetch_sub(gap.unsigned_abs(), Ordering::Relaxed);
-                }
-            }
-            table.destinations_into(route, &frame, &ids, &mut dest);
-            for (ep, peers) in dest.drain(..) {
-                let e = &endpoints[ids.iter().position(|&i| i == ep).expect("known endpoint")];
-                if e.tx.try_send(Outbound { frame: frame.clone(), peers }).is_err() {
-                    e.stats.tx_dropped.fetch_add(1, Ordering::Relaxed);
-                }
-            }
+/// A batch of routed frames for the ground station's own consumers: their
+/// bytes in one buffer, handed over from the routing thread at most every
+/// [`plane::PUBLISH_EVERY`], so the runtime wakes once per batch, not once
+/// per frame.
+#[derive(Debug, Default)]
+pub struct Batch {
+    bytes: Vec<u8>,
+    slots: Vec<Slot>,
+}
+
+#[derive(Debug)]
+struct Slot {
+    start: usize,
+    len: usize,
+    header: Header,
+    source: EndpointId,
+    received: SystemTime,
+    /// Frames that entered as [`Frame`]s (the station's own, serial, TCP) stay that one.
+    whole: Option<Arc<Frame>>,
+}
+
+impl Batch {
+    pub fn len(&self) -> usize {
+        self.slots.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.slots.is_empty()
+    }
+
+    /// The bytes of every frame, one after the other.
+    pub fn bytes(&self) -> &[u8] {
+        &self.bytes
+    }
+
+    /// Add a frame; returns where its bytes start in [`Self::bytes`].
+    pub fn push(&mut self, raw: &[u8], header: Header, source: EndpointId, received: SystemTime) -> usize {
+        let start = self.bytes.len();
+        self.bytes.extend_from_slice(raw);
+        self.slots.push(Slot { start, len: raw.len(), header, source, received, whole: None });
+        start
+    }
+
+    /// Add a frame that is already a [`Frame`].
+    pub fn push_frame(&mut self, frame: Arc<Frame>) -> usize {
+        let start = self.push(&frame.raw, frame.header(), frame.source, frame.received);
+        self.slots.last_mut().expect("just pushed").whole = Some(frame);
+        start
+    }
+
+    /// Frame `i`'s header, where it came from, and its bytes' span.
+    pub fn slot(&self, i: usize) -> (Header, EndpointId, usize, usize) {
+        let s = &self.slots[i];
+        (s.header, s.source, s.start, s.len)
+    }
+
+    /// Frame `i` as a [`Frame`], made on first use.
+    pub fn frame(&mut self, i: usize) -> Arc<Frame> {
+        let s = &mut self.slots[i];
+        s.whole
+            .get_or_insert_with(|| {
+                let raw = self.bytes[s.start..s.start + s.len].to_vec();
+                Arc::new(Frame::from_parts(raw, s.header, s.source, s.received))
+            })
+            .clone()
+    }
+}
+
+/// Frames waiting for the station's consumers before new batches are
+/// dropped (counted): a runtime held up cannot grow memory.
+pub const DISPATCH_CAPACITY: usize = 16384;
+
+/// The routing thread's side of the hand-over to the runtime.
+#[derive(Debug)]
+pub struct Outlet {
+    tx: mpsc::Sender<Batch>,
+    queued: Arc<AtomicUsize>,
+    pub stats: Arc<ChannelStats>,
+}
+
+/// The runtime's side: batches to [`dispatch`].
+#[derive(Debug)]
+pub struct OutletRx {
+    rx: mpsc::Receiver<Batch>,
+    queued: Arc<AtomicUsize>,
+}
+
+impl Outlet {
+    pub fn new(capacity: usize) -> (Self, OutletRx) {
+        let (tx, rx) = mpsc::channel(capacity.max(1));
+        let queued = Arc::new(AtomicUsize::new(0));
+        (Self { tx, queued: queued.clone(), stats: ChannelStats::new(capacity) }, OutletRx { rx, queued })
+    }
+
+    /// Hand a batch over, or drop it (counted) when the consumers are that far behind.
+    pub fn publish(&self, batch: Batch) {
+        let n = batch.len();
+        if self.queued.load(Ordering::Relaxed) + n > self.stats.capacity {
+            self.stats.dropped.fetch_add(n as u64, Ordering::Relaxed);
+            return;
+        }
+        self.queued.fetch_add(n, Ordering::Relaxed);
+        if self.tx.try_send(batch).is_err() {
+            self.queued.fetch_sub(n, Ordering::Relaxed);
+            self.stats.dropped.fetch_add(n as u64, Ordering::Relaxed);
+        }
+    }
+}
+
+/// Give every routed frame to the taps and the event subscribers, batch by
+/// batch, until the routing thread is gone.
+pub async fn dispatch(mut from: OutletRx, events: broadcast::Sender<Arc<Frame>>, taps: Vec<Tap>) {
+    while let Some(mut batch) = from.rx.recv().await {
+        for i in 0..batch.len() {
+            let frame = batch.frame(i);
             for t in &taps {
                 t.send(frame.clone());
             }
             let _ = events.send(frame);
+        }
+        from.queued.fetch_sub(batch.len(), Ordering::Relaxed);
+    }
+}
+
+/// Frames entering the router from the runtime (the station's own, serial
+/// and TCP links): a bounded queue, and a wake-up of the routing thread.
+#[derive(Clone, Debug)]
+pub struct Inlet {
+    tx: mpsc::Sender<Inbound>,
+    wake: Option<Arc<Wake>>,
+}
+
+#[derive(Debug)]
+struct Wake {
+    /// Set while a wake-up is on its way: one per burst, not per frame.
+    pending: AtomicBool,
+    tx: std::os::unix::net::UnixDatagram,
+}
+
+/// The routing thread's side of an [`Inlet`].
+#[derive(Debug)]
+pub struct InletRx {
+    pub rx: mpsc::Receiver<Inbound>,
+    wake: Option<(Arc<Wake>, std::os::unix::net::UnixDatagram)>,
+}
+
+impl Inlet {
+    /// An inlet with a wake-up for the routing thread.
+    pub fn new(capacity: usize) -> std::io::Result<(Self, InletRx)> {
+        let (tx, rx) = mpsc::channel(capacity);
+        let (wtx, wrx) = std::os::unix::net::UnixDatagram::pair()?;
+        wtx.set_nonblocking(true)?;
+        wrx.set_nonblocking(true)?;
+        let wake = Arc::new(Wake { pending: AtomicBool::new(false), tx: wtx });
+        Ok((Self { tx, wake: Some(wake.clone()) }, InletRx { rx, wake: Some((wake, wrx)) }))
+    }
+
+    /// An inlet that only queues (what a test reads back).
+    pub fn queue_only(tx: mpsc::Sender<Inbound>) -> Self {
+        Self { tx, wake: None }
+    }
+
+    /// Queue a frame (waiting while the queue is full); false once the router is gone.
+    pub async fn send(&self, inbound: Inbound) -> bool {
+        if self.tx.send(inbound).await.is_err() {
+            return false;
+        }
+        if let Some(w) = &self.wake
+            && !w.pending.swap(true, Ordering::AcqRel)
+        {
+            // A full socket means a wake-up is already waiting.
+            let _ = w.tx.send(&[1]);
+        }
+        true
+    }
+}
+
+impl InletRx {
+    /// The descriptor that becomes readable when frames are queued.
+    pub fn wake_fd(&self) -> Option<std::os::fd::RawFd> {
+        use std::os::fd::AsRawFd;
+        self.wake.as_ref().map(|(_, r)| r.as_raw_fd())
+    }
+
+    /// Clear the wake-up, then take what is queued (up to `max`).
+    pub fn drain(&mut self, out: &mut Vec<Inbound>, max: usize) {
+        if let Some((w, r)) = &self.wake {
+            let mut b = [0u8; 16];
+            while r.recv(&mut b).is_ok() {}
+            w.pending.store(false, Ordering::Release);
+        }
+        while out.len() < max {
+            match self.rx.try_recv() {
+                Ok(i) => out.push(i),
+                Err(_) => break,
+            }
         }
     }
 }

@@ -1,0 +1,240 @@
+//! The routing thread: one loop, as mavlink-router's, that owns the UDP
+//! endpoints and moves raw frames between them without the async runtime.
+//!
+//! Each turn waits in `poll` for a readable socket or the [`Inlet`]'s
+//! wake-up, takes every waiting datagram with `recvmmsg`, decodes and
+//! routes each frame, and sends each socket's share with one `sendmmsg`.
+//! Frames are copied once, into the turn's [`Batch`] (no allocation per
+//! frame); the batch goes to the station's consumers at most every
+//! [`PUBLISH_EVERY`], and at once when the link falls quiet. After a busy
+//! turn the thread rests [`REST`] so that the next turn finds several
+//! datagrams: at 30 k msg/s that is a handful of system calls per batch
+//! instead of four per frame, for at most that much added latency.
+
+use super::{Batch, EndpointId, Inbound, InletRx, Outbound, Outlet, Peers, Route, Table};
+use crate::transport::Wiring;
+use crate::transport::mmsg::{RecvBatch, SendBatch};
+use crate::transport::udp::UdpEndpoint;
+use std::os::fd::AsRawFd;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant, SystemTime};
+use tokio::sync::mpsc;
+
+/// Longest wait before consumers get what was routed, while traffic flows.
+pub const PUBLISH_EVERY: Duration = Duration::from_millis(1);
+/// Rest after a turn that moved frames, so that the next one takes a batch.
+pub const REST: Duration = Duration::from_micros(200);
+/// Datagrams taken per `recvmmsg`, and calls per socket per turn (fairness
+/// between endpoints under a flood).
+const RECV_BATCH: usize = 32;
+const RECV_CALLS: usize = 4;
+/// Peers of UDP servers are swept for silence this often.
+const SWEEP_EVERY: Duration = Duration::from_millis(250);
+
+/// How an endpoint's frames leave.
+#[derive(Debug)]
+pub enum Io {
+    /// A UDP socket, sent to from the routing thread.
+    Udp(UdpEndpoint),
+    /// The queue of a serial or TCP link's task.
+    Queue(mpsc::Sender<Outbound>),
+}
+
+/// An endpoint as the routing thread sees it.
+#[derive(Debug)]
+pub struct Endpoint {
+    pub wiring: Wiring,
+    pub io: Io,
+}
+
+/// Start the routing thread.
+pub fn spawn(endpoints: Vec<Endpoint>, inlet: InletRx, outlet: Outlet) -> std::io::Result<()> {
+    std::thread::Builder::new().name("router".into()).spawn(move || Plane::new(endpoints, inlet, outlet).run())?;
+    Ok(())
+}
+
+struct Plane {
+    endpoints: Vec<Endpoint>,
+    ids: Vec<EndpointId>,
+    inlet: InletRx,
+    outlet: Outlet,
+    table: Table,
+    batch: Batch,
+    sends: Vec<SendBatch>,
+    dest: Vec<(EndpointId, Peers)>,
+}
+
+impl Plane {
+    fn new(endpoints: Vec<Endpoint>, inlet: InletRx, outlet: Outlet) -> Self {
+        for (i, e) in endpoints.iter().enumerate() {
+            assert_eq!(e.wiring.id, i + 1, "endpoints are numbered from 1 in order");
+        }
+        Self {
+            ids: endpoints.iter().map(|e| e.wiring.id).collect(),
+            sends: endpoints.iter().map(|_| SendBatch::default()).collect(),
+            endpoints,
+            inlet,
+            outlet,
+            table: Table::default(),
+            batch: Batch::default(),
+            dest: Vec::new(),
+        }
+    }
+
+    fn run(mut self) {
+        set_timer_slack();
+        let mut recv = RecvBatch::new(RECV_BATCH);
+        let mut inbound = Vec::with_capacity(256);
+        let udp: Vec<usize> =
+            (0..self.endpoints.len()).filter(|&i| matches!(self.endpoints[i].io, Io::Udp(_))).collect();
+        let mut fds: Vec<libc::pollfd> = udp
+            .iter()
+            .map(|&i| match &self.endpoints[i].io {
+                Io::Udp(u) => u.sock.as_raw_fd(),
+                Io::Queue(_) => unreachable!(),
+            })
+            .chain(self.inlet.wake_fd())
+            .map(|fd| libc::pollfd { fd, events: libc::POLLIN, revents: 0 })
+            .collect();
+        let mut last_publish = Instant::now();
+        let mut next_sweep = last_publish + SWEEP_EVERY;
+        loop {
+            let now = Instant::now();
+            let timeout =
+                if self.batch.is_empty() { next_sweep.saturating_duration_since(now) } else { Duration::ZERO };
+            // SAFETY: `fds` is a live array of pollfd of the length given.
+            let ready = unsafe { libc::poll(fds.as_mut_ptr(), fds.len() as _, timeout.as_millis().min(1000) as _) };
+            let now = Instant::now();
+            let wall = SystemTime::now();
+            let mut busy = false;
+            if ready > 0 {
+                for (k, &i) in udp.iter().enumerate() {
+                    if fds[k].revents != 0 {
+                        busy |= self.receive(i, &mut recv, now, wall);
+                    }
+                }
+                if fds.len() > udp.len() && fds[udp.len()].revents != 0 {
+                    self.inlet.drain(&mut inbound, 4096);
+                }
+            }
+            if self.inlet.wake_fd().is_none() {
+                self.inlet.drain(&mut inbound, 4096);
+            }
+            busy |= !inbound.is_empty();
+            for Inbound { route, frame } in inbound.drain(..) {
+                self.batch.push_frame(frame);
+                self.route(self.batch.len() - 1, route);
+            }
+            self.flush();
+            if !self.batch.is_empty() && (!busy || now.duration_since(last_publish) >= PUBLISH_EVERY) {
+                self.outlet.publish(std::mem::take(&mut self.batch));
+                last_publish = now;
+            }
+            if now >= next_sweep {
+                for e in &mut self.endpoints {
+                    if let Io::Udp(u) = &mut e.io {
+                        u.sweep(&e.wiring, now);
+                    }
+                }
+                next_sweep = now + SWEEP_EVERY;
+            }
+            if busy {
+                std::thread::sleep(REST);
+            }
+        }
+    }
+
+    /// Take what waits on endpoint `i`'s socket and route it; whether anything came.
+    fn receive(&mut self, i: usize, recv: &mut RecvBatch, now: Instant, wall: SystemTime) -> bool {
+        let mut any = false;
+        for _ in 0..RECV_CALLS {
+            let Io::Udp(u) = &self.endpoints[i].io else { return any };
+            // An error is an ICMP report from a peer that went away: nothing to read.
+            let n = recv.recv(&u.sock).unwrap_or(0);
+            any |= n > 0;
+            for d in 0..n {
+                let (bytes, from) = recv.get(d);
+                let Some(from) = from else { continue };
+                let first = self.batch.len();
+                let Endpoint { wiring, io: Io::Udp(u) } = &mut self.endpoints[i] else { return any };
+                let (batch, id) = (&mut self.batch, wiring.id);
+                u.receive(wiring, from, bytes, now, |f| {
+                    batch.push(f.raw, (&f).into(), id, wall);
+                });
+                let route = Route { endpoint: id, peer: u.peer_of(from) };
+                for slot in first..self.batch.len() {
+                    self.route(slot, route);
+                }
+            }
+            if n < RECV_BATCH {
+                break;
+            }
+        }
+        any
+    }
+
+    /// Learn from frame `slot` of the batch and queue it for its destinations.
+    fn route(&mut self, slot: usize, route: Route) {
+        let (header, _, start, len) = self.batch.slot(slot);
+        let gap = self.table.learn_header(route, &header);
+        if gap != 0
+            && let Some(e) = route.endpoint.checked_sub(1).and_then(|i| self.endpoints.get(i))
+        {
+            let c = &e.wiring.stats.seq_gaps;
+            if gap > 0 {
+                c.fetch_add(gap as u64, Ordering::Relaxed);
+            } else {
+                c.fetch_sub(gap.unsigned_abs(), Ordering::Relaxed);
+            }
+        }
+        let raw = &self.batch.bytes()[start..start + len];
+        let payload_at = if header.version == mavlink::MavlinkVersion::V2 { 10 } else { 6 };
+        let payload = raw.get(payload_at..payload_at + raw.get(1).copied().unwrap_or(0) as usize).unwrap_or(&[]);
+        let (target, _) = crate::frame::target_of(header.version, header.message_id, payload);
+        self.table.destinations_of(route, target, &self.ids, &mut self.dest);
+        let mut whole: Option<Arc<crate::frame::Frame>> = None;
+        for (ep, peers) in self.dest.drain(..) {
+            let i = ep - 1;
+            match &self.endpoints[i].io {
+                Io::Udp(u) => {
+                    let s = &mut self.sends[i];
+                    u.targets(&peers, |a| s.push(a, start, len));
+                }
+                Io::Queue(tx) => {
+                    let frame = whole.get_or_insert_with(|| self.batch.frame(slot)).clone();
+                    if tx.try_send(Outbound { frame, peers }).is_err() {
+                        self.endpoints[i].wiring.stats.tx_dropped.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Send what each UDP endpoint has queued, one call per socket.
+    fn flush(&mut self) {
+        for (i, s) in self.sends.iter_mut().enumerate() {
+            if s.is_empty() {
+                continue;
+            }
+            let Endpoint { wiring, io: Io::Udp(u) } = &self.endpoints[i] else { continue };
+            let queued = s.len();
+            let (sent, bytes) = s.flush(&u.sock, self.batch.bytes());
+            let st = &wiring.stats;
+            st.tx_frames.fetch_add(sent as u64, Ordering::Relaxed);
+            st.tx_bytes.fetch_add(bytes as u64, Ordering::Relaxed);
+            if sent < queued {
+                st.tx_dropped.fetch_add((queued - sent) as u64, Ordering::Relaxed);
+            }
+        }
+    }
+}
+
+/// Sleeps of [`REST`] end within microseconds of it, not the default 50 us late.
+fn set_timer_slack() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: PR_SET_TIMERSLACK takes a value in nanoseconds and touches only this thread.
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 10_000 as libc::c_ulong);
+    }
+}
