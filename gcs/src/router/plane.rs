@@ -238,3 +238,112 @@ fn set_timer_slack() {
         libc::prctl(libc::PR_SET_TIMERSLACK, 10_000 as libc::c_ulong);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frame::Frame;
+    use crate::router::{EndpointStats, INTERNAL, Inlet};
+    use mavlink::dialects::common as m;
+    use std::net::{SocketAddr, UdpSocket};
+
+    fn raw(sys: u8, seq: u8, msg: m::MavMessage) -> Vec<u8> {
+        Frame::encode(sys, 1, seq, msg).raw
+    }
+
+    fn server(id: usize, inlet: &Inlet) -> (Endpoint, SocketAddr) {
+        let u = UdpEndpoint::server("127.0.0.1:0".parse().unwrap(), Duration::from_secs(10)).unwrap();
+        let addr = u.sock.local_addr().unwrap();
+        let wiring = Wiring {
+            id,
+            to_router: inlet.clone(),
+            stats: Arc::new(EndpointStats::default()),
+            peer_timeout: Duration::from_secs(10),
+            signer: None,
+            name: format!("udpin:{addr}"),
+        };
+        (Endpoint { wiring, io: Io::Udp(u) }, addr)
+    }
+
+    fn client() -> UdpSocket {
+        let s = socket2::Socket::new(socket2::Domain::IPV4, socket2::Type::DGRAM, None).unwrap();
+        // The whole burst waits in the kernel until the test reads it.
+        s.set_recv_buffer_size(8 << 20).unwrap();
+        s.bind(&SocketAddr::from(([127, 0, 0, 1], 0)).into()).unwrap();
+        let s: UdpSocket = s.into();
+        s.set_read_timeout(Some(Duration::from_millis(500))).unwrap();
+        s
+    }
+
+    /// Messages received until `n` or a silence, with their ids.
+    fn take(s: &UdpSocket, n: usize) -> Vec<(u32, Vec<u8>)> {
+        let mut got = Vec::new();
+        let mut buf = [0u8; 2048];
+        while got.len() < n {
+            let Ok(len) = s.recv(&mut buf) else { break };
+            let d = &buf[..len];
+            got.push((u32::from_le_bytes([d[7], d[8], d[9], 0]), d.to_vec()));
+        }
+        got
+    }
+
+    #[test]
+    fn a_burst_is_routed_whole_and_in_order_and_reaches_the_station_in_batches() {
+        let (inlet, inlet_rx) = Inlet::new(64).unwrap();
+        let (outlet, mut outlet_rx) = Outlet::new(1 << 16);
+        let (vehicle_ep, vehicle_at) = server(1, &inlet);
+        let (gcs_ep, gcs_at) = server(2, &inlet);
+        spawn(vec![vehicle_ep, gcs_ep], inlet_rx, outlet).unwrap();
+        let (vehicle, ground) = (client(), client());
+        let hb = || m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA::default());
+        ground.send_to(&raw(255, 0, hb()), gcs_at).unwrap();
+        // The ground station is a peer before the vehicle speaks.
+        std::thread::sleep(Duration::from_millis(100));
+        vehicle.send_to(&raw(1, 0, hb()), vehicle_at).unwrap();
+        assert_eq!(take(&ground, 1)[0].0, 0, "the vehicle's HEARTBEAT reaches the ground station");
+        let n = 2000;
+        let frames: Vec<Vec<u8>> = (0..n)
+            .map(|i| {
+                let roll = i as f32 * 1e-3;
+                raw(1, (i + 1) as u8, m::MavMessage::ATTITUDE(m::ATTITUDE_DATA { roll, ..Default::default() }))
+            })
+            .collect();
+        // Read while the burst goes out: the kernel may cap the test's buffer.
+        let reader = {
+            let ground = ground.try_clone().unwrap();
+            std::thread::spawn(move || take(&ground, n))
+        };
+        for (i, f) in frames.iter().enumerate() {
+            vehicle.send_to(f, vehicle_at).unwrap();
+            // About 100 k msg/s: a kernel's default socket buffers hold it.
+            if i % 100 == 99 {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+        let got = reader.join().unwrap();
+        assert_eq!(got.len(), n, "every frame of the burst arrived");
+        assert!(got.iter().zip(&frames).all(|((_, g), f)| g == f), "byte for byte, in order");
+        // The station's consumers saw every frame, in fewer hand-overs than frames.
+        let (mut seen, mut batches) = (0, 0);
+        while seen < n + 2 {
+            let b = outlet_rx.rx.blocking_recv().expect("the routing thread runs");
+            seen += b.len();
+            batches += 1;
+        }
+        assert_eq!(seen, n + 2);
+        assert!(batches < n / 4, "{batches} hand-overs for {n} frames: not batched");
+
+        // A frame of the station's own, addressed to the vehicle, goes to it and nowhere else.
+        let cmd = m::MavMessage::COMMAND_LONG(m::COMMAND_LONG_DATA {
+            target_system: 1,
+            command: m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            ..Default::default()
+        });
+        let own = Arc::new(Frame::encode(254, 190, 0, cmd));
+        let rt = tokio::runtime::Builder::new_current_thread().build().unwrap();
+        assert!(rt.block_on(inlet.send(Inbound { route: Route { endpoint: INTERNAL, peer: None }, frame: own })));
+        let at_vehicle = take(&vehicle, 1);
+        assert_eq!(at_vehicle.first().map(|g| g.0), Some(76), "COMMAND_LONG reached the vehicle");
+        assert!(take(&ground, 1).is_empty(), "a frame for the vehicle is not sent to the ground station");
+    }
+}
