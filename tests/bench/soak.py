@@ -15,8 +15,9 @@ The setup, all on 127.0.0.1:
     `--rate` TUNNEL frames a second, each with a counter, addressed to the
     load sink (system 200, on another udpin endpoint): routed traffic that
     the vehicle never sees;
-  * eight clients: the load sink (a raw socket that counts the TUNNEL
-    counters, as no Python parser keeps up with 30 k msg/s), a pymavlink
+  * eight clients: the load sink (a raw socket in a process of its own
+    that counts the TUNNEL counters, as no Python parser keeps up with
+    30 k msg/s; the sender too has its own process), a pymavlink
     ground station and a MAVSDK client (mavsdk_server over gRPC) on udpin
     endpoints of their own, four WebSocket streams with the dashboard's
     filter, an HTTP poller (vehicle, link and attitude at 10 Hz), and a
@@ -31,6 +32,7 @@ errors and the slowest answer, each record's sequence gaps, and gcs's CPU.
 import argparse
 import asyncio
 import json
+import multiprocessing as mp
 import os
 import socket
 import struct
@@ -77,74 +79,85 @@ def heartbeat(mav):
                                 mavlink.MAV_STATE_ACTIVE).pack(mav)
 
 
-class Sender(threading.Thread):
-    """The companion: TUNNEL frames to the sink at `rate`, in bursts of 1 ms."""
+def tunnel_frames(seq0=0):
+    """TUNNEL frames to the sink with counter k, made by patching one
+    pymavlink-encoded frame (its sequence, its counter, then the CRC by
+    fastcrc): a few microseconds a frame, where pymavlink's encoder takes
+    tens. The payload is 128 bytes: the marker, the counter, a last non-zero
+    byte (MAVLink 2 would trim a zero counter's bytes), then zeros."""
+    from fastcrc import crc16
+    mav = mavlink.MAVLink(None, srcSystem=COMPANION_SYS, srcComponent=191)
+    payload = bytes([MARK]) + struct.pack("<I", 0) + b"\xff" + bytes(122)
+    template = bytearray(mav.tunnel_encode(SINK_SYS, 0, 0, 6, payload).pack(mav))
+    extra = bytes([mavlink.MAVLink_tunnel_message.crc_extra])
+    assert template[0] == 0xFD and template[15] == MARK
 
-    def __init__(self, port, rate, seconds):
-        super().__init__(daemon=True)
-        self.port, self.rate, self.seconds = port, rate, seconds
-        self.sent = 0
+    def frame(k):
+        template[4] = (seq0 + k) & 0xFF
+        struct.pack_into("<I", template, 16, k)
+        crc = crc16.mcrf4xx(bytes(template[1:-2]) + extra)
+        struct.pack_into("<H", template, len(template) - 2, crc)
+        return bytes(template)
+    return frame
 
-    def run(self):
-        mav = mavlink.MAVLink(None, srcSystem=COMPANION_SYS, srcComponent=191)
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 8 << 20)
-        dest = ("127.0.0.1", self.port)
-        for _ in range(3):
+
+def sender_main(port, rate, seconds, sent):
+    """The companion, in a process of its own: TUNNEL frames to the sink at
+    `rate`, in bursts of 1 ms, and a HEARTBEAT a second."""
+    mav = mavlink.MAVLink(None, srcSystem=COMPANION_SYS, srcComponent=191)
+    frame = tunnel_frames()
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 8 << 20)
+    dest = ("127.0.0.1", port)
+    for _ in range(3):
+        s.sendto(heartbeat(mav), dest)
+    t0 = time.monotonic()
+    next_hb, n = t0, 0
+    while True:
+        now = time.monotonic()
+        if now - t0 > seconds:
+            break
+        if now >= next_hb:
             s.sendto(heartbeat(mav), dest)
-        t0 = time.monotonic()
-        next_hb = t0
-        while True:
-            now = time.monotonic()
-            if now - t0 > self.seconds:
-                break
-            if now >= next_hb:
-                s.sendto(heartbeat(mav), dest)
-                next_hb += 1.0
-            due = int((now - t0) * self.rate)
-            while self.sent < due:
-                # A last non-zero byte: MAVLink 2 would trim a zero counter's bytes.
-                payload = bytes([MARK]) + struct.pack("<I", self.sent) + b"\xff" + bytes(122)
-                frame = mav.tunnel_encode(SINK_SYS, 0, 0, 6, payload).pack(mav)
-                s.sendto(frame, dest)
-                self.sent += 1
-            time.sleep(0.001)
+            next_hb += 1.0
+        due = int((now - t0) * rate)
+        while n < due:
+            s.sendto(frame(n), dest)
+            n += 1
+        sent.value = n
+        time.sleep(0.001)
+    sent.value = n
 
 
-class Sink(threading.Thread):
-    """The load sink: counts distinct TUNNEL counters (header and payload at
-    fixed offsets of MAVLink 2; no parser)."""
-
-    def __init__(self, port):
-        super().__init__(daemon=True)
-        self.port = port
-        self.seen = bytearray()
-        self.received = 0
-        self.stop = False
-
-    def run(self):
-        mav = mavlink.MAVLink(None, srcSystem=SINK_SYS, srcComponent=190)
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
-        s.settimeout(0.2)
-        dest = ("127.0.0.1", self.port)
-        last_hb = 0
-        while not self.stop:
-            if time.monotonic() - last_hb > 1.0:
-                s.sendto(heartbeat(mav), dest)
-                last_hb = time.monotonic()
-            try:
-                data = s.recv(65536)
-            except socket.timeout:
-                continue
-            # TUNNEL (385): payload_type(2) target(2) length(1) then payload.
-            if len(data) > 20 and data[0] == 0xFD and data[7:10] == b"\x81\x01\x00" and data[15] == MARK:
-                k = struct.unpack_from("<I", data, 16)[0]
-                if k >= len(self.seen):
-                    self.seen.extend(bytes(k + 1 - len(self.seen) + 65536))
-                if not self.seen[k]:
-                    self.seen[k] = 1
-                    self.received += 1
+def sink_main(port, stop, received, ready):
+    """The load sink, in a process of its own: counts distinct TUNNEL
+    counters (header and payload at fixed offsets of MAVLink 2; no parser)."""
+    mav = mavlink.MAVLink(None, srcSystem=SINK_SYS, srcComponent=190)
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
+    s.settimeout(0.2)
+    dest = ("127.0.0.1", port)
+    seen = bytearray()
+    count, last_hb = 0, 0
+    ready.set()
+    while not stop.is_set():
+        if time.monotonic() - last_hb > 1.0:
+            s.sendto(heartbeat(mav), dest)
+            last_hb = time.monotonic()
+            received.value = count
+        try:
+            data = s.recv(65536)
+        except socket.timeout:
+            continue
+        # TUNNEL (385): payload_type(2) target(2) length(1) then payload.
+        if len(data) > 20 and data[0] == 0xFD and data[7:10] == b"\x81\x01\x00" and data[15] == MARK:
+            k = struct.unpack_from("<I", data, 16)[0]
+            if k >= len(seen):
+                seen.extend(bytes(k + 1 - len(seen) + 65536))
+            if not seen[k]:
+                seen[k] = 1
+                count += 1
+    received.value = count
 
 
 class Gcs:
@@ -256,13 +269,16 @@ def main():
     out = {}
     try:
         time.sleep(2.0)
-        sink = Sink(g.sink)
+        stop_sink, sink_ready = mp.Event(), mp.Event()
+        sent, received = mp.Value("q", 0), mp.Value("q", 0)
+        sink = mp.Process(target=sink_main, args=(g.sink, stop_sink, received, sink_ready), daemon=True)
         sink.start()
+        sink_ready.wait(10)
         gs = GroundStation(g.gs)
         gs.start()
         time.sleep(2.0)
         rss0, cpu0, t0 = rss_mib(g.proc.pid), cpu_s(g.proc.pid), time.monotonic()
-        sender = Sender(g.load_in, args.rate, seconds)
+        sender = mp.Process(target=sender_main, args=(g.load_in, args.rate, seconds, sent), daemon=True)
         sender.start()
         workers = [threading.Thread(target=ws_client, args=(g.http, seconds, out, i), daemon=True) for i in range(4)]
         workers.append(threading.Thread(target=lambda: asyncio.run(mavsdk_client(g.sdk, seconds, out)), daemon=True))
@@ -288,6 +304,8 @@ def main():
             time.sleep(0.1)
         sender.join()
         time.sleep(2.0)  # the last frames in flight
+        stop_sink.set()
+        sink.join(5)
         rss1, cpu1, t1 = rss_mib(g.proc.pid), cpu_s(g.proc.pid), time.monotonic()
         for w in workers:
             w.join(30)
@@ -304,11 +322,11 @@ def main():
         link = g.api("GET", "/link")
     finally:
         g.stop()
-    lost = sender.sent - sink.received
-    print(f"soak: {args.minutes:g} min, {sender.sent} load frames at {sender.sent / seconds:.0f} msg/s, "
+    lost = sent.value - received.value
+    print(f"soak: {args.minutes:g} min, {sent.value} load frames at {sent.value / seconds:.0f} msg/s, "
           f"eight clients")
     print(f"  gcs RSS: {rss0:.1f} MiB at start, {rss1:.1f} MiB at end; CPU {(cpu1 - cpu0) / (t1 - t0):.2f} core")
-    print(f"  load frames lost: {lost} of {sender.sent} ({100 * lost / max(sender.sent, 1):.4f} %)")
+    print(f"  load frames lost: {lost} of {sent.value} ({100 * lost / max(sent.value, 1):.4f} %)")
     att_lost, att_want = gs.lost()
     print(f"  pymavlink: ATTITUDE lost {att_lost} of {att_want}")
     print(f"  MAVSDK: {out.get('mavsdk_attitude_hz', float('nan')):.1f} attitude/s")
@@ -320,7 +338,7 @@ def main():
     print(f"  channels: {json.dumps(link.get('channels'))}")
     eps = {e['name']: (e['tx_dropped'], e['rx_frames']) for e in link['endpoints']}
     print(f"  endpoints (tx_dropped, rx_frames): {eps}")
-    sink.stop = gs.stop = True
+    gs.stop = True
 
 
 if __name__ == "__main__":
