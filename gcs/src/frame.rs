@@ -186,18 +186,37 @@ impl Frame {
     }
 
     /// The frame as the API's message stream sends it, serialised once
-    /// however many streams send it.
+    /// however many streams send it: straight to text, no JSON tree built
+    /// (the tree only for a message the text cannot hold).
     pub fn json(&self) -> &str {
         self.json.get_or_init(|| {
-            let time = self.received.duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
-            serde_json::json!({
-                "time": time,
-                "system_id": self.system_id, "component_id": self.component_id, "sequence": self.sequence,
-                "name": self.name(), "id": self.message_id,
-                "message": self.message_json(),
-            })
-            .to_string()
-            .into()
+            self.stream_text(self.message())
+                .or_else(|_| self.stream_text(self.message_json()))
+                .unwrap_or_default()
+                .into()
+        })
+    }
+
+    fn stream_text<M: serde::Serialize>(&self, message: M) -> serde_json::Result<String> {
+        #[derive(serde::Serialize)]
+        struct Stream<M> {
+            time: f64,
+            system_id: u8,
+            component_id: u8,
+            sequence: u8,
+            name: &'static str,
+            id: u32,
+            message: M,
+        }
+        let time = self.received.duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
+        serde_json::to_string(&Stream {
+            time,
+            system_id: self.system_id,
+            component_id: self.component_id,
+            sequence: self.sequence,
+            name: self.name(),
+            id: self.message_id,
+            message,
         })
     }
 

@@ -120,29 +120,51 @@ fn wanted(f: &Frame, filter: &Option<regex::Regex>) -> bool {
     filter.as_ref().is_none_or(|r| r.is_match(f.name()))
 }
 
+/// Frames written to a WebSocket per system call at most: what is already
+/// waiting goes out together, not one write per frame.
+const WS_BATCH: usize = 256;
+
 async fn ws_loop(
     mut socket: WebSocket,
     mut rx: broadcast::Receiver<Arc<Frame>>,
     filter: Option<regex::Regex>,
     slot: Slot,
 ) {
+    use futures_util::SinkExt;
+    use tokio::sync::broadcast::error::{RecvError, TryRecvError};
     loop {
         tokio::select! {
-            f = rx.recv() => match f {
-                Ok(f) if wanted(&f, &filter) => {
-                    if socket.send(Message::Text(f.json().into())).await.is_err() {
-                        return;
+            first = rx.recv() => {
+                let mut next = Some(first);
+                let mut queued = 0;
+                while let Some(got) = next.take() {
+                    let message = match got {
+                        Ok(f) if wanted(&f, &filter) => Some(Message::Text(f.json().into())),
+                        Ok(_) => None,
+                        Err(RecvError::Lagged(n)) => {
+                            slot.lagged(n);
+                            Some(Message::Text(json!({"lagged": n}).to_string().into()))
+                        }
+                        Err(RecvError::Closed) => return,
+                    };
+                    if let Some(m) = message {
+                        if socket.feed(m).await.is_err() {
+                            return;
+                        }
+                        queued += 1;
+                    }
+                    if queued < WS_BATCH {
+                        next = match rx.try_recv() {
+                            Ok(f) => Some(Ok(f)),
+                            Err(TryRecvError::Empty) => None,
+                            Err(TryRecvError::Lagged(n)) => Some(Err(RecvError::Lagged(n))),
+                            Err(TryRecvError::Closed) => Some(Err(RecvError::Closed)),
+                        };
                     }
                 }
-                Ok(_) => {}
-                Err(broadcast::error::RecvError::Lagged(n)) => {
-                    slot.lagged(n);
-                    let note = json!({"lagged": n}).to_string();
-                    if socket.send(Message::Text(note.into())).await.is_err() {
-                        return;
-                    }
+                if queued > 0 && socket.flush().await.is_err() {
+                    return;
                 }
-                Err(broadcast::error::RecvError::Closed) => return,
             },
             // A message past the limit is an error: the socket closes.
             m = socket.recv() => match m {

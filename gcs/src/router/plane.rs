@@ -84,6 +84,7 @@ impl Plane {
 
     fn run(mut self) {
         set_timer_slack();
+        ask_for_a_short_slice();
         let mut recv = RecvBatch::new(RECV_BATCH);
         let mut inbound = Vec::with_capacity(256);
         let udp: Vec<usize> =
@@ -226,6 +227,51 @@ impl Plane {
             if sent < queued {
                 st.tx_dropped.fetch_add((queued - sent) as u64, Ordering::Relaxed);
             }
+        }
+    }
+}
+
+/// The scheduler slice this thread asks for: on a busy machine a waking
+/// routing thread then runs within about this, not after the base slice
+/// (3 ms) of whatever holds the CPU.
+const SLICE: Duration = Duration::from_micros(100);
+
+/// Linux 6.12 and later take a custom slice for normal threads
+/// (`sched_setattr`'s `sched_runtime`); it gives no more CPU, only sooner,
+/// and needs no privilege. Older kernels refuse it, and nothing changes.
+fn ask_for_a_short_slice() {
+    #[cfg(target_os = "linux")]
+    {
+        #[repr(C)]
+        struct SchedAttr {
+            size: u32,
+            policy: u32,
+            flags: u64,
+            nice: i32,
+            priority: u32,
+            runtime: u64,
+            deadline: u64,
+            period: u64,
+            util_min: u32,
+            util_max: u32,
+        }
+        // SAFETY: getpriority and sched_setattr on the calling thread, with a
+        // sched_attr of the size it states.
+        unsafe {
+            let nice = libc::getpriority(libc::PRIO_PROCESS, 0);
+            let attr = SchedAttr {
+                size: std::mem::size_of::<SchedAttr>() as u32,
+                policy: libc::SCHED_OTHER as u32,
+                flags: 0,
+                nice,
+                priority: 0,
+                runtime: SLICE.as_nanos() as u64,
+                deadline: 0,
+                period: 0,
+                util_min: 0,
+                util_max: 0,
+            };
+            libc::syscall(libc::SYS_sched_setattr, 0, &attr as *const SchedAttr, 0);
         }
     }
 }
