@@ -16,6 +16,7 @@ import { chromium } from 'playwright-core';
 const HERE = dirname(fileURLToPath(import.meta.url));
 const ROOT = join(HERE, '..', '..');
 const GCS = process.env.GCS || join(ROOT, 'target', 'release', 'gcs');
+const FC_SITL = process.env.FC_SITL || join(ROOT, 'target', 'release', 'fc-sitl');
 const PYTHON = process.env.PYTHON || join(ROOT, '.venv', 'bin', 'python');
 const TOKEN = 'browser-test-token';
 const SHOTS = join(HERE, 'screenshots');
@@ -147,8 +148,17 @@ test('the step test is refused on the ground and shows its metrics in flight', a
     return cells.length === 5 && cells[1] !== '–' ? cells : null;
   }, 30000);
   assert.equal(rows[0], 'this run');
-  const rise = Number(rows[1]);
-  assert.ok(rise > 0 && rise < 1, 'roll step rise time ' + rise + ' s');
+  // Against the design's own prediction, with the bounds that
+  // fc/tests/step_prediction.rs shows a loop gain off by 1.5 breaks.
+  const design = JSON.parse(execFileSync(FC_SITL, ['design', '--controller', 'pole-placement', '--json']));
+  const predicted = design.axes.find((a) => a.axis === 'roll').predicted_step;
+  const [rise, overshoot, settling] = [Number(rows[1]), Number(rows[2]), Number(rows[3])];
+  assert.ok(Math.abs(rise - predicted.rise_time_s) <= 0.25 * predicted.rise_time_s,
+    `roll step rise ${rise} s, predicted ${predicted.rise_time_s} s`);
+  assert.ok(Math.abs(overshoot - predicted.overshoot_pct) <= 2.0,
+    `overshoot ${overshoot} %, predicted ${predicted.overshoot_pct} %`);
+  assert.ok(Math.abs(settling - predicted.settling_time_s) <= 0.25,
+    `settling ${settling} s, predicted ${predicted.settling_time_s} s`);
   assert.ok(Math.abs(Number(rows[4])) < 1, 'steady-state error ' + rows[4] + ' deg');
   await page.screenshot({ path: join(SHOTS, 'desktop-step-test.png'), fullPage: true });
   // A controller change while armed is refused by the vehicle, and the page says so.

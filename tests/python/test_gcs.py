@@ -29,6 +29,8 @@ import pytest
 import websocket  # websocket-client
 from pymavlink import mavutil  # MAVLink 2: conftest set MAVLINK20 before this import
 
+from conftest import fc_sitl_path
+
 mavlink = mavutil.mavlink
 GCS_SYSTEM = 254  # the daemon's own messages: system 254, component 190
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
@@ -339,12 +341,36 @@ def test_a_1000_sample_record_has_one_row_every_10_ms_of_vehicle_time_taken_from
             f"row at {row['time_s']} s is not the vehicle's ATTITUDE of that time"
 
 
-def test_a_roll_step_record_in_flight_rises_within_1_s_and_its_csv_shows_the_vehicle_at_10_deg(gcs):
+# A record's step metrics against the design's own prediction, with the
+# bounds that fc/tests/step_prediction.rs shows a loop gain off by 1.5 (either
+# way) breaks on pole placement: rise within 25 %, overshoot within 2 points,
+# settling within 0.25 s.
+RISE_REL, OVERSHOOT_PTS, SETTLING_S = 0.25, 2.0, 0.25
+
+
+def predicted_step(controller, axis="roll"):
+    """`fc-sitl design --json`'s predicted 10 deg step of one axis: the design
+    model with the motors' lag, no code of the flight path."""
+    out = subprocess.run([fc_sitl_path(), "design", "--controller", controller, "--json"],
+                         capture_output=True, text=True, timeout=60, check=True)
+    axes = {a["axis"]: a for a in json.loads(out.stdout)["axes"]}
+    return axes[axis]["predicted_step"]
+
+
+def assert_flies_as_predicted(metrics, predicted):
+    assert abs(metrics["rise_time_s"] - predicted["rise_time_s"]) <= RISE_REL * predicted["rise_time_s"], \
+        (metrics, predicted)
+    assert abs(metrics["overshoot_pct"] - predicted["overshoot_pct"]) <= OVERSHOOT_PTS, (metrics, predicted)
+    assert abs(metrics["settling_time_s"] - predicted["settling_time_s"]) <= SETTLING_S, (metrics, predicted)
+
+
+def test_a_roll_step_record_in_flight_rises_as_its_design_predicts_and_its_csv_shows_the_vehicle_at_10_deg(gcs):
     take_off(gcs)
     meta = take_record(gcs, {"samples": 1000, "period_s": 0.01, "step": {"axis": "roll", "deg": 10}})
     metrics = meta["metrics"]
-    assert metrics["axis"] == "roll" and 0 < metrics["rise_time_s"] < 1, metrics
     assert meta["controller"] == "pole-placement" and "PP_OMEGA_N" in meta["gains"], meta
+    assert metrics["axis"] == "roll", metrics
+    assert_flies_as_predicted(metrics, predicted_step("pole-placement"))
     at = meta["step"]["at_s"]
     _, rows = record_csv(gcs, meta["id"])
     # An empty cell is unknown: no ATTITUDE_TARGET had come yet when the record began.

@@ -1,7 +1,8 @@
 //! `fc-sitl design`: print the gains of the thesis's controllers.
 
 use common::airframe::Airframe;
-use common::design::attitude::{AttitudeParams, AxisDesign, LqrWeights, TvLqr, lqr_design, pole_placement};
+use common::design::attitude::{AttitudeParams, Axis, AxisDesign, LqrWeights, TvLqr, lqr_design, pole_placement};
+use common::design::predict::{AxisPlant, Law, StepMetrics, step_metrics, step_response};
 use common::design::sylvester::SecondOrder;
 use common::design::{Complex, eig2};
 use common::matrix::Mat;
@@ -70,8 +71,40 @@ fn fmt_pole(c: &Complex<f64>) -> String {
     }
 }
 
-fn axis_json(d: &AxisDesign<f64>) -> Value {
+/// The step for which responses are predicted: the built-in step scenarios' 10 deg.
+pub const PREDICTED_STEP_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
+
+/// The predicted 10 deg step of one axis under gains `k`, on the design
+/// model with the airframe's motor lag (see [`common::design::predict`]).
+pub fn predicted_step(af: &Airframe, axis: usize, k: [f64; 2]) -> Result<StepMetrics, String> {
+    let ap = AttitudeParams::<f64>::from_airframe(af);
+    let plant = AxisPlant {
+        input_gain: ap.input_gain(Axis::ALL[axis]),
+        sample_time_s: af.sample_time_s,
+        motor_lag_s: af.motor_time_constant_s,
+    };
+    let y = step_response(plant, Law::StateFeedback { k }, PREDICTED_STEP_RAD, (3.0 / af.sample_time_s) as usize)
+        .map_err(|e| format!("predicted step: {e}"))?;
+    Ok(step_metrics(&y, af.sample_time_s, PREDICTED_STEP_RAD))
+}
+
+fn prediction_json(m: &StepMetrics) -> Value {
+    json!({"step_deg": 10.0, "rise_time_s": m.rise_time_s, "overshoot_pct": m.overshoot_pct, "settling_time_s": m.settling_time_s})
+}
+
+fn prediction_text(m: &StepMetrics) -> String {
+    let s = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2} s"));
+    format!(
+        "       10 deg step predicted (design model, motor lag): rise {}, overshoot {:.1} %, settling {}\n",
+        s(m.rise_time_s),
+        m.overshoot_pct,
+        s(m.settling_time_s)
+    )
+}
+
+fn axis_json(d: &AxisDesign<f64>, predicted: &StepMetrics) -> Value {
     let mut v = json!({
+        "predicted_step": prediction_json(predicted),
         "axis": d.axis.name(),
         "k_continuous": mat_json(&d.k_continuous),
         "k_discrete": mat_json(&d.k_discrete),
@@ -85,7 +118,7 @@ fn axis_json(d: &AxisDesign<f64>) -> Value {
     v
 }
 
-fn axis_text(d: &AxisDesign<f64>) -> String {
+fn axis_text(d: &AxisDesign<f64>, predicted: &StepMetrics) -> String {
     let mut s = format!(
         "{:<5}  K continuous = [{:.4} {:.4}]   poles s: {}, {}\n       K discrete   = [{:.4} {:.4}]   poles z: {}, {} (|z| = {:.4})\n",
         d.axis.name(),
@@ -112,7 +145,11 @@ fn axis_text(d: &AxisDesign<f64>) -> String {
             pd[(1, 1)]
         );
     }
-    s
+    s + &prediction_text(predicted)
+}
+
+fn predictions(af: &Airframe, axes: &[AxisDesign<f64>; 3]) -> Result<Vec<StepMetrics>, String> {
+    (0..3).map(|i| predicted_step(af, i, [axes[i].k_discrete[(0, 0)], axes[i].k_discrete[(0, 1)]])).collect()
 }
 
 /// Run the subcommand; returns the text to print or an error message.
@@ -149,23 +186,25 @@ pub fn run(args: &DesignArgs) -> Result<String, String> {
             out_json["controller"] = json!("pole-placement");
             out_json["omega_n_rad_s"] = json!(args.omega_n);
             out_json["zeta"] = json!(args.zeta);
-            out_json["axes"] = json!(axes.iter().map(axis_json).collect::<Vec<_>>());
+            let predicted = predictions(&af, &axes)?;
+            out_json["axes"] = json!(axes.iter().zip(&predicted).map(|(d, p)| axis_json(d, p)).collect::<Vec<_>>());
             text += &format!("pole placement by Sylvester, omega_n = {} rad/s, zeta = {}\n", args.omega_n, args.zeta);
-            for d in &axes {
-                text += &axis_text(d);
+            for (d, p) in axes.iter().zip(&predicted) {
+                text += &axis_text(d, p);
             }
         }
         DesignKind::Lqr => {
             let axes = lqr_design(&params, w).map_err(|e| format!("LQR: {e}"))?;
             out_json["controller"] = json!("lqr");
             out_json["weights"] = json!({"q_angle": w.q_angle, "q_rate": w.q_rate, "r": w.r, "r_yaw": w.r_yaw});
-            out_json["axes"] = json!(axes.iter().map(axis_json).collect::<Vec<_>>());
+            let predicted = predictions(&af, &axes)?;
+            out_json["axes"] = json!(axes.iter().zip(&predicted).map(|(d, p)| axis_json(d, p)).collect::<Vec<_>>());
             text += &format!(
                 "steady-state LQR, Q = diag({:.6}, {:.6}), R = {} (yaw {})\n",
                 w.q_angle, w.q_rate, w.r, w.r_yaw
             );
-            for d in &axes {
-                text += &axis_text(d);
+            for (d, p) in axes.iter().zip(&predicted) {
+                text += &axis_text(d, p);
             }
         }
         DesignKind::ScheduledLqr => unreachable!("answered above for quad-tilt"),
@@ -193,7 +232,9 @@ pub fn run(args: &DesignArgs) -> Result<String, String> {
                     fmt_pole(&z[0]),
                     fmt_pole(&z[1])
                 );
-                axes.push(json!({"axis": name, "k_discrete": [k[(i, 2 * i)], k[(i, 2 * i + 1)]], "poles_discrete": poles_json(&z)}));
+                let predicted = predicted_step(&af, i, [k[(i, 2 * i)], k[(i, 2 * i + 1)]])?;
+                text += &prediction_text(&predicted);
+                axes.push(json!({"axis": name, "k_discrete": [k[(i, 2 * i)], k[(i, 2 * i + 1)]], "poles_discrete": poles_json(&z), "predicted_step": prediction_json(&predicted)}));
             }
             out_json["axes"] = json!(axes);
             text += "K (3x6):\n";

@@ -77,6 +77,11 @@ pub fn params_with(overrides: &[String], base: ParamSet) -> Result<ParamSet, Str
 
 /// Fly a scenario with a parameter set.
 pub fn fly(af: Airframe, scenario: &Scenario, params: ParamSet) -> Result<Flight, String> {
+    fly_on(af, af, scenario, params)
+}
+
+/// [`fly`] with the vehicle designed for `af` on a plant of airframe `truth`.
+pub fn fly_on(af: Airframe, truth: Airframe, scenario: &Scenario, params: ParamSet) -> Result<Flight, String> {
     scenario.validate()?;
     let init = scenario.initial_attitude_deg.map(|d| d * DEG);
     let plant_cfg = PlantConfig {
@@ -91,7 +96,7 @@ pub fn fly(af: Airframe, scenario: &Scenario, params: ParamSet) -> Result<Flight
         ..PlantConfig::hovering(scenario.altitude_m)
     };
     let hover = params.f32(param::THR_HOVER);
-    let mut sim = Sim::new(af, plant_cfg, params, VehicleConfig::default())?;
+    let mut sim = Sim::with_plant(&af, truth, plant_cfg, params, VehicleConfig::default())?;
     let bias = sim.plant.imu().gyro_bias_rad_s().map(|b| b as f32);
     let init32 = Euler { roll_rad: init[0] as f32, pitch_rad: init[1] as f32, yaw_rad: init[2] as f32 };
     sim.vehicle.core_mut().start_in_flight(0, init32, bias, hover);

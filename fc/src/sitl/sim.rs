@@ -47,8 +47,21 @@ pub fn esc_commands(af: &Airframe, pulses_us: [u16; 4]) -> [f64; 4] {
 
 impl Sim {
     pub fn new(af: Airframe, plant: PlantConfig, params: ParamSet, cfg: VehicleConfig) -> Result<Self, String> {
-        let vehicle = Vehicle::new(&af, params, cfg).map_err(|e| format!("parameters: {e}"))?;
-        Ok(Self { plant: Plant::new(af, plant), vehicle, time_us: 0, sample_us: (af.sample_time_s * 1e6) as u64 })
+        Self::with_plant(&af, af, plant, params, cfg)
+    }
+
+    /// A vehicle designed for `design` flying a plant of airframe `truth`
+    /// (model error: the plant is not what the gains were computed for).
+    pub fn with_plant(
+        design: &Airframe,
+        truth: Airframe,
+        plant: PlantConfig,
+        params: ParamSet,
+        cfg: VehicleConfig,
+    ) -> Result<Self, String> {
+        let vehicle = Vehicle::new(design, params, cfg).map_err(|e| format!("parameters: {e}"))?;
+        let sample_us = (design.sample_time_s * 1e6) as u64;
+        Ok(Self { plant: Plant::new(truth, plant), vehicle, time_us: 0, sample_us })
     }
 
     pub fn time_us(&self) -> u64 {

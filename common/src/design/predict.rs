@@ -1,0 +1,187 @@
+//! Predicted step responses of the attitude loops: one axis of the design
+//! model (the double integrator with the inertia and arm of the airframe,
+//! held over each sample), the motors' first-order lag in front of it, and
+//! the law's own linear form: state feedback `u = -K [angle - ref, rate]`
+//! (pole placement, LQR, and TV-LQR at rest, where it is the DLQR), or the
+//! cascade of an angle P and a rate PID. A yardstick that shares no code
+//! with the flight path: a flight whose rise, overshoot or settling strays
+//! from it has a loop gain that is not the designed one.
+
+use super::DesignError;
+use super::zoh::zoh;
+use crate::matrix::Mat;
+
+/// The linear form of a law on one axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Law {
+    /// `u = -k[0] (angle - ref) - k[1] rate`.
+    StateFeedback { k: [f64; 2] },
+    /// Angle P to a rate setpoint, rate PID to an angular acceleration
+    /// (derivative on the measured rate), times `input_per_accel`.
+    CascadedPid { angle_p: f64, rate_p: f64, rate_i: f64, rate_d: f64, input_per_accel: f64 },
+}
+
+/// One axis of the vehicle as the designs see it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AxisPlant {
+    /// Angular acceleration per unit control input (`l / I` or `1 / I`).
+    pub input_gain: f64,
+    pub sample_time_s: f64,
+    /// The motors' time constant: the control input acts through it (0: at once).
+    pub motor_lag_s: f64,
+}
+
+/// The angle at each sample after a step of `step_rad` at sample 0, from rest.
+pub fn step_response(plant: AxisPlant, law: Law, step_rad: f64, samples: usize) -> Result<Vec<f64>, DesignError> {
+    let g = plant.input_gain;
+    let dt = plant.sample_time_s;
+    // State [angle, rate, applied input]; the input follows the command with the lag.
+    let (ad, bd) = if plant.motor_lag_s > 0.0 {
+        let tau = plant.motor_lag_s;
+        let a = Mat::from_rows([[0.0, 1.0, 0.0], [0.0, 0.0, g], [0.0, 0.0, -1.0 / tau]]);
+        let b = Mat::from_rows([[0.0], [0.0], [1.0 / tau]]);
+        zoh(&a, &b, dt)?
+    } else {
+        // No lag: the applied input is the command, held over the sample.
+        let (a2, b2) = zoh(&Mat::from_rows([[0.0, 1.0], [0.0, 0.0]]), &Mat::from_rows([[0.0], [g]]), dt)?;
+        let a = Mat::from_rows([[a2[(0, 0)], a2[(0, 1)], 0.0], [a2[(1, 0)], a2[(1, 1)], 0.0], [0.0, 0.0, 0.0]]);
+        let b = Mat::from_rows([[b2[(0, 0)]], [b2[(1, 0)]], [1.0]]);
+        (a, b)
+    };
+    let mut x = Mat::<f64, 3, 1>::zeros();
+    let (mut integrator, mut last_rate) = (0.0, None::<f64>);
+    let mut out = Vec::with_capacity(samples);
+    for _ in 0..samples {
+        let (angle, rate) = (x[(0, 0)], x[(1, 0)]);
+        let u = match law {
+            Law::StateFeedback { k } => -k[0] * (angle - step_rad) - k[1] * rate,
+            Law::CascadedPid { angle_p, rate_p, rate_i, rate_d, input_per_accel } => {
+                let rate_err = -angle_p * (angle - step_rad) - rate;
+                let rate_dot = last_rate.map_or(0.0, |r| (rate - r) / dt);
+                last_rate = Some(rate);
+                integrator += rate_i * rate_err * dt;
+                (rate_p * rate_err + integrator - rate_d * rate_dot) * input_per_accel
+            }
+        };
+        x = ad * x + bd * Mat::from_rows([[u]]);
+        out.push(x[(0, 0)]);
+    }
+    Ok(out)
+}
+
+/// Rise (10 to 90 %), overshoot and 2 % settling of a step response
+/// sampled every `dt` from the step, measured as the flight metrics are
+/// (the first sample past each level; the last one outside the band).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepMetrics {
+    pub rise_time_s: Option<f64>,
+    pub overshoot_pct: f64,
+    pub settling_time_s: Option<f64>,
+}
+
+pub fn step_metrics(angle_rad: &[f64], dt: f64, step_rad: f64) -> StepMetrics {
+    let frac = |a: f64| a / step_rad;
+    // Sample i is the angle at (i + 1) dt after the step.
+    let t = |i: usize| (i + 1) as f64 * dt;
+    let t10 = angle_rad.iter().position(|&a| frac(a) >= 0.1).map(t);
+    let t90 = angle_rad.iter().position(|&a| frac(a) >= 0.9).map(t);
+    let peak = angle_rad.iter().map(|&a| frac(a)).fold(f64::NEG_INFINITY, f64::max);
+    let outside = angle_rad.iter().rposition(|&a| (a - step_rad).abs() > 0.02 * step_rad.abs());
+    StepMetrics {
+        rise_time_s: t10.zip(t90).map(|(a, b)| b - a),
+        overshoot_pct: ((peak - 1.0) * 100.0).max(0.0),
+        settling_time_s: match outside {
+            None => Some(0.0),
+            Some(i) if i + 1 < angle_rad.len() => Some(t(i + 1)),
+            Some(_) => None,
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::airframe::Airframe;
+    use crate::design::attitude::{AttitudeParams, Axis, THESIS_POLES, pole_placement};
+
+    fn roll() -> (AttitudeParams<f64>, AxisPlant) {
+        let ap = AttitudeParams::<f64>::from_airframe(&Airframe::quad_plus());
+        let plant =
+            AxisPlant { input_gain: ap.input_gain(Axis::Roll), sample_time_s: ap.sample_time_s, motor_lag_s: 0.0 };
+        (ap, plant)
+    }
+
+    fn pp_law(ap: &AttitudeParams<f64>) -> Law {
+        let k = pole_placement(ap, THESIS_POLES).unwrap()[0].k_discrete;
+        Law::StateFeedback { k: [k[(0, 0)], k[(0, 1)]] }
+    }
+
+    #[test]
+    fn the_placed_poles_give_the_textbook_second_order_step() {
+        // omega_n 10, zeta 0.8 placed on the ZOH model: overshoot
+        // exp(-pi zeta / sqrt(1 - zeta^2)) = 1.5 %, the 10-90 % rise of that
+        // pair 0.24 s, 2 % settling 0.38 s.
+        let (ap, plant) = roll();
+        let y = step_response(plant, pp_law(&ap), 0.1, 300).unwrap();
+        let m = step_metrics(&y, plant.sample_time_s, 0.1);
+        assert!((y[299] - 0.1).abs() < 1e-9, "no steady-state error on a double integrator");
+        let textbook = 100.0 * (-std::f64::consts::PI * 0.8 / 0.6f64).exp();
+        assert!((m.overshoot_pct - textbook).abs() < 0.2, "{m:?} vs {textbook}");
+        assert!((m.rise_time_s.unwrap() - 0.24).abs() < 0.015, "{m:?}");
+        assert!((m.settling_time_s.unwrap() - 0.38).abs() < 0.03, "{m:?}");
+    }
+
+    #[test]
+    fn scaling_the_torque_per_command_moves_the_damping_with_its_square_root() {
+        // Both gains scale with the input gain: omega_n and zeta each grow
+        // with its square root. x1.5: zeta 0.98, no overshoot; /1.5: zeta
+        // 0.65, about 7 %.
+        let (ap, plant) = roll();
+        let at = |g: f64| {
+            let p = AxisPlant { input_gain: plant.input_gain * g, ..plant };
+            step_metrics(&step_response(p, pp_law(&ap), 0.1, 300).unwrap(), 0.01, 0.1)
+        };
+        assert!(at(1.5).overshoot_pct < 0.1, "{:?}", at(1.5));
+        assert!(at(1.0 / 1.5).overshoot_pct > 5.0, "{:?}", at(1.0 / 1.5));
+    }
+
+    #[test]
+    fn the_lagged_prediction_is_the_continuous_loop_integrated_finely() {
+        // The same loop integrated at 10 us: the command held over each
+        // 10 ms sample, the applied input following it with the 30 ms lag.
+        let (ap, plant) = roll();
+        let plant = AxisPlant { motor_lag_s: 0.03, ..plant };
+        let law = pp_law(&ap);
+        let Law::StateFeedback { k } = law else { unreachable!() };
+        let y = step_response(plant, law, 0.1, 100).unwrap();
+        let (mut angle, mut rate, mut applied) = (0.0f64, 0.0f64, 0.0f64);
+        let h = 1e-5;
+        for (i, want) in y.iter().enumerate() {
+            let u = -k[0] * (angle - 0.1) - k[1] * rate;
+            for _ in 0..1000 {
+                applied += (u - applied) / plant.motor_lag_s * h;
+                rate += plant.input_gain * applied * h;
+                angle += rate * h;
+            }
+            assert!((angle - want).abs() < 2e-4, "sample {i}: {angle} vs {want}");
+        }
+        // The lag speeds the rise of this loop and damps its overshoot.
+        let lagged = step_metrics(&step_response(plant, law, 0.1, 300).unwrap(), 0.01, 0.1);
+        assert!(lagged.rise_time_s.unwrap() < 0.2 && lagged.overshoot_pct < 1.0, "{lagged:?}");
+    }
+
+    #[test]
+    fn the_cascade_reaches_its_reference() {
+        let (_, plant) = roll();
+        let law = Law::CascadedPid {
+            angle_p: 6.5,
+            rate_p: 25.0,
+            rate_i: 20.0,
+            rate_d: 0.3,
+            input_per_accel: 1.0 / plant.input_gain,
+        };
+        let y = step_response(plant, law, 0.1, 500).unwrap();
+        assert!((y[499] - 0.1).abs() < 1e-3, "{}", y[499]);
+        assert!(y[5] > 0.0, "a positive step moves the angle positive");
+    }
+}
