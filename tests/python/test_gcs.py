@@ -545,11 +545,11 @@ def test_over_a_serial_cable_the_vehicle_is_seen_set_and_found_again_when_the_de
     mark = g.mark()
     socat.start()
     serial_sitl.start()
-    opened = g.wait_line(r"serial .* open", timeout=3, since=mark)
+    g.wait_line(r"serial .* open", timeout=3, since=mark)
     back = mav.wait("ATTITUDE", lambda m: m.time_boot_ms < before, timeout=5, what="from the vehicle behind the new pty")
-    assert opened.at - socat.ready_at <= 2.0, f"reopened {opened.at - socat.ready_at:.2f} s after the device came back"
-    assert back._timestamp - socat.ready_at <= 2.0, \
-        f"data flowed again {back._timestamp - socat.ready_at:.2f} s after the device came back"
+    # On the vehicle's clock (it booted with the new pty): the daemon reopened
+    # the device and data flowed within 2 s, however late this process looked.
+    assert back.time_boot_ms <= 2000, f"data flowed again {back.time_boot_ms} ms after the vehicle behind the pty booted"
     assert g.get("/link")["endpoints"][0]["connected"]
     r = g.request("PUT", "/params/PP_OMEGA_N", {"value": 13})
     assert r.status == 200 and r.json()["confirmed"], r
@@ -853,20 +853,22 @@ def test_a_udpin_peer_silent_for_10_s_is_forgotten(gcs, gcs_client):
     mav = gcs_client(gcs, heartbeat=False)  # made itself known with a PARAM_REQUEST_READ
     for _ in range(3):  # established (3 frames): it keeps the full 10 s
         mav.send(mav.mav.param_request_read_encode(1, 1, b"PP_ZETA", -1))
-    last_sent = time.time()
+    mark = mav.mark()
     mav.pump(11.5)
-    heard = [m._timestamp - last_sent for m in mav.messages("ATTITUDE")]
-    assert heard and 9.0 <= heard[-1] <= 10.5, \
-        f"the last ATTITUDE came {heard[-1] if heard else None} s after the client fell silent"
+    # On the vehicle's clock, which a busy test process does not delay: from
+    # the first ATTITUDE after the client fell silent to the last it got.
+    heard = [m.time_boot_ms for m in mav.messages("ATTITUDE", since=mark)]
+    silent_for = (heard[-1] - heard[0]) / 1000 if heard else None
+    assert heard and 9.0 <= silent_for <= 10.5, f"the last ATTITUDE came {silent_for} s after the client fell silent"
 
 
 def test_a_udpin_peer_that_sent_one_frame_is_forgotten_after_its_probation(gcs, gcs_client):
     mav = gcs_client(gcs, heartbeat=False)
     mark = mav.mark()
     mav.pump(4.0)
-    heard = [m._timestamp - mav.messages("ATTITUDE", since=mark)[0]._timestamp
-             for m in mav.messages("ATTITUDE", since=mark)]
-    assert heard and heard[-1] <= 2.0, f"a one-frame peer still heard the stream {heard[-1]:.2f} s later"
+    heard = [m.time_boot_ms for m in mav.messages("ATTITUDE", since=mark)]
+    assert heard and (heard[-1] - heard[0]) / 1000 <= 2.0, \
+        f"a one-frame peer still heard the stream {(heard[-1] - heard[0]) / 1000:.2f} s later (vehicle clock)"
 
 
 def test_a_given_token_is_the_one_the_api_wants_and_is_not_written_to_the_data_dir(start_gcs):

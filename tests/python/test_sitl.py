@@ -310,7 +310,11 @@ def test_a_mavlink_1_and_a_mavlink_2_client_at_once_are_each_answered_in_their_o
     seen = json.loads(out)
     assert seen["magic"] == [0xFE] and seen["ATTITUDE"] and seen["PARAM_VALUE"], seen
     got = mav.messages("ATTITUDE", since=mark)
-    assert len(got) > 100, f"the MAVLink 2 client's stream stopped: {len(got)} ATTITUDE in 2 s"
+    # On the vehicle's clock: the stream went on, a frame every 10 ms, however late this process read it.
+    boot = [m.time_boot_ms for m in got]
+    assert boot and boot[-1] - boot[0] >= 1500, f"the MAVLink 2 client's stream stopped: {boot[:3]}..{boot[-3:]}"
+    assert max(b - a for a, b in zip(boot, boot[1:])) <= 50, "the MAVLink 2 client's stream paused"
+    assert len(boot) >= 0.9 * (boot[-1] - boot[0]) / 10, f"{len(boot)} ATTITUDE over {boot[-1] - boot[0]} ms"
     assert {m.get_msgbuf()[0] for m in got} == {0xFD}, "the MAVLink 2 client was switched to MAVLink 1"
 
 
