@@ -11,12 +11,11 @@ ELF, `cargo fw-qemu`), FC_SITL and GCS.
 import json
 import math
 import subprocess
-import time
 
 import pytest
 
 from conftest import Link, GcsClient, fc_sitl_path
-from test_gcs import HOVER_THRUST, error_of, take_off, take_record, wait_vehicle_time
+from test_gcs import error_of, take_off, take_record, wait_vehicle_time
 
 CONTROLLERS = ["pole-placement", "lqr", "tvlqr", "pid"]
 
