@@ -1,10 +1,13 @@
 //! Every input path moves the vehicle its way: MANUAL_CONTROL's x, y, z and
-//! r on both airframes (flown on their plants), each RC stick with the
-//! default mapping and remapped, the dead band, the arm and disarm gestures,
-//! and each arming refusal (the vehicle stays disarmed, motors stopped).
+//! r and SET_ATTITUDE_TARGET's roll and pitch on both airframes (flown on
+//! their plants); on both airframes' cores, each RC stick with the default
+//! mapping and remapped, the dead band at several widths, the arm and
+//! disarm gestures, and each arming refusal (the vehicle stays disarmed,
+//! motors stopped).
 
 mod support;
 
+use common::frame::Quat;
 use common::param::{self as p, ParamSet};
 use common::plant::tiltrotor::TiltAirframe;
 use common::plant::{ImuSpec, PlantConfig};
@@ -17,8 +20,8 @@ use fc::sitl::sim::{Sim, TiltSim};
 use fc::vehicle::{Vehicle, VehicleConfig};
 use mavlink::MavlinkVersion;
 use mavlink::dialects::common as m;
-use support::rig::{Feed, Rig};
-use support::{command, frame, heartbeat};
+use support::rig::{self, BOTH, Feed, Frame, Rig};
+use support::{attitude_target, command, frame, heartbeat};
 
 /// Either airframe on its plant, driven through its MAVLink endpoint.
 enum Craft {
@@ -62,6 +65,14 @@ impl Craft {
             Craft::Tilt(s) => s.plant.state().attitude.to_euler(),
         };
         [e.roll_rad.to_degrees(), e.pitch_rad.to_degrees(), e.yaw_rad.to_degrees()]
+    }
+
+    /// The true attitude (FRD to NED).
+    fn attitude(&self) -> Quat<f64> {
+        match self {
+            Craft::Plus(s) => s.plant.state().attitude,
+            Craft::Tilt(s) => s.plant.state().attitude,
+        }
     }
 
     fn send(&mut self, msg: &m::MavMessage) {
@@ -133,6 +144,42 @@ fn manual_control_moves_both_airframes_the_way_of_each_stick() {
     }
 }
 
+#[test]
+fn set_attitude_target_raises_the_nose_and_rolls_both_airframes_its_way() {
+    // The tilt quad's law works in the document's z-up frame, where theta is
+    // minus FRD pitch: a positive FRD pitch must still raise the nose.
+    // Measured on the body: the nose's (body x's) height and the right
+    // side's (body y's) depth in NED.
+    let nose_height = |c: &Craft| -c.attitude().rotate([1.0, 0.0, 0.0])[2];
+    let right_side_depth = |c: &Craft| c.attitude().rotate([0.0, 1.0, 0.0])[2];
+    for tilt in [false, true] {
+        let name = if tilt { "quad-tilt" } else { "quad-plus" };
+        // (roll, pitch) in deg, and which way the nose rises and the right
+        // side goes down.
+        for (roll, pitch, nose_up, right_down, what) in [
+            (0.0, 10.0, 1.0, 0.0, "pitch up"),
+            (0.0, -10.0, -1.0, 0.0, "pitch down"),
+            (10.0, 0.0, 0.0, 1.0, "roll right"),
+            (-10.0, 0.0, 0.0, -1.0, "roll left"),
+        ] {
+            let mut c = airborne(tilt);
+            let sp = attitude_target(roll, pitch, 0.3);
+            // The tilt quad's law is the slower (a time constant near 1 s).
+            c.run(300, |c| c.send(&sp));
+            let (nose, right) = (nose_height(&c), right_side_depth(&c));
+            // By at least sin 5 deg the way asked, level on the other axis.
+            let sin5 = 5f64.to_radians().sin();
+            for (moved, way, axis) in [(nose, nose_up, "nose height"), (right, right_down, "right side depth")] {
+                let ok = if way == 0.0 { moved.abs() < 0.1 * sin5 } else { moved * way > sin5 };
+                assert!(ok, "{name}: {what}, {axis} {moved} (of a unit body axis, NED)");
+            }
+            let e = c.attitude_deg();
+            let want = [roll as f64, pitch as f64];
+            assert!((0..2).all(|k| (e[k] - want[k]).abs() < 2.0), "{name}: {what} settles there: {e:?}");
+        }
+    }
+}
+
 fn rc_frame(ch: &[(usize, u16)]) -> RcFrame {
     let mut f = RcFrame { pulses_us: [1500, 1500, 1000, 1500, 1500, 1500] };
     for &(i, v) in ch {
@@ -149,94 +196,141 @@ fn rc_setpoint(r: &mut Rig, f: RcFrame) -> [f32; 4] {
 }
 
 #[test]
-fn each_rc_stick_and_its_remapping_commands_its_own_axis() {
+fn each_rc_stick_and_its_remapping_commands_its_own_axis_on_both_airframes() {
     // Default mapping: channels 1-4 are roll, pitch, throttle, yaw; then
     // remapped to yaw, throttle, pitch, roll on channels 1-4.
-    for (map, [roll_ch, pitch_ch, thr_ch, yaw_ch]) in
-        [([1.0, 2.0, 3.0, 4.0], [0, 1, 2, 3]), ([4.0, 3.0, 2.0, 1.0], [3, 2, 1, 0])]
-    {
-        let mut r = Rig::new(&[
-            (p::RC_MAP_ROLL, map[0]),
-            (p::RC_MAP_PITCH, map[1]),
-            (p::RC_MAP_THR, map[2]),
-            (p::RC_MAP_YAW, map[3]),
-        ]);
-        let centred = |extra: &[(usize, u16)]| {
-            let mut all = vec![(roll_ch, 1500), (pitch_ch, 1500), (thr_ch, 1000), (yaw_ch, 1500)];
-            all.extend_from_slice(extra);
-            rc_frame(&all)
-        };
-        let s = rc_setpoint(&mut r, centred(&[(roll_ch, 1800)]));
-        assert!(s[0] > 0.1 && s[1] == 0.0 && s[3] == 0.0, "{map:?} roll stick right: {s:?}");
-        let s = rc_setpoint(&mut r, centred(&[(roll_ch, 1200)]));
-        assert!(s[0] < -0.1, "{map:?} roll stick left: {s:?}");
-        // A pitch stick pushed forward (a longer pulse) lowers the nose.
-        let s = rc_setpoint(&mut r, centred(&[(pitch_ch, 1800)]));
-        assert!(s[1] < -0.1 && s[0] == 0.0, "{map:?} pitch stick forward: {s:?}");
-        let s = rc_setpoint(&mut r, centred(&[(thr_ch, 1750)]));
-        assert!((s[2] - 0.75).abs() < 1e-3, "{map:?} throttle at 1750 us: {s:?}");
-        let s = rc_setpoint(&mut r, centred(&[(yaw_ch, 1800)]));
-        assert!(s[3] > 0.1 && s[0] == 0.0, "{map:?} yaw stick right: {s:?}");
-        // Inside the dead band (10 us): nothing.
-        let s = rc_setpoint(&mut r, centred(&[(roll_ch, 1509), (pitch_ch, 1491), (yaw_ch, 1505)]));
-        assert_eq!([s[0], s[1], s[3]], [0.0, 0.0, 0.0], "{map:?} dead band: {s:?}");
-        let s = rc_setpoint(&mut r, centred(&[(roll_ch, 1520)]));
-        assert!(s[0] > 0.0, "{map:?} just past the dead band: {s:?}");
+    for frame in BOTH {
+        for (map, [roll_ch, pitch_ch, thr_ch, yaw_ch]) in
+            [([1.0, 2.0, 3.0, 4.0], [0, 1, 2, 3]), ([4.0, 3.0, 2.0, 1.0], [3, 2, 1, 0])]
+        {
+            let mut r = Rig::of(
+                frame,
+                &[
+                    (p::RC_MAP_ROLL, map[0]),
+                    (p::RC_MAP_PITCH, map[1]),
+                    (p::RC_MAP_THR, map[2]),
+                    (p::RC_MAP_YAW, map[3]),
+                ],
+            );
+            let centred = |extra: &[(usize, u16)]| {
+                let mut all = vec![(roll_ch, 1500), (pitch_ch, 1500), (thr_ch, 1000), (yaw_ch, 1500)];
+                all.extend_from_slice(extra);
+                rc_frame(&all)
+            };
+            let s = rc_setpoint(&mut r, centred(&[(roll_ch, 1800)]));
+            assert!(s[0] > 0.1 && s[1] == 0.0 && s[3] == 0.0, "{frame:?} {map:?} roll stick right: {s:?}");
+            let s = rc_setpoint(&mut r, centred(&[(roll_ch, 1200)]));
+            assert!(s[0] < -0.1, "{frame:?} {map:?} roll stick left: {s:?}");
+            // A pitch stick pushed forward (a longer pulse) lowers the nose.
+            let s = rc_setpoint(&mut r, centred(&[(pitch_ch, 1800)]));
+            assert!(s[1] < -0.1 && s[0] == 0.0, "{frame:?} {map:?} pitch stick forward: {s:?}");
+            let s = rc_setpoint(&mut r, centred(&[(pitch_ch, 1200)]));
+            assert!(s[1] > 0.1, "{frame:?} {map:?} pitch stick back raises the nose: {s:?}");
+            let s = rc_setpoint(&mut r, centred(&[(thr_ch, 1750)]));
+            assert!((s[2] - 0.75).abs() < 1e-3, "{frame:?} {map:?} throttle at 1750 us: {s:?}");
+            let s = rc_setpoint(&mut r, centred(&[(yaw_ch, 1800)]));
+            assert!(s[3] > 0.1 && s[0] == 0.0, "{frame:?} {map:?} yaw stick right: {s:?}");
+            // Inside the dead band (10 us): nothing.
+            let s = rc_setpoint(&mut r, centred(&[(roll_ch, 1509), (pitch_ch, 1491), (yaw_ch, 1505)]));
+            assert_eq!([s[0], s[1], s[3]], [0.0, 0.0, 0.0], "{frame:?} {map:?} dead band: {s:?}");
+            let s = rc_setpoint(&mut r, centred(&[(roll_ch, 1520)]));
+            assert!(s[0] > 0.0, "{frame:?} {map:?} just past the dead band: {s:?}");
+        }
     }
 }
 
 #[test]
-fn the_stick_gestures_arm_and_disarm() {
-    let mut r = Rig::new(&[]);
-    let arm = Feed { rc: Some(rc_frame(&[(3, 2000)])), ..Feed::default() };
-    let at = r.until(arm, 3.0, |c| c.armed()).expect("throttle low, yaw right arms");
-    assert!(r.core.armed());
-    let disarm = Feed { rc: Some(rc_frame(&[(3, 1000)])), ..Feed::default() };
-    let off = r.until(disarm, 3.0, |c| !c.armed()).expect("throttle low, yaw left disarms");
-    assert!(off - at >= 1_000_000);
-    let pulses = r.core.telemetry().outputs.esc_pulse_us;
-    assert!(pulses.iter().all(|&p| p <= 1000), "motors stopped: {pulses:?}");
+fn rc_dz_us_sets_the_dead_band_of_each_centred_stick() {
+    for frame in BOTH {
+        for dz in [25u16, 80] {
+            let mut r = Rig::of(frame, &[(p::RC_DZ_US, dz as f32)]);
+            // Roll, pitch and yaw (channels 1, 2, 4), each way: the
+            // setpoint's sign for a longer pulse (pitch forward is nose down).
+            for (ch, axis, longer) in [(0, 0, 1.0f32), (1, 1, -1.0), (3, 3, 1.0)] {
+                for side in [1i32, -1] {
+                    let at = |off: u16| (1500 + side * off as i32) as u16;
+                    for off in [dz - 1, dz] {
+                        let s = rc_setpoint(&mut r, rc_frame(&[(ch, at(off))]));
+                        assert_eq!(s[axis], 0.0, "{frame:?} RC_DZ_US {dz}: channel {} at {} us", ch + 1, at(off));
+                    }
+                    let s = rc_setpoint(&mut r, rc_frame(&[(ch, at(dz + 1))]));
+                    assert!(
+                        s[axis] * longer * side as f32 > 0.0,
+                        "{frame:?} RC_DZ_US {dz}: channel {} at {} us just outside gives {s:?}",
+                        ch + 1,
+                        at(dz + 1)
+                    );
+                    // The other centred axes stay at zero.
+                    assert!((0..4).filter(|&k| k != axis && k != 2).all(|k| s[k] == 0.0), "{s:?}");
+                }
+            }
+        }
+    }
+}
+
+/// Disarmed: ESCs stopped, and the tilt quad's rotors upright.
+fn assert_stopped(r: &Rig, frame: Frame, what: &str) {
+    let out = r.core.telemetry().outputs;
+    assert!(out.esc_pulse_us.iter().all(|&p| p <= 1000), "{frame:?} {what}: motors stopped {:?}", out.esc_pulse_us);
+    if frame == Frame::Tilt {
+        assert_eq!(out.servo_pulse_us, [1500; 4], "{frame:?} {what}: rotors upright");
+    }
+}
+
+#[test]
+fn the_stick_gestures_arm_and_disarm_both_airframes() {
+    for frame in BOTH {
+        let mut r = Rig::of(frame, &[]);
+        let arm = Feed { rc: Some(rc_frame(&[(3, 2000)])), ..Feed::default() };
+        let at = r.until(arm, 3.0, |c| c.armed()).expect("throttle low, yaw right arms");
+        assert!(r.core.armed());
+        let disarm = Feed { rc: Some(rc_frame(&[(3, 1000)])), ..Feed::default() };
+        let off = r.until(disarm, 3.0, |c| !c.armed()).expect("throttle low, yaw left disarms");
+        assert!(off - at >= 1_000_000);
+        assert_stopped(&r, frame, "disarmed by the sticks");
+    }
 }
 
 #[test]
 fn each_arming_refusal_keeps_the_vehicle_disarmed_with_its_motors_stopped() {
     let hb = Feed { heartbeat: true, ..Feed::default() };
-    let check = |r: &mut Rig, want: ArmRefusal| {
-        assert_eq!(r.core.arm(r.t_us), Err(want));
-        r.step(Feed::default());
-        assert!(!r.core.armed());
-        let pulses = r.core.telemetry().outputs.esc_pulse_us;
-        assert!(pulses.iter().all(|&p| p <= 1000), "{want:?}: motors stopped {pulses:?}");
-    };
-    // No ground station and no RC.
-    let mut r = Rig::new(&[]);
-    for _ in 0..600 {
-        r.step(Feed::default());
+    for frame in BOTH {
+        let check = |r: &mut Rig, want: ArmRefusal| {
+            assert_eq!(r.core.arm(r.t_us), Err(want), "{frame:?}");
+            r.step(Feed::default());
+            assert!(!r.core.armed());
+            assert_stopped(r, frame, &format!("{want:?}"));
+        };
+        // No ground station and no RC.
+        let mut r = Rig::of(frame, &[]);
+        for _ in 0..600 {
+            r.step(Feed::default());
+        }
+        check(&mut r, ArmRefusal::NoLink);
+        // Tilted 20 deg (the accelerometer sees it) against ARM_MAX_TILT = 10.
+        let mut r = Rig::of(frame, &[]);
+        let g = 9.80665f32;
+        let tilted = ImuReading {
+            gyro_frd_rad_s: [0.0; 3],
+            accel_frd_m_s2: [0.0, g * 20f32.to_radians().sin(), -g * 20f32.to_radians().cos()],
+        };
+        for _ in 0..600 {
+            r.step(Feed { imu: Some(tilted), ..hb });
+        }
+        check(&mut r, ArmRefusal::NotLevel);
+        // Throttle up.
+        let mut r = Rig::of(frame, &[]);
+        r.step(Feed { offboard: Some(0.5), ..hb });
+        check(&mut r, ArmRefusal::ThrottleHigh);
+        // The IMU failing.
+        let mut r = Rig::of(frame, &[]);
+        r.step(Feed { imu_fails: true, ..hb });
+        check(&mut r, ArmRefusal::ImuUnhealthy);
+        // Not aligned yet: a fresh core.
+        let mut r = Rig::of(frame, &[]);
+        r.core = rig::core(frame, &rig::params(frame, &[]));
+        r.core.gcs_heartbeat(r.t_us);
+        r.step(hb);
+        check(&mut r, ArmRefusal::NotAligned);
     }
-    check(&mut r, ArmRefusal::NoLink);
-    // Tilted 20 deg (the accelerometer sees it) against ARM_MAX_TILT = 10.
-    let mut r = Rig::new(&[]);
-    let g = 9.80665f32;
-    let tilted = ImuReading {
-        gyro_frd_rad_s: [0.0; 3],
-        accel_frd_m_s2: [0.0, g * 20f32.to_radians().sin(), -g * 20f32.to_radians().cos()],
-    };
-    for _ in 0..600 {
-        r.step(Feed { imu: Some(tilted), ..hb });
-    }
-    check(&mut r, ArmRefusal::NotLevel);
-    // Throttle up.
-    let mut r = Rig::new(&[]);
-    r.step(Feed { offboard: Some(0.5), ..hb });
-    check(&mut r, ArmRefusal::ThrottleHigh);
-    // The IMU failing.
-    let mut r = Rig::new(&[]);
-    r.step(Feed { imu_fails: true, ..hb });
-    check(&mut r, ArmRefusal::ImuUnhealthy);
-    // Not aligned yet: a fresh core.
-    let mut r = Rig::new(&[]);
-    r.core = fc::core::FlightCore::new(&common::airframe::Airframe::quad_plus(), &ParamSet::default()).unwrap();
-    r.core.gcs_heartbeat(r.t_us);
-    r.step(hb);
-    check(&mut r, ArmRefusal::NotAligned);
 }

@@ -1,12 +1,15 @@
-//! The "+" quad's flight core alone, stepped every 10 ms on a chosen IMU
+//! Either airframe's flight core alone, stepped every 10 ms on a chosen IMU
 //! reading and chosen inputs (no plant): for tests of the commander.
 
 use common::airframe::Airframe;
 use common::frame::Quat;
-use common::param::{ParamId, ParamSet};
+use common::param::{self as p, ParamId, ParamSet};
+use common::plant::tiltrotor::TiltAirframe;
 use fc::commander::failsafe::FailsafeReason;
+use fc::control::scheduled::{ScheduledLqr, Switching};
 use fc::core::{FlightCore, OffboardSetpoint, StepInput};
 use fc::hal::{ImuReading, RcFrame, SensorFault};
+use fc::sitl::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
 
 pub const DT_US: u64 = 10_000;
 pub const HOVER: f32 = 0.2749;
@@ -30,6 +33,43 @@ pub struct Feed {
     pub imu: Option<ImuReading>,
 }
 
+/// The two airframes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Frame {
+    /// The "+" quad.
+    Plus,
+    /// The thrust-vectoring quad of document 001, on its shipped gain table.
+    Tilt,
+}
+
+pub const BOTH: [Frame; 2] = [Frame::Plus, Frame::Tilt];
+
+/// The defaults an airframe flies with (the tilt quad only flies CTRL_TYPE
+/// 4), then `set`.
+pub fn params(frame: Frame, set: &[(ParamId, f32)]) -> ParamSet {
+    let mut ps = ParamSet::default();
+    if frame == Frame::Tilt {
+        ps.set(p::CTRL_TYPE, p::controller::SCHEDULED as f32).unwrap();
+    }
+    for &(id, v) in set {
+        ps.set(id, v).unwrap();
+    }
+    ps
+}
+
+/// A fresh core (not aligned yet).
+pub fn core(frame: Frame, ps: &ParamSet) -> FlightCore {
+    match frame {
+        Frame::Plus => FlightCore::new(&Airframe::quad_plus(), ps).unwrap(),
+        Frame::Tilt => {
+            let af = TiltAirframe::quad_tilt();
+            let table = gain_table_from_json(SHIPPED_GAIN_TABLE).unwrap();
+            let lqr = ScheduledLqr::new(&table, Switching::HYSTERESIS, af.rotor_speed_max_rad_s as f32).unwrap();
+            FlightCore::new_tilt(&af, lqr, ps).unwrap()
+        }
+    }
+}
+
 pub struct Rig {
     pub core: FlightCore,
     pub t_us: u64,
@@ -38,11 +78,12 @@ pub struct Rig {
 impl Rig {
     /// The "+" quad's core with these parameters, aligned on the ground.
     pub fn new(set: &[(ParamId, f32)]) -> Self {
-        let mut ps = ParamSet::default();
-        for &(id, v) in set {
-            ps.set(id, v).unwrap();
-        }
-        let mut rig = Rig { core: FlightCore::new(&Airframe::quad_plus(), &ps).unwrap(), t_us: 0 };
+        Self::of(Frame::Plus, set)
+    }
+
+    /// This airframe's core with these parameters, aligned on the ground.
+    pub fn of(frame: Frame, set: &[(ParamId, f32)]) -> Self {
+        let mut rig = Rig { core: core(frame, &params(frame, set)), t_us: 0 };
         // Align on the ground.
         for _ in 0..300 {
             rig.step(Feed { heartbeat: true, ..Feed::default() });
