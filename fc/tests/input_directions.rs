@@ -12,6 +12,8 @@ use common::param::{self as p, ParamSet};
 use common::plant::tiltrotor::TiltAirframe;
 use common::plant::{ImuSpec, PlantConfig};
 use fc::commander::arming::ArmRefusal;
+use fc::commander::failsafe::FailsafeReason;
+use fc::core::CoreEvent;
 use fc::hal::{ImuReading, RcFrame};
 use fc::link::framer::MAX_FRAME_LEN;
 use fc::link::outbound::Encoder;
@@ -332,5 +334,67 @@ fn each_arming_refusal_keeps_the_vehicle_disarmed_with_its_motors_stopped() {
         r.core.gcs_heartbeat(r.t_us);
         r.step(hb);
         check(&mut r, ArmRefusal::NotAligned);
+    }
+}
+
+/// The events the core has not handed out yet.
+fn events(r: &mut Rig) -> Vec<CoreEvent> {
+    core::iter::from_fn(|| r.core.take_event()).collect()
+}
+
+/// A failsafe holds only while armed: on the ground it disarms at once and
+/// in the air it ends in a disarm, and disarming ends it. So an arm
+/// request during one finds the vehicle armed and changes nothing (the
+/// descent goes on), and once it has ended, arming is refused, with the
+/// reason said, for as long as its cause lasts, then works.
+#[test]
+fn a_failsafe_is_not_ended_by_arming_and_arming_after_it_waits_for_its_cause_to_clear() {
+    for frame in BOTH {
+        // In the air, setpoints lost: an arm request does not restart the flight.
+        let mut r = Rig::of(frame, &[]);
+        r.fly(Feed { heartbeat: true, offboard: Some(0.3), ..Feed::default() });
+        let hb = Feed { heartbeat: true, ..Feed::default() };
+        r.until(hb, 5.0, |c| c.telemetry().failsafe.is_some()).expect("setpoint loss");
+        assert_eq!(r.core.arm(r.t_us), Err(ArmRefusal::AlreadyArmed), "{frame:?}");
+        r.step(hb);
+        assert_eq!(r.failsafe(), Some(FailsafeReason::OffboardLoss), "{frame:?}: still in failsafe");
+        let sp = r.core.telemetry().setpoint;
+        assert!((sp.thrust - 0.85 * r.core.thrust_hover()).abs() < 1e-6, "{frame:?}: still descending: {sp:?}");
+
+        // On the ground, armed by command, the ground station lost with no
+        // RC: the failsafe disarms at once.
+        let mut r = Rig::of(frame, &[]);
+        r.step(hb);
+        r.core.arm(r.t_us).unwrap();
+        r.until(Feed::default(), 6.0, |c| !c.armed()).expect("disarms");
+        let said = events(&mut r);
+        assert!(said.contains(&CoreEvent::FailsafeEntered(FailsafeReason::GcsLoss)), "{frame:?}: {said:?}");
+        assert_eq!(r.failsafe(), None, "{frame:?}: disarming ended it");
+        // Still no ground station: refused, and it says why.
+        for _ in 0..100 {
+            assert_eq!(r.core.arm(r.t_us), Err(ArmRefusal::NoLink), "{frame:?}");
+            r.step(Feed::default());
+            assert!(!r.core.armed());
+            assert_stopped(&r, frame, "refused after a failsafe");
+        }
+        assert_eq!(events(&mut r)[0], CoreEvent::ArmRefused(ArmRefusal::NoLink), "{frame:?}");
+        assert_eq!(ArmRefusal::NoLink.to_string(), "Arming denied: no ground station or RC link");
+        // The ground station back: it arms.
+        r.step(hb);
+        assert_eq!(r.core.arm(r.t_us), Ok(()), "{frame:?}");
+
+        // An IMU fault: once the descent has disarmed it, arming waits
+        // for the IMU.
+        let mut r = Rig::of(frame, &[]);
+        r.fly(Feed { heartbeat: true, offboard: Some(0.3), ..Feed::default() });
+        let failing = Feed { imu_fails: true, ..hb };
+        r.until(failing, 15.0, |c| !c.armed()).expect("the descent ends in a disarm");
+        drop(events(&mut r));
+        assert_eq!(r.core.arm(r.t_us), Err(ArmRefusal::ImuUnhealthy), "{frame:?}");
+        r.step(failing);
+        assert_stopped(&r, frame, "refused with the IMU failing");
+        assert_eq!(events(&mut r)[0], CoreEvent::ArmRefused(ArmRefusal::ImuUnhealthy), "{frame:?}");
+        r.step(hb);
+        assert_eq!(r.core.arm(r.t_us), Ok(()), "{frame:?}: the IMU back, it arms");
     }
 }

@@ -147,6 +147,13 @@ mod tests {
         assert_eq!(check(&ArmInputs { link_up: false, ..ok() }), Err(ArmRefusal::NoLink));
         assert_eq!(check(&ArmInputs { aligned: false, ..ok() }), Err(ArmRefusal::NotAligned));
         assert_eq!(check(&ArmInputs { tilt_rad: f32::NAN, ..ok() }), Err(ArmRefusal::NotLevel));
+        assert_eq!(check(&ArmInputs { imu_healthy: false, ..ok() }), Err(ArmRefusal::ImuUnhealthy));
+        // The core holds a failsafe only while armed (disarming ends it), so
+        // it never reaches this check with one; the check stands on its own.
+        let in_failsafe = check(&ArmInputs { failsafe: true, ..ok() });
+        assert_eq!(in_failsafe, Err(ArmRefusal::InFailsafe));
+        assert_eq!(std::format!("{}", ArmRefusal::InFailsafe), "Arming denied: failsafe active");
+        assert!(!ArmRefusal::InFailsafe.is_temporary(), "DENIED, not TEMPORARILY_REJECTED");
     }
 
     const GAP: u64 = 500_000;
