@@ -3,13 +3,15 @@
 //! For several values of each timeout the action is not taken two samples
 //! before the timeout and is taken by the first sample after it; the descent
 //! is at the thrust and for the time set; an enable of 0 never triggers; a
-//! failsafe clears only as README's "Safety" says.
+//! failsafe clears only as README's "Safety" says (never on a setpoint older
+//! than the failsafe); the arm and disarm stick gestures take 1 s of holding.
 
 mod support;
 
 use common::param as p;
 use fc::commander::failsafe::FailsafeReason;
-use support::rig::{DT_US, Feed, HOVER, Rig};
+use fc::hal::RcFrame;
+use support::rig::{BOTH, DT_US, Feed, HOVER, Rig};
 
 /// `at` is not two samples before `from + timeout` and by one sample after it.
 fn bracketed(what: &str, from_us: u64, at_us: u64, timeout_s: f32) {
@@ -176,4 +178,88 @@ fn a_failsafe_clears_only_on_a_fresh_setpoint_from_a_working_link() {
     r.until(Feed::default(), 5.0, |c| c.telemetry().failsafe.is_some()).expect("failsafe");
     r.step(rc);
     assert_eq!(r.failsafe(), None, "a fresh RC frame clears it");
+}
+
+#[test]
+fn the_imu_fault_failsafe_clears_only_with_the_imu_back_and_a_fresh_setpoint() {
+    let feed = Feed { heartbeat: true, offboard: Some(IN_AIR), ..Feed::default() };
+    let hb = Feed { heartbeat: true, ..Feed::default() };
+
+    // Setpoints go on through the fault: while the IMU fails they do not
+    // clear it; the first sample with the IMU back does, and the vehicle
+    // flies the setpoint again instead of the descent.
+    let mut r = Rig::new(&[]);
+    r.fly(feed);
+    let failing = Feed { imu_fails: true, ..feed };
+    r.until(failing, 1.0, |c| c.telemetry().failsafe.is_some()).expect("IMU fault");
+    for _ in 0..50 {
+        r.step(failing);
+        assert_eq!(r.failsafe(), Some(FailsafeReason::ImuFault), "fresh setpoints, the IMU still failing");
+    }
+    r.step(feed);
+    assert_eq!(r.failsafe(), None, "the IMU back and a setpoint newer than the failsafe");
+    assert!(r.core.armed() && r.core.telemetry().setpoint.thrust == IN_AIR);
+
+    // Setpoints stopped as the IMU failed: the IMU back within COM_OF_LOSS_T
+    // of the last one (so no setpoint loss either) does not clear it, the
+    // last setpoint being older than the failsafe; a fresh one does.
+    let mut r = Rig::new(&[]);
+    r.fly(feed);
+    let last_setpoint = r.t_us;
+    r.until(Feed { imu_fails: true, ..hb }, 1.0, |c| c.telemetry().failsafe.is_some()).expect("IMU fault");
+    for _ in 0..20 {
+        r.step(hb);
+        assert_eq!(r.failsafe(), Some(FailsafeReason::ImuFault), "the IMU back, no setpoint since the fault");
+        assert!((r.core.telemetry().setpoint.thrust - 0.85 * HOVER).abs() < 1e-6, "still descending");
+    }
+    assert!(r.t_us - last_setpoint < 1_000_000, "within COM_OF_LOSS_T of the last setpoint");
+    r.step(feed);
+    assert_eq!(r.failsafe(), None, "a fresh setpoint clears it");
+    assert!(r.core.armed());
+}
+
+#[test]
+fn a_setpoint_older_than_the_ground_station_loss_does_not_clear_it() {
+    // Heartbeats stop; setpoints go on until 50 ms before the failsafe.
+    let mut r = Rig::new(&[(p::FS_GCS_TIMEOUT, 1.0)]);
+    r.fly(Feed { heartbeat: true, offboard: Some(IN_AIR), ..Feed::default() });
+    for _ in 0..95 {
+        r.step(Feed { offboard: Some(IN_AIR), ..Feed::default() });
+    }
+    assert_eq!(r.failsafe(), None);
+    r.until(Feed::default(), 1.0, |c| c.telemetry().failsafe.is_some()).expect("ground station loss");
+    assert_eq!(r.failsafe(), Some(FailsafeReason::GcsLoss));
+    // Heartbeats back, the last setpoint still within COM_OF_LOSS_T but
+    // older than the failsafe: not cleared.
+    let hb = Feed { heartbeat: true, ..Feed::default() };
+    for _ in 0..20 {
+        r.step(hb);
+        assert_eq!(r.failsafe(), Some(FailsafeReason::GcsLoss), "heartbeats and an old setpoint");
+    }
+    r.step(Feed { heartbeat: true, offboard: Some(IN_AIR), ..Feed::default() });
+    assert_eq!(r.failsafe(), None, "heartbeats and a fresh setpoint clear it");
+}
+
+#[test]
+fn the_stick_gestures_arm_and_disarm_after_1_s_held() {
+    let yaw = |us: u16| RcFrame { pulses_us: [1500, 1500, 1000, us, 1500, 1500] };
+    for frame in BOTH {
+        let mut r = Rig::of(frame, &[]);
+        // The sticks centred first: the link is up and nothing is held.
+        for _ in 0..10 {
+            r.step(Feed { rc: Some(yaw(1500)), ..Feed::default() });
+        }
+        // Throttle low, yaw right from the next sample on.
+        let held = r.t_us + DT_US;
+        let armed = r.until(Feed { rc: Some(yaw(2000)), ..Feed::default() }, 3.0, |c| c.armed()).expect("arms");
+        bracketed(&format!("{frame:?} arm gesture"), held, armed, 1.0);
+        for _ in 0..10 {
+            r.step(Feed { rc: Some(yaw(1500)), ..Feed::default() });
+        }
+        let held = r.t_us + DT_US;
+        let off = r.until(Feed { rc: Some(yaw(1000)), ..Feed::default() }, 3.0, |c| !c.armed()).expect("disarms");
+        bracketed(&format!("{frame:?} disarm gesture"), held, off, 1.0);
+        let pulses = r.core.telemetry().outputs.esc_pulse_us;
+        assert!(pulses.iter().all(|&p| p <= 1000), "{frame:?}: motors stopped {pulses:?}");
+    }
 }
