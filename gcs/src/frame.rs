@@ -56,16 +56,19 @@ pub fn name_of(message_id: u32) -> &'static str {
     lookup(message_id).map_or("UNKNOWN", |d| d.1)
 }
 
-/// `(system, component)` a frame is addressed to, 0 meaning everyone: only
-/// a message with target fields is decoded for it.
-pub fn target_of(version: MavlinkVersion, message_id: u32, payload: &[u8]) -> (u8, u8) {
+/// The message of a frame that has target fields, decoded (`None` for a
+/// message without them, outside the dialect, or malformed): what routing
+/// needs, and the consumers get it without decoding again.
+pub fn targeted_message(version: MavlinkVersion, message_id: u32, payload: &[u8]) -> Option<MavMessage> {
     if !lookup(message_id).is_some_and(|d| d.2) {
-        return (0, 0);
+        return None;
     }
-    match MavMessage::parse(version, message_id, payload) {
-        Ok(m) => (m.target_system_id().unwrap_or(0), m.target_component_id().unwrap_or(0)),
-        Err(_) => (0, 0),
-    }
+    MavMessage::parse(version, message_id, payload).ok()
+}
+
+/// `(system, component)` a message is addressed to; 0 means everyone.
+pub fn target_of(m: Option<&MavMessage>) -> (u8, u8) {
+    m.map_or((0, 0), |m| (m.target_system_id().unwrap_or(0), m.target_component_id().unwrap_or(0)))
 }
 
 /// A checked frame's header, kept beside its bytes where no [`Frame`] is made.
@@ -97,6 +100,17 @@ impl Frame {
 
     /// A frame of `raw` bytes with header `h`, from `source`.
     pub fn from_parts(raw: Vec<u8>, h: Header, source: crate::router::EndpointId, received: SystemTime) -> Self {
+        Self::with_message(raw, h, source, received, None)
+    }
+
+    /// [`Self::from_parts`] with its message already decoded.
+    pub fn with_message(
+        raw: Vec<u8>,
+        h: Header,
+        source: crate::router::EndpointId,
+        received: SystemTime,
+        message: Option<MavMessage>,
+    ) -> Self {
         Self {
             raw,
             version: h.version,
@@ -104,7 +118,10 @@ impl Frame {
             system_id: h.system_id,
             component_id: h.component_id,
             message_id: h.message_id,
-            message: OnceLock::new(),
+            message: match message {
+                Some(m) => OnceLock::from(Some(m)),
+                None => OnceLock::new(),
+            },
             received,
             source,
             json: OnceLock::new(),
@@ -168,10 +185,7 @@ impl Frame {
         if !lookup(self.message_id).is_some_and(|d| d.2) {
             return (0, 0);
         }
-        match self.message() {
-            Some(m) => (m.target_system_id().unwrap_or(0), m.target_component_id().unwrap_or(0)),
-            None => (0, 0),
-        }
+        target_of(self.message())
     }
 
     /// The decoded message as JSON (`None` outside the dialect). A message

@@ -310,6 +310,8 @@ struct Slot {
     received: SystemTime,
     /// Frames that entered as [`Frame`]s (the station's own, serial, TCP) stay that one.
     whole: Option<Arc<Frame>>,
+    /// The message, where routing decoded it (one with target fields).
+    message: Option<mavlink::dialects::common::MavMessage>,
 }
 
 impl Batch {
@@ -330,8 +332,13 @@ impl Batch {
     pub fn push(&mut self, raw: &[u8], header: Header, source: EndpointId, received: SystemTime) -> usize {
         let start = self.bytes.len();
         self.bytes.extend_from_slice(raw);
-        self.slots.push(Slot { start, len: raw.len(), header, source, received, whole: None });
+        self.slots.push(Slot { start, len: raw.len(), header, source, received, whole: None, message: None });
         start
+    }
+
+    /// Keep frame `i`'s decoded message for its consumers.
+    pub fn set_message(&mut self, i: usize, message: mavlink::dialects::common::MavMessage) {
+        self.slots[i].message = Some(message);
     }
 
     /// Add a frame that is already a [`Frame`].
@@ -353,7 +360,7 @@ impl Batch {
         s.whole
             .get_or_insert_with(|| {
                 let raw = self.bytes[s.start..s.start + s.len].to_vec();
-                Arc::new(Frame::from_parts(raw, s.header, s.source, s.received))
+                Arc::new(Frame::with_message(raw, s.header, s.source, s.received, s.message.take()))
             })
             .clone()
     }

@@ -192,7 +192,11 @@ impl Plane {
         let raw = &self.batch.bytes()[start..start + len];
         let payload_at = if header.version == mavlink::MavlinkVersion::V2 { 10 } else { 6 };
         let payload = raw.get(payload_at..payload_at + raw.get(1).copied().unwrap_or(0) as usize).unwrap_or(&[]);
-        let (target, _) = crate::frame::target_of(header.version, header.message_id, payload);
+        let message = crate::frame::targeted_message(header.version, header.message_id, payload);
+        let (target, _) = crate::frame::target_of(message.as_ref());
+        if let Some(m) = message {
+            self.batch.set_message(slot, m);
+        }
         self.table.destinations_of(route, target, &self.ids, &mut self.dest);
         let mut whole: Option<Arc<crate::frame::Frame>> = None;
         for (ep, peers) in self.dest.drain(..) {
@@ -378,6 +382,16 @@ mod tests {
         }
         assert_eq!(seen, n + 2);
         assert!(batches < n / 4, "{batches} hand-overs for {n} frames: not batched");
+
+        // A frame with a target is decoded once, by routing: its consumers get the message.
+        let req =
+            m::MavMessage::PARAM_REQUEST_LIST(m::PARAM_REQUEST_LIST_DATA { target_system: 1, target_component: 1 });
+        ground.send_to(&raw(255, 1, req), gcs_at).unwrap();
+        assert_eq!(take(&vehicle, 1).first().map(|g| g.0), Some(21), "PARAM_REQUEST_LIST reached the vehicle");
+        let mut b = outlet_rx.rx.blocking_recv().expect("the routing thread runs");
+        let f = b.frame(0);
+        assert_eq!(f.name(), "PARAM_REQUEST_LIST");
+        assert!(f.is_decoded(), "the consumers would decode it a second time");
 
         // A frame of the station's own, addressed to the vehicle, goes to it and nowhere else.
         let cmd = m::MavMessage::COMMAND_LONG(m::COMMAND_LONG_DATA {
