@@ -222,8 +222,7 @@ mod tests {
     #[test]
     fn the_closed_loops_are_stable_at_every_design_point_in_both_designs() {
         let af = TiltAirframe::quad_tilt();
-        let pts = crate::design::trim::table_1(&af, crate::design::trim::RHO1).unwrap();
-        for t in pts {
+        for t in crate::design::trim::quad_tilt_table_1() {
             let pt = DesignPoint {
                 theta0_rad: t.theta0_rad,
                 phi0_rad: t.phi0_rad,

@@ -197,6 +197,25 @@ pub fn table_1(af: &TiltAirframe, rho1: f64) -> Result<Vec<Trim>, TrimError> {
     TABLE_1_DEG.iter().map(|&(th, ph)| trim(af, th.to_radians(), ph.to_radians(), rho1)).collect()
 }
 
+/// Table 1 of the quad-tilt airframe at [`RHO1`], solved once per test
+/// binary: 729 COBYLA runs, the bulk of the tests' time if each test ran them.
+#[cfg(test)]
+pub(crate) fn quad_tilt_table_1() -> &'static [Trim] {
+    static TABLE: std::sync::OnceLock<Vec<Trim>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| table_1(&TiltAirframe::quad_tilt(), RHO1).expect("Table 1 has an equilibrium at every point"))
+}
+
+/// The row of [`quad_tilt_table_1`] at `(theta_0, phi_0)` in degrees.
+#[cfg(test)]
+pub(crate) fn quad_tilt_row(theta0_deg: f64, phi0_deg: f64) -> &'static Trim {
+    quad_tilt_table_1()
+        .iter()
+        .find(|t| {
+            (t.theta0_rad.to_degrees() - theta0_deg).abs() < 1e-9 && (t.phi0_rad.to_degrees() - phi0_deg).abs() < 1e-9
+        })
+        .expect("a point of Table 1")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -220,11 +239,11 @@ mod tests {
 
     #[test]
     fn the_printed_corner_rows_3_and_7_are_the_global_optima() {
-        let af = TiltAirframe::quad_tilt();
-        let row3 = trim(&af, (-45f64).to_radians(), 45f64.to_radians(), RHO1).unwrap();
-        assert!(close(&row3, [338.4, -289.5, 114.6, -101.8], [76.6, 69.6, -2.4, -3.3], 0.3, 0.1), "{row3:?}");
-        let row7 = trim(&af, 45f64.to_radians(), (-45f64).to_radians(), RHO1).unwrap();
-        assert!(close(&row7, [114.6, -101.7, 338.4, -289.5], [-2.4, -3.3, 76.6, 69.6], 0.3, 0.1), "{row7:?}");
+        // trim() at (-45, 45) and (45, -45), as table_1 solves them.
+        let row3 = quad_tilt_row(-45.0, 45.0);
+        assert!(close(row3, [338.4, -289.5, 114.6, -101.8], [76.6, 69.6, -2.4, -3.3], 0.3, 0.1), "{row3:?}");
+        let row7 = quad_tilt_row(45.0, -45.0);
+        assert!(close(row7, [114.6, -101.7, 338.4, -289.5], [-2.4, -3.3, 76.6, 69.6], 0.3, 0.1), "{row7:?}");
     }
 
     #[test]
@@ -234,11 +253,11 @@ mod tests {
             (-45.0f64, -45.0f64, [274.8, -188.9, 214.3, -244.2], [80.0, -35.0, -54.8, 80.0]),
             (45.0, 45.0, [214.3, -101.8, 274.8, -289.5], [-54.8, 3.3, 80.0, -69.6]),
         ] {
-            let (th, ph) = (th.to_radians(), ph.to_radians());
             // Started at the printed row, COBYLA stays there: a local optimum.
-            let local = trim_from(&af, th, ph, RHO1, (w, deg(a))).unwrap();
+            let local = trim_from(&af, th.to_radians(), ph.to_radians(), RHO1, (w, deg(a))).unwrap();
             assert!(local.residual < FEASIBLE && close(&local, w, a, 0.5, 0.2), "{local:?}");
-            let global = trim(&af, th, ph, RHO1).unwrap();
+            // What trim() finds from its 81 starts.
+            let global = quad_tilt_row(th, ph);
             assert!(global.cost < 0.9 * local.cost, "global {} vs printed {}", global.cost, local.cost);
             assert!((global.cost - 3.49066e6).abs() < 0.001e6, "{global:?}");
         }
@@ -247,14 +266,8 @@ mod tests {
     #[test]
     fn mirrored_attitudes_have_mirrored_equilibria_of_equal_cost() {
         let af = TiltAirframe::quad_tilt();
-        let rows = table_1(&af, RHO1).unwrap();
-        let at = |th: f64, ph: f64| {
-            rows.iter()
-                .find(|t| (t.theta0_rad.to_degrees() - th).abs() < 1e-9 && (t.phi0_rad.to_degrees() - ph).abs() < 1e-9)
-                .unwrap()
-        };
         for &(th, ph) in &TABLE_1_DEG {
-            let t = at(th, ph);
+            let t = quad_tilt_row(th, ph);
             assert!(t.residual < FEASIBLE, "{t:?}");
             // Symmetry A of the balance equations: theta -> -theta maps
             // rotors 1, 3 to themselves with their tilts negated, and swaps
@@ -269,14 +282,14 @@ mod tests {
                 "the mirror of ({th}, {ph}) does not balance at ({}, {ph}): {r:?}",
                 -th
             );
-            let m = at(-th, ph);
+            let m = quad_tilt_row(-th, ph);
             assert!((m.cost - t.cost).abs() < 1e-4 * t.cost, "({th},{ph}) J={} vs ({},{ph}) J={}", t.cost, -th, m.cost);
             // Symmetry B (a half turn in yaw): (theta, phi) -> (-theta, -phi), rotor i takes rotor i+2's inputs.
-            let b = at(-th, -ph);
+            let b = quad_tilt_row(-th, -ph);
             assert!((b.cost - t.cost).abs() < 1e-4 * t.cost);
         }
         // The edge rows: each is one of two mirror-image optima; the printed one or its twin.
-        let row2 = at(-45.0, 0.0);
+        let row2 = quad_tilt_row(-45.0, 0.0);
         assert!(
             close(row2, [167.7, -193.5, 335.9, -136.2], [5.4, 0.0, -75.6, 0.0], 0.3, 0.1)
                 || close(row2, [335.8, -193.4, 167.6, -136.1], [75.6, 0.0, -5.4, 0.0], 0.3, 0.1),
