@@ -388,7 +388,8 @@ mod tests {
     #[test]
     fn both_document_scenarios_settle_within_5_s_without_chatter_with_yaw_free() {
         let af = TiltAirframe::quad_tilt();
-        let table = gain_table(&af).unwrap();
+        // The shipped design, the table the vehicle flies (checked against a fresh design above).
+        let table = gain_table_from_json(SHIPPED_GAIN_TABLE).unwrap();
         for sc in &SCENARIOS {
             let f = fly(af, &table, sc, Switching::HYSTERESIS).unwrap();
             for axis in 0..2 {

@@ -490,6 +490,13 @@ pub fn fly_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sitl::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
+
+    /// The inner loop's table: the shipped design (a test of its own checks
+    /// it against a fresh one), so the flights need not run the trim.
+    fn table() -> Vec<GainSet> {
+        gain_table_from_json(SHIPPED_GAIN_TABLE).unwrap()
+    }
 
     fn check_constraints(f: &MpcFlight) {
         let l = f.limits;
@@ -513,7 +520,7 @@ mod tests {
     #[test]
     fn the_mpc_holds_position_against_a_constant_wind_and_respects_its_constraints() {
         let af = TiltAirframe::quad_tilt();
-        let table = gain_table(&af).unwrap();
+        let table = table();
         let f = fly_with(af, &table, MpcScenario::HOVER, 10.0, 5.0, Start::Shifted).unwrap();
         check_constraints(&f);
         assert!(f.max_error_m < 0.05, "held within {} m", f.max_error_m);
@@ -535,7 +542,7 @@ mod tests {
     #[test]
     fn the_mpc_flies_a_figure_eight_at_constant_altitude() {
         let af = TiltAirframe::quad_tilt();
-        let table = gain_table(&af).unwrap();
+        let table = table();
         let f = fly_with(af, &table, MpcScenario::EIGHT, 24.0, 6.0, Start::Shifted).unwrap();
         check_constraints(&f);
         assert!(f.rms_error_m < 0.1, "RMS {} m", f.rms_error_m);
@@ -551,7 +558,7 @@ mod tests {
     #[test]
     fn the_shifted_warm_start_finds_the_same_plan_in_fewer_iterations() {
         let af = TiltAirframe::quad_tilt();
-        let table = gain_table(&af).unwrap();
+        let table = table();
         let warm = fly_with(af, &table, MpcScenario::EIGHT, 6.0, 2.0, Start::Shifted).unwrap();
         let cold = fly_with(af, &table, MpcScenario::EIGHT, 6.0, 2.0, Start::Cold).unwrap();
         let mean = |f: &MpcFlight| f.stats.iter().map(|s| s.iterations as f64).sum::<f64>() / f.stats.len() as f64;
