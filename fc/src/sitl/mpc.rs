@@ -20,15 +20,15 @@
 //! every step changes only its linear cost and bounds. Each solve is
 //! warm-started from the last plan shifted by one step (states, inputs and
 //! the constraints' multipliers), the usual start of a receding horizon;
-//! [`Start::Cold`] starts from zero, for comparison. Solve time and
-//! iterations are kept.
+//! [`Start::Cold`] starts from zero, for comparison. Solve time, iterations
+//! and whether OSQP converged and polished the plan are kept.
 use super::fly_tilt::{controller_state, gain_table};
 use crate::control::scheduled::{GainSet, ScheduledLqr, Switching};
 use common::design::zoh::zoh;
 use common::frame::frd_from_zup;
 use common::matrix::Mat;
 use common::plant::tiltrotor::{ROTOR_SPIN, TiltAirframe, TiltPlant, TiltState};
-use osqp::{CscMatrix, Problem, Settings, Status};
+use osqp::{CscMatrix, PolishStatus, Problem, Settings, Status};
 use std::time::Duration;
 
 const NX: usize = 6;
@@ -106,6 +106,12 @@ pub enum Start {
 pub struct SolveStats {
     pub time: Duration,
     pub iterations: u32,
+    /// OSQP reported `Solved` (residuals within `eps_abs`, `eps_rel`), not
+    /// `SolvedInaccurate` (stopped short, its answer accepted all the same).
+    pub converged: bool,
+    /// Polishing succeeded: the plan solves the KKT system of the active
+    /// set ADMM found, so bounds it touches are met exactly.
+    pub polished: bool,
 }
 
 /// The MPC.
@@ -317,6 +323,7 @@ impl Mpc {
         let status = self.solver.solve();
         let time = t0.elapsed();
         let iterations = status.iter();
+        let converged = matches!(status, Status::Solved(_));
         let sol = match status {
             Status::Solved(sol) | Status::SolvedInaccurate(sol) => sol,
             Status::MaxIterationsReached(_) => return Err("MPC QP not solved: iteration limit".into()),
@@ -325,7 +332,8 @@ impl Mpc {
             }
             _ => return Err("MPC QP not solved".into()),
         };
-        self.stats.push(SolveStats { time, iterations });
+        let polished = sol.polish_status() == PolishStatus::Successful;
+        self.stats.push(SolveStats { time, iterations, converged, polished });
         let z = sol.x();
         self.last = Some((z.to_vec(), sol.y().to_vec()));
         let u: [f64; NU] = core::array::from_fn(|j| z[u_index(0, j)]);
@@ -348,11 +356,16 @@ pub enum MpcScenario {
     HoverInWind { force_ned_n: [f64; 3] },
     /// A figure-eight of `amplitude_m` north (half east) per `period_s`.
     FigureEight { amplitude_m: f64, period_s: f64 },
+    /// Go to `position_ned_m` from the start (a step at t = 0) and hold it.
+    Step { position_ned_m: [f64; 3] },
 }
 
 impl MpcScenario {
     pub const HOVER: Self = Self::HoverInWind { force_ned_n: [1.0, -0.6, 0.0] };
     pub const EIGHT: Self = Self::FigureEight { amplitude_m: 2.0, period_s: 12.0 };
+    /// Six metres north, six east and two up at once: far enough that the
+    /// tilts and the collective spend most of the move on their bounds.
+    pub const STEP: Self = Self::Step { position_ned_m: [6.0, 6.0, -2.0] };
 
     /// Position and velocity (NED, relative to the start) at `t`.
     pub fn reference(&self, t: f64) -> Reference {
@@ -364,6 +377,7 @@ impl MpcScenario {
                 let (s2, c2) = (2.0 * w * t).sin_cos();
                 [a * s1, 0.5 * a * s2, 0.0, a * w * c1, a * w * c2, 0.0]
             }
+            Self::Step { position_ned_m: [n, e, d] } => [n, e, d, 0.0, 0.0, 0.0],
         }
     }
 }
@@ -492,6 +506,9 @@ mod tests {
     use super::*;
     use crate::sitl::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
 
+    /// How far past a bound an input may be: OSQP's tolerance, scaled.
+    const TOL: f64 = 1e-3;
+
     /// The inner loop's table: the shipped design (a test of its own checks
     /// it against a fresh one), so the flights need not run the trim.
     fn table() -> Vec<GainSet> {
@@ -501,18 +518,17 @@ mod tests {
     fn check_constraints(f: &MpcFlight) {
         let l = f.limits;
         let mut prev = [0.0; NU];
-        let tol = 1e-3; // OSQP's tolerance, scaled
         for u in &f.inputs {
-            assert!(u[0].abs() <= l.tilt_rad + tol && u[1].abs() <= l.tilt_rad + tol, "tilt bound: {u:?}");
+            assert!(u[0].abs() <= l.tilt_rad + TOL && u[1].abs() <= l.tilt_rad + TOL, "tilt bound: {u:?}");
             assert!(
-                u[2] >= l.collective_rad_s.0 - tol && u[2] <= l.collective_rad_s.1 + tol,
+                u[2] >= l.collective_rad_s.0 - TOL && u[2] <= l.collective_rad_s.1 + TOL,
                 "collective bound: {u:?}"
             );
             assert!(
-                (u[0] - prev[0]).abs() <= l.tilt_rate_rad + tol && (u[1] - prev[1]).abs() <= l.tilt_rate_rad + tol,
+                (u[0] - prev[0]).abs() <= l.tilt_rate_rad + TOL && (u[1] - prev[1]).abs() <= l.tilt_rate_rad + TOL,
                 "tilt rate: {prev:?} -> {u:?}"
             );
-            assert!((u[2] - prev[2]).abs() <= l.collective_rate_rad_s + tol, "collective rate");
+            assert!((u[2] - prev[2]).abs() <= l.collective_rate_rad_s + TOL, "collective rate");
             prev = *u;
         }
     }
@@ -552,7 +568,112 @@ mod tests {
         let north = f.samples.iter().map(|s| s.position_ned_m[0]).fold(f64::MIN, f64::max);
         let south = f.samples.iter().map(|s| s.position_ned_m[0]).fold(f64::MAX, f64::min);
         assert!(north > 1.8 && south < -1.8, "{south}..{north}");
-        assert!(f.stats.iter().all(|s| s.iterations < 4000));
+        // Every plan met OSQP's tolerance (none stopped short and was taken
+        // all the same) and was polished: the inputs checked above are the
+        // QP's optimum on its active set, not an ADMM iterate near it.
+        assert!(f.stats.iter().all(|s| s.converged && s.polished), "{:?}", f.stats.iter().find(|s| !s.polished));
+    }
+
+    /// The longest run of consecutive `true`.
+    fn longest_run(xs: impl IntoIterator<Item = bool>) -> usize {
+        xs.into_iter().fold((0, 0), |(run, best), x| if x { (run + 1, best.max(run + 1)) } else { (0, best) }).1
+    }
+
+    /// On a bound of size `bound` (either sign), to OSQP's tolerance:
+    /// absolute for bounds below one, relative above.
+    fn at_bound(x: f64, bound: f64) -> bool {
+        x.abs() >= bound - TOL * bound.max(1.0)
+    }
+
+    #[test]
+    fn a_large_step_rides_the_tilt_and_rate_bounds_and_still_arrives() {
+        let af = TiltAirframe::quad_tilt();
+        let f = fly_with(af, &table(), MpcScenario::STEP, 6.0, 5.0, Start::Shifted).unwrap();
+        let l = f.limits;
+        check_constraints(&f);
+        // Every plan met OSQP's tolerance. (Not all are polished: with the
+        // collective on a bound too, polishing sometimes misses the active set.)
+        assert!(f.stats.iter().all(|s| s.converged));
+        // Rates as the rate rows see them: against the input in force, zero at the start.
+        let rates: Vec<[f64; NU]> = f
+            .inputs
+            .iter()
+            .scan([0.0; NU], |prev, u| {
+                let d = core::array::from_fn(|j| u[j] - prev[j]);
+                *prev = *u;
+                Some(d)
+            })
+            .collect();
+        for j in 0..2 {
+            // Accelerating and braking at 30 deg: over half a second on the tilt bound.
+            let on_tilt = longest_run(f.inputs.iter().map(|u| at_bound(u[j], l.tilt_rad)));
+            assert!(on_tilt >= 10, "axis {j}: {on_tilt} samples on the tilt bound");
+            // Reversing from +30 to -30 deg at 6 rad/s: several samples on the rate bound.
+            let on_rate = longest_run(rates.iter().map(|d| at_bound(d[j], l.tilt_rate_rad)));
+            assert!(on_rate >= 3, "axis {j}: {on_rate} samples on the tilt-rate bound");
+        }
+        // The climb: the collective ramps up at its rate bound.
+        let on_rate = longest_run(rates.iter().map(|d| at_bound(d[2], l.collective_rate_rad_s)));
+        assert!(on_rate >= 4, "{on_rate} samples on the collective-rate bound");
+        // And it still arrives: within 2 cm of the point from 5 s on, in all
+        // three axes, with an overshoot under 10 % of the step.
+        let [n, e, d] = [6.0, 6.0, -2.0];
+        assert!(f.max_error_m < 0.02, "horizontal error {} m after 5 s", f.max_error_m);
+        for s in f.samples.iter().filter(|s| s.time_s >= 5.0) {
+            assert!((s.position_ned_m[2] - d).abs() < 0.02, "{s:?}");
+        }
+        let past =
+            |i: usize, to: f64| f.samples.iter().map(|s| (s.position_ned_m[i] - to) * to.signum()).fold(0.0, f64::max);
+        assert!(
+            past(0, n) < 0.6 && past(1, e) < 0.6 && past(2, d) < 0.2,
+            "overshoot {} {} {} m",
+            past(0, n),
+            past(1, e),
+            past(2, d)
+        );
+        // The tilts move it, not the body: level within 5 deg throughout.
+        for s in &f.samples {
+            assert!(
+                s.attitude_frd_rad[0].abs() < 5f64.to_radians() && s.attitude_frd_rad[1].abs() < 5f64.to_radians(),
+                "{s:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn without_its_bounds_the_first_plan_of_the_step_would_exceed_them() {
+        let af = TiltAirframe::quad_tilt();
+        let l = MpcLimits::default_for(&af);
+        let refs: [Reference; HORIZON] = core::array::from_fn(|k| MpcScenario::STEP.reference((k + 1) as f64 * MPC_TS));
+        let plan = |mpc: &Mpc| -> Vec<[f64; NU]> {
+            let z = &mpc.last.as_ref().unwrap().0;
+            (0..HORIZON).map(|k| core::array::from_fn(|j| z[u_index(k, j)])).collect()
+        };
+        // Bounds so wide that none is active: the unconstrained optimum.
+        let wide =
+            MpcLimits { tilt_rad: 1e3, collective_rad_s: (-1e5, 1e5), tilt_rate_rad: 1e3, collective_rate_rad_s: 1e5 };
+        let mut free = Mpc::new(&af, wide, Start::Shifted).unwrap();
+        let u = free.step(&[0.0; NX], &refs).unwrap();
+        let free_plan = plan(&free);
+        let peak = free_plan.iter().map(|u| u[0].abs().max(u[1].abs())).fold(0.0, f64::max);
+        // From rest it would jump past the 6 rad/s rate at once, past 30 deg over the horizon,
+        // and spin the rotors up faster than the collective rate allows.
+        assert!(u[0] > 2.0 * l.tilt_rate_rad && u[1] > 2.0 * l.tilt_rate_rad, "{u:?}");
+        assert!(peak > 2.0 * l.tilt_rad, "peak tilt {peak} rad");
+        assert!(u[2] > 2.0 * l.collective_rate_rad_s, "{u:?}");
+        // With the bounds, the first input sits on the rate bounds, the rest of the
+        // plan on the tilt bound, and their multipliers are positive: each bound
+        // holds the plan back (relaxing it would lower the cost).
+        let mut bounded = Mpc::new(&af, l, Start::Shifted).unwrap();
+        let u = bounded.step(&[0.0; NX], &refs).unwrap();
+        assert!(at_bound(u[0], l.tilt_rate_rad) && at_bound(u[1], l.tilt_rate_rad), "{u:?}");
+        assert!(at_bound(u[2], l.collective_rate_rad_s), "{u:?}");
+        assert!(plan(&bounded)[1..5].iter().all(|u| at_bound(u[0], l.tilt_rad) && at_bound(u[1], l.tilt_rad)));
+        let y = &bounded.last.as_ref().unwrap().1;
+        let rate_row = |k: usize, j: usize| y[N_DYN + N_BOX + k * NU + j];
+        let tilt_row = |k: usize, j: usize| y[N_DYN + k * NU + j];
+        assert!(rate_row(0, 0) > 0.0 && rate_row(0, 1) > 0.0 && rate_row(0, 2) > 0.0);
+        assert!(tilt_row(1, 0) > 0.0 && tilt_row(1, 1) > 0.0);
     }
 
     #[test]
