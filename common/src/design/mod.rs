@@ -15,6 +15,7 @@
 pub mod attitude;
 pub mod bryson;
 pub mod ctrb;
+#[cfg(feature = "std")]
 pub mod predict;
 pub mod riccati;
 pub mod scheduled;
