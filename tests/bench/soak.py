@@ -23,7 +23,7 @@ The setup, all on 127.0.0.1:
     filter, an HTTP poller (vehicle, link and attitude at 10 Hz), and a
     record of 1000 samples at 0.01 s started every minute.
 
-It prints gcs's memory (RSS) at start and end, the load frames lost, the
+It prints gcs's memory (RSS) at start, each minute and at the end, the load frames lost, the
 vehicle's ATTITUDE frames lost at the pymavlink client (from their sequence
 numbers), the MAVSDK attitude rate, WebSocket frames and lag notes, HTTP
 errors and the slowest answer, each record's sequence gaps, and gcs's CPU.
@@ -286,6 +286,7 @@ def main():
             w.start()
         http_errors, slowest, polls, records = 0, 0.0, 0, []
         next_record = time.monotonic() + 5
+        rss_each_minute, next_rss = [], t0 + 60
         while time.monotonic() - t0 < seconds:
             for path in ("/vehicle", "/link", "/attitude"):
                 started = time.monotonic()
@@ -295,6 +296,9 @@ def main():
                     http_errors += 1
                 slowest = max(slowest, time.monotonic() - started)
                 polls += 1
+            if time.monotonic() >= next_rss:
+                rss_each_minute.append(round(rss_mib(g.proc.pid), 1))
+                next_rss += 60
             if time.monotonic() >= next_record:
                 try:
                     records.append(g.api("POST", "/records", {"samples": 1000, "period_s": 0.01})["id"])
@@ -326,6 +330,7 @@ def main():
     print(f"soak: {args.minutes:g} min, {sent.value} load frames at {sent.value / seconds:.0f} msg/s, "
           f"eight clients")
     print(f"  gcs RSS: {rss0:.1f} MiB at start, {rss1:.1f} MiB at end; CPU {(cpu1 - cpu0) / (t1 - t0):.2f} core")
+    print(f"  gcs RSS each minute (MiB): {rss_each_minute}")
     print(f"  load frames lost: {lost} of {sent.value} ({100 * lost / max(sent.value, 1):.4f} %)")
     att_lost, att_want = gs.lost()
     print(f"  pymavlink: ATTITUDE lost {att_lost} of {att_want}")
