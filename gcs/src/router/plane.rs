@@ -29,6 +29,8 @@ pub const REST: Duration = Duration::from_micros(200);
 /// between endpoints under a flood).
 const RECV_BATCH: usize = 32;
 const RECV_CALLS: usize = 4;
+/// Frames taken from the inlet per turn.
+const INLET_BATCH: usize = 4096;
 /// Peers of UDP servers are swept for silence this often.
 const SWEEP_EVERY: Duration = Duration::from_millis(250);
 
@@ -100,10 +102,15 @@ impl Plane {
             .collect();
         let mut last_publish = Instant::now();
         let mut next_sweep = last_publish + SWEEP_EVERY;
+        // More queued on the inlet than one turn takes: the next turn goes on without a wake-up.
+        let mut inlet_left = false;
         loop {
             let now = Instant::now();
-            let timeout =
-                if self.batch.is_empty() { next_sweep.saturating_duration_since(now) } else { Duration::ZERO };
+            let timeout = if self.batch.is_empty() && !inlet_left {
+                next_sweep.saturating_duration_since(now)
+            } else {
+                Duration::ZERO
+            };
             // SAFETY: `fds` is a live array of pollfd of the length given.
             let ready = unsafe { libc::poll(fds.as_mut_ptr(), fds.len() as _, timeout.as_millis().min(1000) as _) };
             let now = Instant::now();
@@ -116,11 +123,12 @@ impl Plane {
                     }
                 }
                 if fds.len() > udp.len() && fds[udp.len()].revents != 0 {
-                    self.inlet.drain(&mut inbound, 4096);
+                    inlet_left = true;
                 }
             }
-            if self.inlet.wake_fd().is_none() {
-                self.inlet.drain(&mut inbound, 4096);
+            if inlet_left || self.inlet.wake_fd().is_none() {
+                self.inlet.drain(&mut inbound, INLET_BATCH);
+                inlet_left = inbound.len() == INLET_BATCH;
             }
             busy |= !inbound.is_empty();
             for Inbound { route, frame } in inbound.drain(..) {
@@ -335,6 +343,29 @@ mod tests {
             got.push((u32::from_le_bytes([d[7], d[8], d[9], 0]), d.to_vec()));
         }
         got
+    }
+
+    #[test]
+    fn frames_queued_past_one_turns_take_are_all_routed_without_another_wake_up() {
+        let (inlet, inlet_rx) = Inlet::new(3 * INLET_BATCH).unwrap();
+        let (outlet, mut outlet_rx) = Outlet::new(1 << 16);
+        let (ep, _) = server(1, &inlet);
+        let n = 2 * INLET_BATCH + 10;
+        let rt = tokio::runtime::Builder::new_current_thread().build().unwrap();
+        rt.block_on(async {
+            for i in 0..n {
+                let hb = m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA::default());
+                let frame = Arc::new(Frame::encode(254, 190, i as u8, hb));
+                assert!(inlet.send(Inbound { route: Route { endpoint: INTERNAL, peer: None }, frame }).await);
+            }
+        });
+        // One wake-up was sent for all of them; the thread starts only now.
+        spawn(vec![ep], inlet_rx, outlet).unwrap();
+        let mut seen = 0;
+        while seen < n {
+            seen += outlet_rx.rx.blocking_recv().expect("the routing thread runs").len();
+        }
+        assert_eq!(seen, n);
     }
 
     #[test]
