@@ -94,6 +94,27 @@ mod tests {
     }
 
     #[test]
+    fn integrators_hold_on_the_axes_the_mixer_could_not_serve() {
+        // A steady small error on every axis: an integrating axis's command
+        // grows from sample to sample, a held one stays. Roll and pitch hold
+        // when the mixer limits roll/pitch or the collective; yaw holds when
+        // it limits yaw or roll/pitch (yaw is given up first).
+        let sp = AttitudeSetpoint { euler_rad: [0.05, 0.05, 0.05], ..AttitudeSetpoint::default() };
+        let x = AttitudeState::default();
+        let growing = |sat: Saturation| {
+            let mut c = CascadedPid::new(cfg());
+            let first = c.step(&sp, &x, &sat, 0.01);
+            let later = (0..20).map(|_| c.step(&sp, &x, &sat, 0.01)).last().unwrap();
+            core::array::from_fn::<bool, 3, _>(|i| (later[i] - first[i]).abs() > 1e-4)
+        };
+        let none = Saturation::default();
+        assert_eq!(growing(none), [true; 3], "unlimited: every axis integrates");
+        assert_eq!(growing(Saturation { roll_pitch: true, ..none }), [false; 3]);
+        assert_eq!(growing(Saturation { collective: true, ..none }), [false, false, true]);
+        assert_eq!(growing(Saturation { yaw: true, ..none }), [true, true, false]);
+    }
+
+    #[test]
     fn derivative_acts_on_measured_rate_only() {
         let mut c = CascadedPid::new(cfg());
         let x = AttitudeState::default();
