@@ -30,19 +30,12 @@ use mavlink::{MavlinkVersion, Message};
 use support::rig::{self, Frame};
 use support::{attitude_target, command, frame, heartbeat};
 
-/// Table 1: (theta_0, phi_0) in degrees, the document's frame (theta > 0
-/// nose down: FRD pitch is -theta; phi is FRD roll).
-const TABLE_1_DEG: [(f32, f32); 9] = [
-    (-45.0, -45.0),
-    (-45.0, 0.0),
-    (-45.0, 45.0),
-    (0.0, -45.0),
-    (0.0, 0.0),
-    (0.0, 45.0),
-    (45.0, -45.0),
-    (45.0, 0.0),
-    (45.0, 45.0),
-];
+/// Table 1's (theta_0, phi_0) in degrees, the document's frame (theta > 0
+/// nose down: FRD pitch is -theta; phi is FRD roll), as the design has it.
+fn table_1_deg(row: usize) -> (f32, f32) {
+    let (theta, phi) = common::design::trim::TABLE_1_DEG[row];
+    (theta as f32, phi as f32)
+}
 
 /// Table 2's alpha_0 (deg) of rotors 1-4, as printed.
 const TABLE_2_TILT_DEG: [[f32; 4]; 9] = [
@@ -112,8 +105,8 @@ const SETS: [(usize, usize, Twin); 9] = [
 fn expected(j: usize) -> ([f32; 4], [f32; 2]) {
     let (set, row, twin) = SETS[j - 1];
     assert_eq!(set, j);
-    let (theta, phi) = TABLE_1_DEG[j - 1];
-    assert_eq!(twin.attitude_deg(TABLE_1_DEG[row - 1]), (theta, phi), "set {j}: row {row}'s {twin:?} is elsewhere");
+    let (theta, phi) = table_1_deg(j - 1);
+    assert_eq!(twin.attitude_deg(table_1_deg(row - 1)), (theta, phi), "set {j}: row {row}'s {twin:?} is elsewhere");
     (twin.tilt_deg(TABLE_2_TILT_DEG[row - 1]), [phi, -theta])
 }
 
