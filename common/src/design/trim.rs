@@ -192,9 +192,16 @@ pub fn trim(af: &TiltAirframe, theta0: f64, phi0: f64, rho1: f64) -> Result<Trim
     best.ok_or(TrimError::Infeasible { best_residual })
 }
 
-/// The nine equilibria of Table 1, in its order.
+/// The nine equilibria of Table 1, in its order. The points are
+/// independent, so each is solved on a thread of its own.
 pub fn table_1(af: &TiltAirframe, rho1: f64) -> Result<Vec<Trim>, TrimError> {
-    TABLE_1_DEG.iter().map(|&(th, ph)| trim(af, th.to_radians(), ph.to_radians(), rho1)).collect()
+    std::thread::scope(|s| {
+        let solving: Vec<_> = TABLE_1_DEG
+            .iter()
+            .map(|&(th, ph)| s.spawn(move || trim(af, th.to_radians(), ph.to_radians(), rho1)))
+            .collect();
+        solving.into_iter().map(|h| h.join().expect("a trim thread panicked")).collect()
+    })
 }
 
 /// Table 1 of the quad-tilt airframe at [`RHO1`], solved once per test

@@ -17,7 +17,7 @@
 //! per scenario and axis with every controller's response.
 
 use super::fly::{controller_index, fly, write_atomic};
-use super::fly_tilt::{SCENARIOS as DOC001, TiltFlight, TiltScenario, fly as fly_tilt, from_built_in, gain_table};
+use super::fly_tilt::{SCENARIOS as DOC001, TiltFlight, TiltScenario, fly as fly_tilt, from_built_in, gain_table_for};
 use super::metrics::{AxisMetrics, Step, axis_metrics};
 use super::scenario::{BUILT_IN, Scenario};
 use crate::control::scheduled::Switching;
@@ -177,7 +177,7 @@ pub fn compare(airframes: &[String], mut tick: impl FnMut(&str)) -> Result<(Vec<
             }
             "quad-tilt" => {
                 let af = TiltAirframe::quad_tilt();
-                let table = gain_table(&af)?;
+                let table = gain_table_for(&af)?;
                 for sc in tilt_scenarios()? {
                     let flights: Vec<(&str, TiltFlight)> = TILT_CONTROLLERS
                         .iter()

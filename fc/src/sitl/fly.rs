@@ -237,7 +237,7 @@ fn run_mpc(args: &FlyArgs) -> Result<Option<String>, String> {
 /// `fly --airframe quad-tilt`: document 001's scenarios, and the built-in
 /// ones it applies to.
 fn run_tilt(args: &FlyArgs) -> Result<String, String> {
-    use super::fly_tilt::{SCENARIOS, fly as fly_tilt, from_built_in, gain_table, to_csv};
+    use super::fly_tilt::{SCENARIOS, fly as fly_tilt, from_built_in, gain_table_for, to_csv};
     use super::scenario::BUILT_IN;
     use crate::control::scheduled::Switching;
     if let Some(text) = run_mpc(args)? {
@@ -265,7 +265,7 @@ fn run_tilt(args: &FlyArgs) -> Result<String, String> {
         return Err("quad-tilt has the controller scheduled-lqr".into());
     }
     let af = common::plant::tiltrotor::TiltAirframe::quad_tilt();
-    let table = gain_table(&af)?;
+    let table = gain_table_for(&af)?;
     let f = fly_tilt(af, &table, scenario, switching)?;
     if let Some(path) = &args.out {
         write_atomic(path, to_csv(&f.samples))?;

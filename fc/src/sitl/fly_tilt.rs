@@ -2,8 +2,9 @@
 //! full model of the thrust-vectoring quad, with yaw free, flown by the
 //! gain-scheduled LQR ([`crate::control::scheduled`]).
 //!
-//! The gain table is designed at start (trim by COBYLA, five-state DLQR at
-//! each of Table 1's points) and handed to the controller as data. The
+//! The gain table is the shipped design for the airframe of model.md, or
+//! designed at start for any other (trim by COBYLA, five-state DLQR at each
+//! of Table 1's points), and handed to the controller as data. The
 //! controller reads the plant's state (the document's setting; this
 //! airframe has no IMU model yet). Angles in the record are the document's
 //! (z up), in degrees.
@@ -141,6 +142,16 @@ pub fn gain_table(af: &TiltAirframe) -> Result<Vec<GainSet>, String> {
             })
         })
         .collect()
+}
+
+/// The gain table a flight of `af` uses: the shipped one when `af` is the
+/// airframe it was designed for, else a fresh design.
+pub fn gain_table_for(af: &TiltAirframe) -> Result<Vec<GainSet>, String> {
+    if *af == TiltAirframe::quad_tilt() {
+        gain_table_from_json(SHIPPED_GAIN_TABLE).map_err(|e| format!("the shipped gain table: {e}"))
+    } else {
+        gain_table(af)
+    }
 }
 
 /// The gain table `fc-sitl run --airframe quad-tilt` loads by default: the

@@ -22,7 +22,7 @@
 //! the constraints' multipliers), the usual start of a receding horizon;
 //! [`Start::Cold`] starts from zero, for comparison. Solve time, iterations
 //! and whether OSQP converged and polished the plan are kept.
-use super::fly_tilt::{controller_state, gain_table};
+use super::fly_tilt::{controller_state, gain_table_for};
 use crate::control::scheduled::{GainSet, ScheduledLqr, Switching};
 use common::design::zoh::zoh;
 use common::frame::frd_from_zup;
@@ -408,7 +408,7 @@ pub struct MpcFlight {
 
 /// Fly `scenario` for `seconds`; errors count after `settle_s`.
 pub fn fly(af: TiltAirframe, scenario: MpcScenario, seconds: f64, settle_s: f64) -> Result<MpcFlight, String> {
-    let table = gain_table(&af)?;
+    let table = gain_table_for(&af)?;
     fly_with(af, &table, scenario, seconds, settle_s, Start::Shifted)
 }
 
