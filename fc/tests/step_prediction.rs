@@ -7,7 +7,8 @@
 //! 1.5 times too high or too low (the plant's inertia divided or multiplied
 //! by 1.5: the torque per unit command is off by that much), for every
 //! controller: a wrong gain anywhere between the design and the rotors
-//! cannot pass.
+//! cannot pass. The tilt quad's scheduled LQR is held to its five-state
+//! design model at hover in the same way (module `quad_tilt`).
 
 use common::airframe::Airframe;
 use common::design::attitude::{AttitudeParams, Axis, LqrWeights, lqr_design, pole_placement};
@@ -146,5 +147,133 @@ fn every_controller_flies_the_step_its_design_predicts_and_a_gain_off_by_half_ag
                 assert!(off.iter().any(|o| o.starts_with("curve")), "{c} x{gain:.2}: {off:?}");
             }
         }
+    }
+}
+
+/// The tilt quad's scheduled LQR: a 10 deg roll step from hover, where the
+/// hover set flies it, against the five-state design model at hover (its
+/// rotor speeds in closed form, tilts zero) closed by the design's own gain.
+/// The document's weights (Q = 1e5 I, R = I) make the angle loop a first
+/// order one at the zero of the weighted output, -1 rad/s, whatever the
+/// loop gain: rise and settling do not show a gain error, the body rate does
+/// (just after the step the rate is the rotors' moment over the inertia, so
+/// it scales with the loop gain until the loop pulls it back).
+mod quad_tilt {
+    use common::design::predict::{StepMetrics, state_feedback_step, step_metrics};
+    use common::design::scheduled::{DesignPoint, Q_DIAG, R_DIAG, design5};
+    use common::matrix::Mat;
+    use common::plant::tiltrotor::{ROTOR_SPIN, TiltAirframe};
+    use fc::control::scheduled::Switching;
+    use fc::sitl::fly_tilt::{TiltFlight, TiltScenario, fly, from_built_in, gain_table_for};
+
+    struct Prediction {
+        roll_rad: Vec<f64>,
+        roll_rate_rad_s: Vec<f64>,
+        metrics: StepMetrics,
+    }
+
+    fn predict(af: &TiltAirframe, step_rad: f64) -> Prediction {
+        let w = af.hover_rotor_speed_rad_s();
+        let hover = DesignPoint {
+            theta0_rad: 0.0,
+            phi0_rad: 0.0,
+            rotor_speed_rad_s: ROTOR_SPIN.map(|s| s * w),
+            tilt_rad: [0.0; 4],
+        };
+        let g = design5(af, hover, Q_DIAG, R_DIAG).unwrap();
+        // x = [p q r phi theta]: the reference moves phi.
+        let x_ref = Mat::from_rows([[0.0], [0.0], [0.0], [step_rad], [0.0]]);
+        let x = state_feedback_step(&g.ad, &g.bd, &g.k, &x_ref, 900);
+        let roll_rad: Vec<f64> = x.iter().map(|x| x[(3, 0)]).collect();
+        let metrics = step_metrics(&roll_rad, af.sample_time_s, step_rad);
+        Prediction { roll_rad, roll_rate_rad_s: x.iter().map(|x| x[(0, 0)]).collect(), metrics }
+    }
+
+    /// Bounds of one check: the angle curve over `curve_s` and the body
+    /// rate over the first second, as shares of the step and of the
+    /// predicted peak rate; settling only where the loop sees the plant's
+    /// own state (see the full-plant test).
+    struct Bounds {
+        rise_rel: f64,
+        curve: f64,
+        curve_s: f64,
+        rate: f64,
+        settling_s: Option<f64>,
+    }
+
+    fn deviations(f: &TiltFlight, sc: &TiltScenario, pred: &Prediction, b: &Bounds) -> Vec<String> {
+        let step_rad = sc.reference_deg.0.to_radians();
+        // The sample of the step, then the state one sample on (the law acts on the sample it reads).
+        let k0 = f.samples.iter().position(|s| s.time_s >= sc.step_at_s - 1e-9).expect("the step is in the record");
+        let after = &f.samples[k0 + 1..];
+        assert!(after.iter().all(|s| s.controller == 5), "the hover set flies a 10 deg step");
+        let roll: Vec<f64> = after.iter().map(|s| s.attitude_rad[0]).collect();
+        let m = step_metrics(&roll, 0.01, step_rad);
+        let pm = pred.metrics;
+        let mut out = Vec::new();
+        match (m.rise_time_s, pm.rise_time_s) {
+            (Some(r), Some(pr)) if (r - pr).abs() <= b.rise_rel * pr => {}
+            (r, pr) => out.push(format!("rise {r:?} s vs predicted {pr:?} s")),
+        }
+        if (m.overshoot_pct - pm.overshoot_pct).abs() > 2.0 {
+            out.push(format!("overshoot {:.2} % vs predicted {:.2} %", m.overshoot_pct, pm.overshoot_pct));
+        }
+        if let Some(tol) = b.settling_s {
+            match (m.settling_time_s, pm.settling_time_s) {
+                (Some(s), Some(ps)) if (s - ps).abs() <= tol => {}
+                (s, ps) => out.push(format!("settling {s:?} s vs predicted {ps:?} s")),
+            }
+        }
+        let n = (b.curve_s / 0.01) as usize;
+        let worst = (0..n).map(|i| (roll[i] - pred.roll_rad[i]).abs() / step_rad).fold(0.0, f64::max);
+        if worst > b.curve {
+            out.push(format!("roll curve off the prediction by {:.1} % of the step", worst * 100.0));
+        }
+        let peak = pred.roll_rate_rad_s.iter().copied().fold(0.0, f64::max);
+        let worst =
+            (0..100).map(|i| (after[i].rate_rad_s[0] - pred.roll_rate_rad_s[i]).abs() / peak).fold(0.0, f64::max);
+        if worst > b.rate {
+            out.push(format!("roll rate off the prediction by {:.1} % of its peak", worst * 100.0));
+        }
+        out
+    }
+
+    fn check(sc: &TiltScenario, b: &Bounds) {
+        let af = TiltAirframe::quad_tilt();
+        let table = gain_table_for(&af).unwrap();
+        let pred = predict(&af, sc.reference_deg.0.to_radians());
+        assert!(pred.metrics.rise_time_s.is_some_and(|r| r > 1.0) && pred.metrics.settling_time_s.is_some());
+        for gain in [1.0, 1.5, 1.0 / 1.5] {
+            let mut truth = af;
+            truth.inertia_kg_m2 = af.inertia_kg_m2.map(|i| i / gain);
+            let f = fly(truth, &table, sc, Switching::HYSTERESIS).unwrap();
+            let off = deviations(&f, sc, &pred, b);
+            if gain == 1.0 {
+                assert!(off.is_empty(), "the tilt quad did not fly its predicted step: {off:?}");
+            } else {
+                assert!(off.iter().any(|o| o.starts_with("roll rate")), "loop gain x{gain:.2} passed: {off:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn on_its_own_state_the_tilt_quad_flies_its_design_model_and_a_gain_off_by_half_again_shows_in_the_rate() {
+        // The document's setting: the law reads the plant's state.
+        let sc = TiltScenario { estimator: false, ..from_built_in("step-roll").unwrap().unwrap() };
+        check(&sc, &Bounds { rise_rel: 0.02, curve: 0.01, curve_s: 9.0, rate: 0.05, settling_s: Some(0.05) });
+    }
+
+    #[test]
+    fn on_the_full_plant_the_tilt_quad_flies_close_to_its_design_model_and_a_gain_off_by_half_again_shows_in_the_rate()
+    {
+        // Through the MPU-6050 with its noise and the attitude estimator. A
+        // body held at 10 deg with untilted rotors accelerates sideways, and
+        // the estimator's accelerometer correction reads that specific force
+        // as less roll: the held angle creeps off over seconds (rise 20 %
+        // slower, no 2 % settling in 9.5 s). So the angle is held to the
+        // prediction over the first 3 s, and settling is not asserted here.
+        let sc = from_built_in("step-roll").unwrap().unwrap();
+        assert!(sc.estimator && sc.sensor_noise);
+        check(&sc, &Bounds { rise_rel: 0.25, curve: 0.05, curve_s: 3.0, rate: 0.12, settling_s: None });
     }
 }

@@ -69,6 +69,28 @@ pub fn step_response(plant: AxisPlant, law: Law, step_rad: f64, samples: usize) 
     Ok(out)
 }
 
+/// The state at each sample of a discrete state-feedback loop
+/// `x+ = A x + B u`, `u = -K (x - x_ref)`, from rest, after a step of the
+/// reference to `x_ref` at sample 0: the design model closed by its own
+/// gain (a multivariable design, such as the tilt quad's scheduled LQR, in
+/// deviations from its equilibrium).
+pub fn state_feedback_step<const N: usize, const M: usize>(
+    ad: &Mat<f64, N, N>,
+    bd: &Mat<f64, N, M>,
+    k: &Mat<f64, M, N>,
+    x_ref: &Mat<f64, N, 1>,
+    samples: usize,
+) -> Vec<Mat<f64, N, 1>> {
+    let mut x = Mat::<f64, N, 1>::zeros();
+    let mut out = Vec::with_capacity(samples);
+    for _ in 0..samples {
+        let u = (*k * (x - *x_ref)).scale(-1.0);
+        x = *ad * x + *bd * u;
+        out.push(x);
+    }
+    out
+}
+
 /// Rise (10 to 90 %), overshoot and 2 % settling of a step response
 /// sampled every `dt` from the step, measured as the flight metrics are
 /// (the first sample past each level; the last one outside the band).
@@ -143,6 +165,22 @@ mod tests {
         };
         assert!(at(1.5).overshoot_pct < 0.1, "{:?}", at(1.5));
         assert!(at(1.0 / 1.5).overshoot_pct > 5.0, "{:?}", at(1.0 / 1.5));
+    }
+
+    #[test]
+    fn the_multivariable_loop_on_one_axis_is_the_axis_prediction() {
+        // [angle, rate] of the ZOH double integrator closed by the same gain.
+        let (ap, plant) = roll();
+        let Law::StateFeedback { k } = pp_law(&ap) else { unreachable!() };
+        let (ad, bd) =
+            zoh(&Mat::from_rows([[0.0, 1.0], [0.0, 0.0]]), &Mat::from_rows([[0.0], [plant.input_gain]]), 0.01).unwrap();
+        let x = state_feedback_step(&ad, &bd, &Mat::from_rows([k]), &Mat::from_rows([[0.1], [0.0]]), 300);
+        let y = step_response(plant, Law::StateFeedback { k }, 0.1, 300).unwrap();
+        for (x, y) in x.iter().zip(&y) {
+            assert!((x[(0, 0)] - y).abs() < 1e-12, "{} vs {y}", x[(0, 0)]);
+        }
+        // It gets there, without a steady-state error.
+        assert!((x[299][(0, 0)] - 0.1).abs() < 1e-9 && x[299][(1, 0)].abs() < 1e-9);
     }
 
     #[test]
