@@ -277,3 +277,135 @@ mod quad_tilt {
         check(&sc, &Bounds { rise_rel: 0.25, curve: 0.05, curve_s: 3.0, rate: 0.12, settling_s: None });
     }
 }
+
+/// The MPC of the tilt quad: a position step small enough that no bound
+/// binds is flown as the unconstrained receding-horizon law, the constant
+/// gain of the finite-horizon LQ problem with the MPC's weights (a backward
+/// Riccati recursion over its horizon), on the model its module documents
+/// (hover: a tilt of one radian gives g/2 of acceleration on its axis, the
+/// collective `8 k_p Omega_h / m` per rad/s, linear drag), held over each
+/// 50 ms step. Independent of the QP and its solver: a flight that strays
+/// from it has a model, a weight or an input path that is not the design.
+mod mpc {
+    use common::design::predict::{StepMetrics, step_metrics};
+    use common::design::zoh::zoh;
+    use common::matrix::Mat;
+    use common::plant::tiltrotor::TiltAirframe;
+    use fc::sitl::fly_tilt::gain_table_for;
+    use fc::sitl::mpc::{
+        HORIZON, MPC_TS, MpcFlight, MpcScenario, Q_POS, Q_VEL, R_COLLECTIVE, R_TILT, Start, fly_with_model_gain,
+    };
+
+    /// North, east, down [m]: the first plan's tilts stay under the 0.3 rad
+    /// a step may move them, and its collective under its 20 rad/s.
+    const STEP_NED_M: [f64; 3] = [0.05, 0.04, -0.02];
+    const STEPS: usize = 60;
+    /// Rise within this share of the prediction (a sample is 7 % of it).
+    const RISE_REL: f64 = 0.1;
+    /// Each axis within this share of its step of the predicted path, step by step.
+    const CURVE: f64 = 0.05;
+
+    /// Positions after each MPC step, and the first input.
+    fn predict(af: &TiltAirframe) -> (Vec<[f64; 3]>, [f64; 3]) {
+        let (m, kd, g) = (af.mass_kg, af.body_drag_n_s_m, af.gravity_m_s2);
+        let mut a = Mat::<f64, 6, 6>::zeros();
+        let mut b = Mat::<f64, 6, 3>::zeros();
+        for i in 0..3 {
+            a[(i, 3 + i)] = 1.0;
+            a[(3 + i, 3 + i)] = -kd / m;
+        }
+        // Two rotors of four tilt per axis: 2 k_p Omega_h^2 / m = g / 2.
+        b[(3, 0)] = g / 2.0;
+        b[(4, 1)] = g / 2.0;
+        b[(5, 2)] = -8.0 * af.thrust_coeff * af.hover_rotor_speed_rad_s() / m;
+        let (ad, bd) = zoh(&a, &b, MPC_TS).unwrap();
+        let q = Mat::diag([Q_POS, Q_POS, Q_POS, Q_VEL, Q_VEL, Q_VEL]);
+        let r = Mat::diag([R_TILT, R_TILT, R_COLLECTIVE]);
+        // The cost weighs x_1 .. x_N; the gain of the first step is the one applied.
+        let (mut s, mut k) = (q, Mat::<f64, 3, 6>::zeros());
+        for n in 0..HORIZON {
+            k = (r + bd.transpose() * s * bd).inverse().unwrap() * (bd.transpose() * s * ad);
+            if n + 1 < HORIZON {
+                s = q + ad.transpose() * s * (ad - bd * k);
+            }
+        }
+        let [n, e, d] = STEP_NED_M;
+        let x_ref = Mat::from_rows([[n], [e], [d], [0.0], [0.0], [0.0]]);
+        let mut x = Mat::<f64, 6, 1>::zeros();
+        let mut out = Vec::with_capacity(STEPS);
+        let mut first = None;
+        for _ in 0..STEPS {
+            let u = (k * (x - x_ref)).scale(-1.0);
+            first.get_or_insert([u[(0, 0)], u[(1, 0)], u[(2, 0)]]);
+            x = ad * x + bd * u;
+            out.push([x[(0, 0)], x[(1, 0)], x[(2, 0)]]);
+        }
+        (out, first.unwrap())
+    }
+
+    /// Each axis's position at the end of each MPC step of the flight.
+    fn flown(f: &MpcFlight, af: &TiltAirframe) -> Vec<[f64; 3]> {
+        let per = (MPC_TS / af.sample_time_s).round() as usize;
+        (1..=STEPS).map(|j| f.samples[j * per].position_ned_m).collect()
+    }
+
+    fn metrics(p: &[[f64; 3]], axis: usize) -> StepMetrics {
+        let y: Vec<f64> = p.iter().map(|p| p[axis]).collect();
+        step_metrics(&y, MPC_TS, STEP_NED_M[axis])
+    }
+
+    fn deviations(flight: &[[f64; 3]], pred: &[[f64; 3]]) -> Vec<String> {
+        let mut out = Vec::new();
+        for (axis, name) in ["north", "east", "down"].iter().enumerate() {
+            let (m, pm) = (metrics(flight, axis), metrics(pred, axis));
+            match (m.rise_time_s, pm.rise_time_s) {
+                (Some(r), Some(pr)) if (r - pr).abs() <= RISE_REL * pr => {}
+                (r, pr) => out.push(format!("{name}: rise {r:?} s vs predicted {pr:?} s")),
+            }
+            if (m.overshoot_pct - pm.overshoot_pct).abs() > 2.0 {
+                out.push(format!("{name}: overshoot {:.2} % vs predicted {:.2} %", m.overshoot_pct, pm.overshoot_pct));
+            }
+            match (m.settling_time_s, pm.settling_time_s) {
+                (Some(s), Some(ps)) if (s - ps).abs() <= 0.25 => {}
+                (s, ps) => out.push(format!("{name}: settling {s:?} s vs predicted {ps:?} s")),
+            }
+            let worst = flight
+                .iter()
+                .zip(pred)
+                .map(|(f, p)| (f[axis] - p[axis]).abs() / STEP_NED_M[axis].abs())
+                .fold(0.0, f64::max);
+            if worst > CURVE {
+                out.push(format!("{name}: curve off the prediction by {:.1} % of the step", worst * 100.0));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_small_position_step_is_flown_as_the_mpcs_unconstrained_law_and_a_model_off_by_half_again_is_not() {
+        let af = TiltAirframe::quad_tilt();
+        let table = gain_table_for(&af).unwrap();
+        let (pred, first) = predict(&af);
+        let fly = |gain: f64| {
+            let sc = MpcScenario::Step { position_ned_m: STEP_NED_M };
+            let seconds = (STEPS + 2) as f64 * MPC_TS;
+            fly_with_model_gain(af, &table, sc, seconds, 1.0, Start::Shifted, gain).unwrap()
+        };
+        let nominal = fly(1.0);
+        // No bound binds: the QP's first move is the LQ law's, to the solver's tolerance.
+        for (j, (u, want)) in nominal.inputs[0].iter().zip(first).enumerate() {
+            assert!((u - want).abs() <= 1e-6 * want.abs(), "input {j}: {u} vs {want}");
+        }
+        assert!(first[..2].iter().all(|t| t.abs() < nominal.limits.tilt_rate_rad));
+        let off = deviations(&flown(&nominal, &af), &pred);
+        assert!(off.is_empty(), "the MPC did not fly its predicted step: {off:?}");
+        // It is a step that gets there: the check has teeth.
+        assert!(metrics(&pred, 0).rise_time_s.is_some_and(|r| r > 0.3) && metrics(&pred, 0).settling_time_s.is_some());
+        for gain in [1.5, 1.0 / 1.5] {
+            let off = deviations(&flown(&fly(gain), &af), &pred);
+            for what in ["north: rise", "north: curve", "east: rise", "east: curve"] {
+                assert!(off.iter().any(|o| o.starts_with(what)), "model x{gain:.2}: no {what} deviation in {off:?}");
+            }
+        }
+    }
+}

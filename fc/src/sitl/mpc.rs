@@ -61,10 +61,10 @@ impl MpcLimits {
 }
 
 /// Weights: position and velocity error, input, input rate.
-const Q_POS: f64 = 40.0;
-const Q_VEL: f64 = 4.0;
-const R_TILT: f64 = 2.0;
-const R_COLLECTIVE: f64 = 1e-4;
+pub const Q_POS: f64 = 40.0;
+pub const Q_VEL: f64 = 4.0;
+pub const R_TILT: f64 = 2.0;
+pub const R_COLLECTIVE: f64 = 1e-4;
 
 /// A reference point: position and velocity (NED).
 pub type Reference = [f64; NX];
@@ -158,6 +158,12 @@ fn u_index(k: usize, i: usize) -> usize {
 
 impl Mpc {
     pub fn new(af: &TiltAirframe, limits: MpcLimits, start: Start) -> Result<Self, String> {
+        Self::with_model_gain(af, limits, start, 1.0)
+    }
+
+    /// An MPC whose model takes each input to be `gain` times as effective
+    /// as it is: a wrong actuator model, for checks that must notice one.
+    pub fn with_model_gain(af: &TiltAirframe, limits: MpcLimits, start: Start, gain: f64) -> Result<Self, String> {
         let hover = af.hover_rotor_speed_rad_s();
         let (m, kd) = (af.mass_kg, af.body_drag_n_s_m);
         let mut a = Mat::<f64, NX, NX>::zeros();
@@ -172,6 +178,7 @@ impl Mpc {
         b[(3, 0)] = side;
         b[(4, 1)] = side;
         b[(5, 2)] = -8.0 * af.thrust_coeff * hover / m;
+        let b = b.scale(gain);
         let (ad, bd) = zoh(&a, &b, MPC_TS).map_err(|e| e.to_string())?;
         let (_, ed) = zoh(&a, &e, MPC_TS).map_err(|e| e.to_string())?;
         // Cost: sum (x - r)' Q (x - r) + u' R u.
@@ -420,6 +427,20 @@ pub fn fly_with(
     settle_s: f64,
     start: Start,
 ) -> Result<MpcFlight, String> {
+    fly_with_model_gain(af, table, scenario, seconds, settle_s, start, 1.0)
+}
+
+/// [`fly_with`] by an MPC whose actuator model is off by `model_gain`
+/// ([`Mpc::with_model_gain`]).
+pub fn fly_with_model_gain(
+    af: TiltAirframe,
+    table: &[GainSet],
+    scenario: MpcScenario,
+    seconds: f64,
+    settle_s: f64,
+    start: Start,
+    model_gain: f64,
+) -> Result<MpcFlight, String> {
     // Inner loop: the hover set of the table (index 4, Table 1's fifth).
     let hover_set = table
         .iter()
@@ -429,7 +450,7 @@ pub fn fly_with(
     let mut inner = ScheduledLqr::new(&[hover_set], Switching::HYSTERESIS, af.rotor_speed_max_rad_s as f32)
         .map_err(|e| format!("{e:?}"))?;
     let limits = MpcLimits::default_for(&af);
-    let mut mpc = Mpc::new(&af, limits, start)?;
+    let mut mpc = Mpc::with_model_gain(&af, limits, start, model_gain)?;
     let hover = hover_set.rotor_speed0_rad_s.map(|w| w as f64);
     let mut plant = TiltPlant::new(af, TiltState::hovering(hover));
     if let MpcScenario::HoverInWind { force_ned_n } = scenario {
