@@ -94,6 +94,15 @@ fn quad_tilt_prints_the_nine_equilibria_of_table_1_and_their_lqr_gains() {
         assert!((w.as_f64().unwrap() - want).abs() < 0.05, "{hover}");
     }
     assert!(hover["tilt_deg"].as_array().unwrap().iter().all(|a| a.as_f64().unwrap().abs() < 1e-3));
+    // Each row predicts its 10 deg steps; at hover the angle loop is first
+    // order at the weights' zero, -1 rad/s: rise 2.2 s (ln 9), settling 3.9 s (ln 50).
+    for axis in ["phi", "theta"] {
+        let p = &hover["predicted_step"][axis];
+        assert!((p["rise_time_s"].as_f64().unwrap() - 9f64.ln()).abs() < 0.03, "{p}");
+        assert!((p["settling_time_s"].as_f64().unwrap() - 50f64.ln()).abs() < 0.03, "{p}");
+        assert!(p["overshoot_pct"].as_f64().unwrap() < 0.1, "{p}");
+    }
+    assert!(rows.iter().all(|r| r["predicted_step"]["phi"]["settling_time_s"].as_f64().is_some_and(|s| s < 10.0)));
     // Every parameter is tagged document or assumed.
     let params = v["parameters"].as_array().unwrap();
     assert!(params.iter().all(|p| p["source"].get("document").is_some() || p["source"].get("assumed").is_some()));

@@ -88,7 +88,7 @@ pub fn predicted_step(af: &Airframe, axis: usize, k: [f64; 2]) -> Result<StepMet
     Ok(step_metrics(&y, af.sample_time_s, PREDICTED_STEP_RAD))
 }
 
-fn prediction_json(m: &StepMetrics) -> Value {
+pub(crate) fn prediction_json(m: &StepMetrics) -> Value {
     json!({"step_deg": 10.0, "rise_time_s": m.rise_time_s, "overshoot_pct": m.overshoot_pct, "settling_time_s": m.settling_time_s})
 }
 

@@ -1,6 +1,9 @@
 //! `fc-sitl design --airframe quad-tilt --controller scheduled-lqr`: the nine
-//! equilibria of document 001's Table 1 and their discrete LQR gains.
+//! equilibria of document 001's Table 1, their discrete LQR gains, and the
+//! 10 deg steps of phi and theta each predicts from its equilibrium.
 
+use super::design::prediction_json;
+use common::design::predict::{StepMetrics, state_feedback_step, step_metrics};
 use common::design::scheduled::{DesignPoint, Q_DIAG, R_DIAG, ScheduledGain, design4, design5};
 use common::design::trim::{RHO1, Trim, table_1};
 use common::matrix::Mat;
@@ -27,9 +30,29 @@ pub fn point(t: &Trim) -> DesignPoint {
     }
 }
 
+/// The 10 deg steps of phi and theta (the last two states) from the
+/// equilibrium, on the design's own model closed by its gain, over 10 s
+/// (the document's weights leave a pole near -1 rad/s).
+fn predicted_steps<const N: usize>(g: &ScheduledGain<N>, ts: f64) -> [StepMetrics; 2] {
+    let step = 10f64.to_radians();
+    core::array::from_fn(|a| {
+        let i = N - 2 + a;
+        let x_ref = Mat::from_fn(|r, _| if r == i { step } else { 0.0 });
+        let x = state_feedback_step(&g.ad, &g.bd, &g.k, &x_ref, (10.0 / ts) as usize);
+        let y: Vec<f64> = x.iter().map(|x| x[(i, 0)]).collect();
+        step_metrics(&y, ts, step)
+    })
+}
+
+fn step_text(m: &StepMetrics) -> String {
+    let s = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.2} s"));
+    format!("rise {}, overshoot {:.1} %, settling {}", s(m.rise_time_s), m.overshoot_pct, s(m.settling_time_s))
+}
+
 /// The equilibria and gains as JSON and as text.
 pub fn run(json_out: bool, five_state: bool) -> Result<String, String> {
     let af = TiltAirframe::quad_tilt();
+    let ts = af.sample_time_s;
     let trims = table_1(&af, RHO1).map_err(|e| format!("trim: {e}"))?;
     let mut rows = Vec::new();
     let mut text = format!(
@@ -41,14 +64,14 @@ pub fn run(json_out: bool, five_state: bool) -> Result<String, String> {
     );
     for (j, t) in trims.iter().enumerate() {
         let gain = |k: Value, ad: Value, bd: Value| json!({"k": k, "ad": ad, "bd": bd});
-        let (g, k_text) = if five_state {
+        let (g, k_text, steps) = if five_state {
             let g: ScheduledGain<5> =
                 design5(&af, point(t), Q_DIAG, R_DIAG).map_err(|e| format!("LQR {}: {e}", j + 1))?;
-            (gain(mat_json(&g.k), mat_json(&g.ad), mat_json(&g.bd)), format!("{:.3?}", g.k.m))
+            (gain(mat_json(&g.k), mat_json(&g.ad), mat_json(&g.bd)), format!("{:.3?}", g.k.m), predicted_steps(&g, ts))
         } else {
             let g: ScheduledGain<4> =
                 design4(&af, point(t), Q_DIAG, R_DIAG).map_err(|e| format!("LQR {}: {e}", j + 1))?;
-            (gain(mat_json(&g.k), mat_json(&g.ad), mat_json(&g.bd)), format!("{:.3?}", g.k.m))
+            (gain(mat_json(&g.k), mat_json(&g.ad), mat_json(&g.bd)), format!("{:.3?}", g.k.m), predicted_steps(&g, ts))
         };
         rows.push(json!({
             "index": j + 1,
@@ -59,15 +82,19 @@ pub fn run(json_out: bool, five_state: bool) -> Result<String, String> {
             "cost": t.cost,
             "balance_residual": t.residual,
             "lqr": g,
+            "predicted_step": {"phi": prediction_json(&steps[0]), "theta": prediction_json(&steps[1])},
         }));
         text += &format!(
-            "{}: theta0 {:>4.0} phi0 {:>4.0}  Omega0 [{}] rad/s  alpha0 [{}] deg  J = {:.5e}\n   K = {k_text}\n",
+            "{}: theta0 {:>4.0} phi0 {:>4.0}  Omega0 [{}] rad/s  alpha0 [{}] deg  J = {:.5e}\n   K = {k_text}\n   \
+             10 deg step predicted (design model): phi {}, theta {}\n",
             j + 1,
             t.theta0_rad.to_degrees(),
             t.phi0_rad.to_degrees(),
             t.rotor_speed_rad_s.iter().map(|w| format!("{w:7.2}")).collect::<Vec<_>>().join(" "),
             t.tilt_rad.iter().map(|a| format!("{:6.2}", a.to_degrees())).collect::<Vec<_>>().join(" "),
             t.cost,
+            step_text(&steps[0]),
+            step_text(&steps[1]),
         );
     }
     if !json_out {
