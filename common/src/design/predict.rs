@@ -168,6 +168,20 @@ mod tests {
     }
 
     #[test]
+    fn a_response_outside_the_band_at_its_end_has_not_settled() {
+        let step = 0.1;
+        let mut y: Vec<f64> = (1..=100).map(|i| step * (1.0 - (-(i as f64) * 0.05).exp())).collect();
+        // 1 - exp(-5) at the end: 0.7 % short, inside the 2 % band since 1 - exp(-3.95).
+        let m = step_metrics(&y, 0.01, step);
+        assert!((m.settling_time_s.unwrap() - 0.79).abs() < 1e-9, "{m:?}");
+        *y.last_mut().unwrap() = 0.5 * step;
+        assert_eq!(step_metrics(&y, 0.01, step).settling_time_s, None);
+        // Rise 10 to 90 %: ln 9 / 5 s, to the sample.
+        assert!((m.rise_time_s.unwrap() - 0.44).abs() < 1e-9, "{m:?}");
+        assert_eq!(m.overshoot_pct, 0.0);
+    }
+
+    #[test]
     fn the_multivariable_loop_on_one_axis_is_the_axis_prediction() {
         // [angle, rate] of the ZOH double integrator closed by the same gain.
         let (ap, plant) = roll();

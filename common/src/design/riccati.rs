@@ -239,6 +239,18 @@ pub fn lqr<T: Real, const N: usize, const M: usize, const NN: usize>(
 mod tests {
     use super::*;
 
+    #[test]
+    fn positive_definiteness_is_told_on_coupled_matrices_too() {
+        // Eigenvalues 2.5 +- sqrt(4.25): both positive, though an off-diagonal 2 exceeds the 1.5 below it.
+        assert!(is_positive_definite(&Mat::from_rows([[4.0, 2.0], [2.0, 1.5]])));
+        // Eigenvalues -1 and 3.
+        assert!(!is_positive_definite(&Mat::from_rows([[1.0, 2.0], [2.0, 1.0]])));
+        // A 3 x 3 one whose last pivot is 1 only with every earlier column right.
+        let m = Mat::from_rows([[4.0, 2.0, 2.0], [2.0, 5.0, 3.0], [2.0, 3.0, 4.0]]);
+        assert!(is_positive_definite(&m));
+        assert!(!is_positive_definite(&(m - Mat::identity().scale(2.0))));
+    }
+
     fn double_integrator() -> (Mat<f64, 2, 2>, Mat<f64, 2, 1>) {
         zoh(&Mat::from_rows([[0.0, 1.0], [0.0, 0.0]]), &Mat::from_rows([[0.0], [16.6]]), 0.01).unwrap()
     }
