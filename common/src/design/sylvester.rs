@@ -141,6 +141,16 @@ mod tests {
     use crate::design::eig2;
 
     #[test]
+    fn an_overdamped_or_critical_pair_has_two_real_poles_in_the_left_half_plane() {
+        // zeta 1.25, omega_n 10: s = -12.5 +- 7.5.
+        let [a, b] = SecondOrder { omega_n_rad_s: 10.0, zeta: 1.25 }.poles();
+        assert!((a.re + 5.0).abs() < 1e-12 && (b.re + 20.0).abs() < 1e-12 && a.im == 0.0 && b.im == 0.0, "{a:?} {b:?}");
+        // Critical: a double pole at -omega_n.
+        let [a, b] = SecondOrder { omega_n_rad_s: 10.0, zeta: 1.0 }.poles();
+        assert!((a.re + 10.0).abs() < 1e-12 && (b.re + 10.0).abs() < 1e-12, "{a:?} {b:?}");
+    }
+
+    #[test]
     fn sylvester_solution_satisfies_the_equation() {
         let a = Mat::<f64, 3, 3>::from_rows([[1.0, 2.0, 0.0], [0.0, -1.0, 3.0], [1.0, 0.0, 2.0]]);
         let b = Mat::<f64, 2, 2>::from_rows([[-4.0, 1.0], [0.5, -6.0]]);
