@@ -227,6 +227,22 @@ pub(crate) fn quad_tilt_row(theta0_deg: f64, phi0_deg: f64) -> &'static Trim {
 mod tests {
     use super::*;
 
+    #[test]
+    fn the_balance_is_scaled_by_the_weight_and_the_weight_times_the_arm() {
+        let af = TiltAirframe::quad_tilt();
+        let hover = ROTOR_SPIN.map(|s| s * af.hover_rotor_speed_rad_s());
+        let level = balance(&af, &hover, &[0.0; 4], 0.0, 0.0);
+        assert!(level.iter().all(|r| r.abs() < 1e-12), "hover balances: {level:?}");
+        // Rotor 1 lifts 1 % of the weight more: 1 % of m g up (z up), and
+        // that force at the arm's end, 1 % of m g l, about a level axis.
+        let mut w = hover;
+        w[0] *= 1.04f64.sqrt();
+        let r = balance(&af, &w, &[0.0; 4], 0.0, 0.0);
+        assert!(r[0].abs() < 1e-12 && r[1].abs() < 1e-12, "{r:?}");
+        assert!((r[2] - 0.01).abs() < 1e-12, "{r:?}");
+        assert!((r[3].hypot(r[4]) - 0.01).abs() < 1e-12, "{r:?}");
+    }
+
     fn deg(a: [f64; 4]) -> [f64; 4] {
         a.map(f64::to_radians)
     }
