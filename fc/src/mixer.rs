@@ -209,5 +209,14 @@ mod tests {
         let on = s.run(true, &cmd, 0.5);
         assert_eq!(on.esc_pulse_us, [1200; 4], "half the speed at a quarter of the hover thrust");
         assert!(on.servo_pulse_us.iter().all(|&p| p > 1500));
+        // Each rotor's thrust is k_p Omega^2 of the speed its pulse gives: at
+        // hover speed, a quarter of the weight (to the pulse's 0.5 rad/s step).
+        let af = TiltAirframe::quad_tilt();
+        let w = af.hover_rotor_speed_rad_s() as f32;
+        let hover = ScheduledOutput { rotor_speed_rad_s: [w, -w, w, -w], tilt_rad: [0.0; 4], active: 4 };
+        let quarter = (af.mass_kg * af.gravity_m_s2 / 4.0) as f32;
+        for t in s.run(true, &hover, 1.0).rotor_thrust_n {
+            assert!((t - quarter).abs() < 0.01 * quarter, "{t} N vs {quarter} N");
+        }
     }
 }

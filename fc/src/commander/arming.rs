@@ -126,6 +126,21 @@ impl StickGesture {
 mod tests {
     use super::*;
 
+    #[test]
+    fn the_gesture_needs_the_throttle_below_five_percent_and_the_yaw_past_ninety() {
+        // Held 1 s at 100 Hz with the sticks at (throttle, yaw).
+        let fires = |throttle: f32, yaw: f32| {
+            let mut g = StickGesture::default();
+            (0..=100).filter_map(|k| g.update(throttle, yaw, k * 10_000, 100_000)).next()
+        };
+        assert_eq!(fires(0.049, 0.91), Some(Gesture::Arm));
+        assert_eq!(fires(0.049, -0.91), Some(Gesture::Disarm));
+        assert_eq!(fires(0.05, 0.91), None, "5 % of throttle is not low");
+        assert_eq!(fires(0.05, -0.91), None);
+        assert_eq!(fires(0.0, 0.9), None, "90 % of yaw is not past 90 %");
+        assert_eq!(fires(0.0, -0.9), None);
+    }
+
     fn ok() -> ArmInputs {
         ArmInputs {
             imu_healthy: true,
