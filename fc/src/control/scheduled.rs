@@ -271,6 +271,21 @@ mod tests {
     }
 
     #[test]
+    fn a_set_is_left_only_for_one_better_by_the_margin_for_the_dwell() {
+        // Level first (set 5 of Table 1), then held at phi = 22.5 deg + d,
+        // where set 6 (phi0 45 deg) is better by 3 d (rho2 = 0.5, x_ref = x).
+        let mid = 22.5f32.to_radians();
+        let held_at = |d: f32| {
+            let mut c = ScheduledLqr::new(&grid(), Switching::HYSTERESIS, 500.0).unwrap();
+            assert_eq!(c.step(&[0.0; 5], &[0.0; 5]).active, 4);
+            let x = [0.0, 0.0, 0.0, mid + d, 0.0];
+            (1..=100).find(|_| c.step(&x, &x).active == 5)
+        };
+        assert_eq!(held_at(0.01), None, "better by 0.03, within the 0.05 margin: kept");
+        assert_eq!(held_at(0.03), Some(10), "better by 0.09: taken after the 10-sample dwell");
+    }
+
+    #[test]
     fn speeds_keep_their_sign_and_limit_and_bad_input_repeats_the_last_command() {
         let mut set = grid()[4];
         set.k = [[0.0, 0.0, 0.0, 1000.0, 0.0]; 4];
