@@ -233,14 +233,19 @@ mod tests {
         let hover = ROTOR_SPIN.map(|s| s * af.hover_rotor_speed_rad_s());
         let level = balance(&af, &hover, &[0.0; 4], 0.0, 0.0);
         assert!(level.iter().all(|r| r.abs() < 1e-12), "hover balances: {level:?}");
-        // Rotor 1 lifts 1 % of the weight more: 1 % of m g up (z up), and
-        // that force at the arm's end, 1 % of m g l, about a level axis.
-        let mut w = hover;
-        w[0] *= 1.04f64.sqrt();
-        let r = balance(&af, &w, &[0.0; 4], 0.0, 0.0);
-        assert!(r[0].abs() < 1e-12 && r[1].abs() < 1e-12, "{r:?}");
-        assert!((r[2] - 0.01).abs() < 1e-12, "{r:?}");
-        assert!((r[3].hypot(r[4]) - 0.01).abs() < 1e-12, "{r:?}");
+        // One rotor lifts 1 % of the weight more: 1 % of m g up (z up), and
+        // that force at the arm's end, 1 % of m g l, about the level axis
+        // across its arm (rotor 1's arm is on x, rotor 2's on y).
+        for i in 0..4 {
+            let mut w = hover;
+            w[i] *= 1.04f64.sqrt();
+            let r = balance(&af, &w, &[0.0; 4], 0.0, 0.0);
+            assert!(r[0].abs() < 1e-12 && r[1].abs() < 1e-12, "rotor {}: {r:?}", i + 1);
+            assert!((r[2] - 0.01).abs() < 1e-12, "rotor {}: {r:?}", i + 1);
+            let [x, y, _] = af.rotor_position_zup(i).map(|p| p / af.arm_length_m);
+            // r x F with F = 0.01 m g on z: (y, -x) 0.01 m g l.
+            assert!((r[3] - 0.01 * y).abs() < 1e-12 && (r[4] + 0.01 * x).abs() < 1e-12, "rotor {}: {r:?}", i + 1);
+        }
     }
 
     fn deg(a: [f64; 4]) -> [f64; 4] {
