@@ -178,9 +178,16 @@ mod tests {
         let af = Airframe::quad_plus();
         let s = OutputStage::new(&af);
         let hover = (af.mass_kg * af.gravity_m_s2 / (4.0 * af.rotor_thrust_max_n)) as f32;
-        let p = s.run(true, hover, [0.0; 3]).esc_pulse_us;
+        let out = s.run(true, hover, [0.0; 3]);
+        let p = out.esc_pulse_us;
         for x in p {
             assert!((1438..=1442).contains(&x), "{p:?}");
+        }
+        // The thrusts it reports (the rotor momentum the TV-LQR reads comes
+        // from them): a quarter of the weight each.
+        let quarter = (af.mass_kg * af.gravity_m_s2 / 4.0) as f32;
+        for t in out.rotor_thrust_n {
+            assert!((t - quarter).abs() < 1e-3 * quarter, "{t} N vs {quarter} N");
         }
     }
 
