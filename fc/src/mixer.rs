@@ -189,6 +189,13 @@ mod tests {
         for t in out.rotor_thrust_n {
             assert!((t - quarter).abs() < 1e-3 * quarter, "{t} N vs {quarter} N");
         }
+        assert!(!out.saturation.any());
+        // A roll demand past what the rotors can give is reported as such
+        // (the PID's anti-windup holds on it), and so is a yaw one.
+        let sat = s.run(true, hover, [50.0, 0.0, 0.0]).saturation;
+        assert!(sat.roll_pitch && !sat.yaw, "{sat:?}");
+        let sat = s.run(true, hover, [0.0, 0.0, 50.0]).saturation;
+        assert!(sat.yaw && !sat.roll_pitch, "{sat:?}");
     }
 
     #[test]
