@@ -94,3 +94,19 @@ pub fn eig2<T: crate::real::Real>(m: &crate::matrix::Mat<T, 2, 2>) -> [Complex<T
         [Complex { re: tr * half, im: s }, Complex { re: tr * half, im: -s }]
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_pole_maps_to_the_unit_disc_by_its_real_part() {
+        assert_eq!(Complex { re: 3.0, im: -4.0 }.abs(), 5.0);
+        // |exp(s Ts)| = exp(Re(s) Ts): inside the unit circle exactly when s is in the left half plane.
+        let s = Complex { re: -8.0, im: 6.0 };
+        let z = s.exp_scaled(0.01);
+        assert!((z.abs() - (-0.08f64).exp()).abs() < 1e-15, "{z:?}");
+        assert!((z.im.atan2(z.re) - 0.06).abs() < 1e-15, "{z:?}");
+        assert!(Complex { re: 0.5, im: 6.0 }.exp_scaled(0.01).abs() > 1.0);
+    }
+}
