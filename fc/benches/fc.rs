@@ -84,7 +84,7 @@ fn mpc() {
         [("mpc-hover-wind", MpcScenario::HOVER, 10.0, 5.0), ("mpc-figure-eight", MpcScenario::EIGHT, 24.0, 6.0)]
     {
         for start in [Start::Shifted, Start::Cold] {
-            let f = fly_with(af, &table, scenario, seconds, settle_s, start).unwrap();
+            let f = fly_with(af, &table, scenario, seconds, settle_s, start, 1.0).unwrap();
             let mut ms: Vec<f64> = f.stats.iter().map(|s| s.time.as_secs_f64() * 1e3).collect();
             ms.sort_by(f64::total_cmp);
             let n = ms.len() as f64;

@@ -292,9 +292,7 @@ mod mpc {
     use common::matrix::Mat;
     use common::plant::tiltrotor::TiltAirframe;
     use fc::sitl::fly_tilt::gain_table_for;
-    use fc::sitl::mpc::{
-        HORIZON, MPC_TS, MpcFlight, MpcScenario, Q_POS, Q_VEL, R_COLLECTIVE, R_TILT, Start, fly_with_model_gain,
-    };
+    use fc::sitl::mpc::{HORIZON, MPC_TS, MpcFlight, MpcScenario, Q_POS, Q_VEL, R_COLLECTIVE, R_TILT, Start, fly_with};
 
     /// North, east, down [m]: the first plan's tilts stay under the 0.3 rad
     /// a step may move them, and its collective under its 20 rad/s.
@@ -389,7 +387,7 @@ mod mpc {
         let fly = |gain: f64| {
             let sc = MpcScenario::Step { position_ned_m: STEP_NED_M };
             let seconds = (STEPS + 2) as f64 * MPC_TS;
-            fly_with_model_gain(af, &table, sc, seconds, 1.0, Start::Shifted, gain).unwrap()
+            fly_with(af, &table, sc, seconds, 1.0, Start::Shifted, gain).unwrap()
         };
         let nominal = fly(1.0);
         // No bound binds: the QP's first move is the LQ law's, to the solver's tolerance.

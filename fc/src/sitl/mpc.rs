@@ -416,23 +416,12 @@ pub struct MpcFlight {
 /// Fly `scenario` for `seconds`; errors count after `settle_s`.
 pub fn fly(af: TiltAirframe, scenario: MpcScenario, seconds: f64, settle_s: f64) -> Result<MpcFlight, String> {
     let table = gain_table_for(&af)?;
-    fly_with(af, &table, scenario, seconds, settle_s, Start::Shifted)
+    fly_with(af, &table, scenario, seconds, settle_s, Start::Shifted, 1.0)
 }
 
+/// A flight by an MPC whose actuator model is `model_gain` times the
+/// truth (1: as designed; see [`Mpc::with_model_gain`]).
 pub fn fly_with(
-    af: TiltAirframe,
-    table: &[GainSet],
-    scenario: MpcScenario,
-    seconds: f64,
-    settle_s: f64,
-    start: Start,
-) -> Result<MpcFlight, String> {
-    fly_with_model_gain(af, table, scenario, seconds, settle_s, start, 1.0)
-}
-
-/// [`fly_with`] by an MPC whose actuator model is off by `model_gain`
-/// ([`Mpc::with_model_gain`]).
-pub fn fly_with_model_gain(
     af: TiltAirframe,
     table: &[GainSet],
     scenario: MpcScenario,
@@ -558,7 +547,7 @@ mod tests {
     fn the_mpc_holds_position_against_a_constant_wind_and_respects_its_constraints() {
         let af = TiltAirframe::quad_tilt();
         let table = table();
-        let f = fly_with(af, &table, MpcScenario::HOVER, 10.0, 5.0, Start::Shifted).unwrap();
+        let f = fly_with(af, &table, MpcScenario::HOVER, 10.0, 5.0, Start::Shifted, 1.0).unwrap();
         check_constraints(&f);
         assert!(f.max_error_m < 0.05, "held within {} m", f.max_error_m);
         // The observer takes up the wind (1, -0.6) N, with whatever else the
@@ -580,7 +569,7 @@ mod tests {
     fn the_mpc_flies_a_figure_eight_at_constant_altitude() {
         let af = TiltAirframe::quad_tilt();
         let table = table();
-        let f = fly_with(af, &table, MpcScenario::EIGHT, 24.0, 6.0, Start::Shifted).unwrap();
+        let f = fly_with(af, &table, MpcScenario::EIGHT, 24.0, 6.0, Start::Shifted, 1.0).unwrap();
         check_constraints(&f);
         assert!(f.rms_error_m < 0.1, "RMS {} m", f.rms_error_m);
         let alt = f.samples.iter().map(|s| s.position_ned_m[2].abs()).fold(0.0, f64::max);
@@ -609,7 +598,7 @@ mod tests {
     #[test]
     fn a_large_step_rides_the_tilt_and_rate_bounds_and_still_arrives() {
         let af = TiltAirframe::quad_tilt();
-        let f = fly_with(af, &table(), MpcScenario::STEP, 6.0, 5.0, Start::Shifted).unwrap();
+        let f = fly_with(af, &table(), MpcScenario::STEP, 6.0, 5.0, Start::Shifted, 1.0).unwrap();
         let l = f.limits;
         check_constraints(&f);
         // Every plan met OSQP's tolerance. (Not all are polished: with the
@@ -701,8 +690,8 @@ mod tests {
     fn the_shifted_warm_start_finds_the_same_plan_in_fewer_iterations() {
         let af = TiltAirframe::quad_tilt();
         let table = table();
-        let warm = fly_with(af, &table, MpcScenario::EIGHT, 6.0, 2.0, Start::Shifted).unwrap();
-        let cold = fly_with(af, &table, MpcScenario::EIGHT, 6.0, 2.0, Start::Cold).unwrap();
+        let warm = fly_with(af, &table, MpcScenario::EIGHT, 6.0, 2.0, Start::Shifted, 1.0).unwrap();
+        let cold = fly_with(af, &table, MpcScenario::EIGHT, 6.0, 2.0, Start::Cold, 1.0).unwrap();
         let mean = |f: &MpcFlight| f.stats.iter().map(|s| s.iterations as f64).sum::<f64>() / f.stats.len() as f64;
         assert!(mean(&warm) < 0.7 * mean(&cold), "warm {} vs cold {} iterations", mean(&warm), mean(&cold));
         // The same optimum either way: the same flight, to the solver's tolerance.
