@@ -2,12 +2,13 @@
 quad-tilt`) over MAVLink with pymavlink: its gain-scheduled LQR, tilt servos
 and scheduling parameters, as a ground station sees them."""
 
+import json
 import math
 import subprocess
 
 import pytest
 from conftest import Link, Sitl, fc_sitl_path
-from test_gcs import take_record
+from test_gcs import take_off, take_record
 from test_sitl import PARAM_TYPE, fly
 
 # The table's speeds hold the vehicle at THR_HOVER (the parameter's default).
@@ -102,6 +103,29 @@ def test_gcs_runs_the_tilt_quad_as_its_sitl_vehicle_and_tunes_its_scheduling(sta
     # Its flight records say which airframe and law flew them.
     meta = take_record(gcs, {"samples": 100, "period_s": 0.01})
     assert (meta["airframe"], meta["controller"]) == ("quad-tilt", "scheduled-lqr"), meta
+
+
+def test_a_roll_step_record_of_the_tilt_quad_rises_as_its_hover_set_predicts(start_gcs):
+    # `fc-sitl design`'s prediction for the hover set (Table 1's fifth), the
+    # five-state design the vehicle flies: a first-order loop at -1 rad/s.
+    out = subprocess.run([fc_sitl_path(), "design", "--airframe", "quad-tilt", "--controller", "scheduled-lqr",
+                          "--yaw", "--json"], capture_output=True, text=True, timeout=120, check=True)
+    hover = json.loads(out.stdout)["equilibria"][4]
+    assert (hover["theta0_deg"], hover["phi0_deg"]) == (0, 0), hover
+    predicted = hover["predicted_step"]["phi"]
+    gcs = start_gcs(extra_args=["--sitl-airframe", "quad-tilt"])
+    take_off(gcs)
+    meta = take_record(gcs, {"samples": 1000, "period_s": 0.01, "step": {"axis": "roll", "deg": 10}})
+    m = meta["metrics"]
+    print(f"record {m}, predicted {predicted}")
+    assert (meta["airframe"], m["axis"]) == ("quad-tilt", "roll"), meta
+    # Through the MPU-6050 and the estimator the flight rises up to 20 %
+    # slower than the design model (fc/tests/step_prediction.rs); a loop gain
+    # error does not move this rise (it shows in the body rate, checked there).
+    assert abs(m["rise_time_s"] - predicted["rise_time_s"]) <= 0.25 * predicted["rise_time_s"], (m, predicted)
+    assert m["overshoot_pct"] <= predicted["overshoot_pct"] + 2.0, (m, predicted)
+    r = gcs.request("POST", "/kill")
+    assert r.status == 200 and r.json()["accepted"], r
 
 
 def test_the_plus_quad_refuses_the_scheduled_lqr_with_the_vehicles_reason(gcs):
