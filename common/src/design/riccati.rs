@@ -301,6 +301,33 @@ mod tests {
         assert!(matches!(dare(&a, &b, &Mat::identity(), &r), Err(DesignError::InvalidInput(_))));
         let q = Mat::diag([f64::NAN, 1.0]);
         assert!(matches!(dare(&a, &b, &q, &Mat::identity()), Err(DesignError::InvalidInput(_))));
+        // Q fails on either count alone: not symmetric, or a negative weight.
+        let refused = |q: Mat<f64, 2, 2>| {
+            dare(&a, &b, &q, &Mat::identity())
+                == Err(DesignError::InvalidInput("Q must be symmetric positive semidefinite"))
+        };
+        assert!(refused(Mat::from_rows([[1.0, 0.5], [0.0, 1.0]])));
+        assert!(refused(Mat::diag([1.0, -0.1])));
+        assert!(!refused(Mat::diag([1.0, 0.0])));
+    }
+
+    #[test]
+    fn schur_stability_is_the_spectral_radius_below_one() {
+        assert!(is_schur_stable(&Mat::<f64, 2, 2>::diag([0.99, -0.5])));
+        assert!(!is_schur_stable(&Mat::<f64, 2, 2>::diag([1.01, 0.5])));
+        // A rotation by 0.1 rad scaled by 0.95: complex poles of modulus 0.95; by 1.05: outside.
+        let rot =
+            |r: f64| Mat::from_rows([[r * 0.1f64.cos(), -r * 0.1f64.sin()], [r * 0.1f64.sin(), r * 0.1f64.cos()]]);
+        assert!(is_schur_stable(&rot(0.95)));
+        assert!(!is_schur_stable(&rot(1.05)));
+    }
+
+    #[test]
+    fn the_doubling_converges_in_a_few_iterations() {
+        // Quadratic convergence: the thesis's roll DLQR in a handful of doublings, counted.
+        let (a, b) = double_integrator();
+        let sol = dare(&a, &b, &Mat::diag([0.101, 0.005]), &Mat::from_rows([[0.0025]])).unwrap();
+        assert!((3..=20).contains(&sol.iterations), "{} iterations", sol.iterations);
     }
 
     #[test]
