@@ -123,13 +123,6 @@ pub fn design5(af: &TiltAirframe, point: DesignPoint, q: f64, r: f64) -> Result<
     design(&a, &b, point, af.sample_time_s, q, r)
 }
 
-/// Eq 30: `S_j = |x - x0_j| + rho2 |x_ref - x0_j|` over the attitude part
-/// (the design points have zero rates, so `p`, `q` enter the first norm).
-pub fn switching_index(x: &[f64; 4], x_ref: &[f64; 4], x0: &[f64; 4], rho2: f64) -> f64 {
-    let norm = |a: &[f64; 4], b: &[f64; 4]| libm::sqrt((0..4).map(|i| (a[i] - b[i]) * (a[i] - b[i])).sum::<f64>());
-    norm(x, x0) + rho2 * norm(x_ref, x0)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -246,15 +239,5 @@ mod tests {
             assert!(decays(cl4_5), "4-state loop unstable at {pt:?}");
             assert!(decays(g5.ad - g5.bd * g5.k), "5-state loop unstable at {pt:?}");
         }
-    }
-
-    #[test]
-    fn the_switching_index_prefers_the_nearest_point_and_weighs_the_reference() {
-        let x = [0.0, 0.0, -0.5, 0.5];
-        let near = [0.0, 0.0, -0.785, 0.785];
-        let far = [0.0; 4];
-        assert!(switching_index(&x, &x, &near, 0.5) < switching_index(&x, &x, &far, 0.5));
-        // A reference at hover pulls the choice toward the level point.
-        assert!(switching_index(&x, &far, &far, 0.5) < switching_index(&x, &far, &near, 0.5));
     }
 }

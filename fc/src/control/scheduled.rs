@@ -271,6 +271,22 @@ mod tests {
     }
 
     #[test]
+    fn the_switching_index_is_eq_30_over_the_rates_and_angles() {
+        let c = ScheduledLqr::new(&grid(), Switching::DOCUMENT, 500.0).unwrap();
+        // Set 6: phi0 45 deg, theta0 0. The yaw rate (index 2) does not enter.
+        let x = [0.1, -0.2, 7.0, 0.3, 0.2];
+        let x_ref = [0.0, 0.0, 0.0, 0.5, 0.0];
+        let d = 45f32.to_radians();
+        let want = (0.1f32.powi(2) + 0.2f32.powi(2) + (0.3 - d).powi(2) + 0.2f32.powi(2)).sqrt() + 0.5 * (d - 0.5);
+        assert!((c.index(5, &x, &x_ref) - want).abs() < 1e-6, "{} vs {want}", c.index(5, &x, &x_ref));
+        // At phi 0.5, theta -0.5 set 3 (theta0 -45, phi0 45 deg) is nearest,
+        // and a reference at hover pulls the choice back to the level set 5.
+        let x = [0.0, 0.0, 0.0, 0.5, -0.5];
+        assert!(c.index(2, &x, &x) < c.index(4, &x, &x));
+        assert!(c.index(4, &x, &[0.0; 5]) < c.index(2, &x, &[0.0; 5]));
+    }
+
+    #[test]
     fn a_set_is_left_only_for_one_better_by_the_margin_for_the_dwell() {
         // Level first (set 5 of Table 1), then held at phi = 22.5 deg + d,
         // where set 6 (phi0 45 deg) is better by 3 d (rho2 = 0.5, x_ref = x).
