@@ -233,6 +233,12 @@ mod tests {
         let hover = ROTOR_SPIN.map(|s| s * af.hover_rotor_speed_rad_s());
         let level = balance(&af, &hover, &[0.0; 4], 0.0, 0.0);
         assert!(level.iter().all(|r| r.abs() < 1e-12), "hover balances: {level:?}");
+        // Rotors stopped at an attitude: the balance is gravity alone, in
+        // units of m g (eq 5 in the z-up body frame), and no moment.
+        let (th, ph) = (0.3f64, -0.4f64);
+        let r = balance(&af, &[0.0; 4], &[0.0; 4], th, ph);
+        let want = [th.sin(), -ph.sin() * th.cos(), -ph.cos() * th.cos(), 0.0, 0.0, 0.0];
+        assert!(r.iter().zip(want).all(|(r, w)| (r - w).abs() < 1e-12), "{r:?} vs {want:?}");
         // One rotor lifts 1 % of the weight more: 1 % of m g up (z up), and
         // that force at the arm's end, 1 % of m g l, about the level axis
         // across its arm (rotor 1's arm is on x, rotor 2's on y).
