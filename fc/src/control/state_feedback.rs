@@ -192,6 +192,11 @@ mod tests {
         let sat = Saturation { roll_pitch: true, ..Saturation::default() };
         let held = c.step(&sp, &x, &sat, 0.01)[0];
         assert!((c.step(&sp, &x, &sat, 0.01)[0] - held).abs() < 1e-7);
+        // A reset (at each arming) forgets what was integrated: level and at rest, no input.
+        let level = AttitudeState::default();
+        assert!(c.step(&sp, &level, &sat, 0.01)[0] > 0.01, "the integrator still acts before the reset");
+        c.reset();
+        assert!(c.step(&sp, &level, &sat, 0.01)[0].abs() < 1e-7);
     }
 
     #[test]
