@@ -3,7 +3,7 @@
 # Rust unit and integration tests, then the end-to-end tests with real
 # processes and clients: Python (pymavlink, MAVProxy, MAVSDK, rerun-sdk)
 # against fc-sitl and gcs, and the dashboard in headless Chromium.
-# Needs Debian's socat, chromium, qemu-system-arm and cmake (.ci/run installs them).
+# Needs Debian's socat, chromium and qemu-system-arm (.ci/run installs them).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -17,7 +17,7 @@ step "clippy (warnings are errors)"
 cargo clippy --workspace --all-targets -- -D warnings
 step "no_std builds for the Arduino Due target (thumbv7m-none-eabi)"
 cargo build -p common --target thumbv7m-none-eabi
-cargo build -p fc --no-default-features --target thumbv7m-none-eabi
+cargo build -p fc --target thumbv7m-none-eabi
 step "firmware: the Arduino Due and QEMU (mps2-an385) binaries, their lints and sizes"
 firmware_clippy() {
     cargo clippy -p fc --profile firmware --target thumbv7m-none-eabi --no-default-features --features "$1" \

@@ -261,6 +261,54 @@ impl fmt::Display for AirframeError {
 #[cfg(feature = "std")]
 impl std::error::Error for AirframeError {}
 
+/// The airframes the stack flies: which plant, mixer and control chain.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum AirframeKind {
+    /// Document 000's "+" quadcopter (fixed rotors).
+    #[default]
+    QuadPlus,
+    /// Document 001's thrust-vectoring quadcopter (tilting rotors).
+    QuadTilt,
+}
+
+impl AirframeKind {
+    pub const ALL: [Self; 2] = [Self::QuadPlus, Self::QuadTilt];
+
+    /// The name on command lines, in records and in the API.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::QuadPlus => "quad-plus",
+            Self::QuadTilt => "quad-tilt",
+        }
+    }
+
+    /// Where a SITL vehicle of this airframe keeps its parameters (in a
+    /// data directory): one file per airframe, as their tables differ.
+    pub const fn sitl_param_file(self) -> &'static str {
+        match self {
+            Self::QuadPlus => "sitl-params.bin",
+            Self::QuadTilt => "sitl-params-quad-tilt.bin",
+        }
+    }
+}
+
+impl core::fmt::Display for AirframeKind {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+#[cfg(feature = "std")]
+impl core::str::FromStr for AirframeKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| {
+            let known: Vec<&str> = Self::ALL.iter().map(|k| k.name()).collect();
+            format!("unknown airframe '{s}' (known: {})", known.join(", "))
+        })
+    }
+}
+
 impl Airframe {
     /// Names of the built-in airframes.
     pub const NAMES: &'static [&'static str] = &["quad-plus"];

@@ -20,6 +20,8 @@ pub mod design;
 pub mod dot;
 pub mod frame;
 pub mod matrix;
+#[cfg(feature = "std")]
+pub mod metrics;
 pub mod mixer;
 pub mod param;
 pub mod plant;

@@ -9,10 +9,11 @@
 //! [`firmware::Firmware`] is the main loop every board runs around it, and
 //! [`board`] holds the boards (the Due, QEMU) behind the [`hal`] traits.
 //!
-//! The core is `no_std` and allocation-free; with the `std` feature the crate
-//! also has the host side ([`sitl`]): the design command and the
-//! software-in-the-loop vehicle.
-#![cfg_attr(not(feature = "std"), no_std)]
+//! The crate is `no_std` and allocation-free (its unit tests alone use
+//! `std`); the boards are features (`due`, `qemu`). It depends on `common`
+//! and the MAVLink dialect only: never on the simulator (`sim`), the ground
+//! station, or anything that needs an operating system.
+#![cfg_attr(not(test), no_std)]
 
 pub mod commander;
 pub mod control;
@@ -27,5 +28,3 @@ pub mod vehicle;
 #[cfg(any(feature = "due", feature = "qemu"))]
 pub mod board;
 pub mod drivers;
-#[cfg(feature = "std")]
-pub mod sitl;

@@ -122,7 +122,11 @@ pub struct Config {
     pub signing_key: Option<PathBuf>,
     /// Airframe of the built-in SITL vehicle: quad-plus or quad-tilt.
     #[arg(long, default_value = "quad-plus")]
-    pub sitl_airframe: String,
+    pub sitl_airframe: common::airframe::AirframeKind,
+    /// The simulator's program for the built-in SITL vehicle (default:
+    /// `fc-sitl` beside this executable, as `cargo build` leaves it).
+    #[arg(long, value_name = "FILE")]
+    pub sitl_program: Option<PathBuf>,
 }
 
 #[cfg(test)]

@@ -57,10 +57,17 @@ async fn run(cfg: Config) -> Result<(), String> {
         Some(l) => (l.clone(), "unknown".to_string()),
         None => {
             let key = signer.as_ref().map(|s| s.key());
-            let s = gcs::sitl::Sitl::start(&cfg.data_dir, &cfg.sitl_airframe, cfg.sitl_controller.as_deref(), key)?;
+            let program = cfg.sitl_program.clone().unwrap_or_else(gcs::sitl::default_program);
+            let s = gcs::sitl::Sitl::start(
+                &program,
+                &cfg.data_dir,
+                cfg.sitl_airframe,
+                cfg.sitl_controller.as_deref(),
+                key,
+            )?;
             let l = LinkSpec::Udp(s.addr);
             sitl = Some(s);
-            (l, cfg.sitl_airframe.clone())
+            (l, cfg.sitl_airframe.name().to_string())
         }
     };
     let mut specs = vec![vehicle_link.clone()];

@@ -11,8 +11,8 @@
 use crate::api::commands::Setpoint;
 use crate::frame::Frame;
 use crate::vehicle::Hub;
+use common::metrics::{Step, axis_metrics};
 use common::record::{RecordSample, to_csv};
-use fc::sitl::metrics::{Step, axis_metrics};
 use mavlink::dialects::common as m;
 use serde_json::{Value, json};
 use std::collections::VecDeque;

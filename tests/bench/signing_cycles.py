@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Instructions the firmware spends on MAVLink 2 message signing.
 
-Run from the repository root after `cargo fw-qemu` and `cargo build -p fc
+Run from the repository root after `cargo fw-qemu` and `cargo build -p sim
 --bin fc-sitl` (needs Debian's qemu-system-arm and the .venv of
 tests/python/requirements.txt):
 

@@ -37,7 +37,7 @@ def binary_path(var, build):
 
 
 def fc_sitl_path():
-    return binary_path("FC_SITL", "cargo build -p fc --bin fc-sitl")
+    return binary_path("FC_SITL", "cargo build -p sim --bin fc-sitl")
 
 
 def free_port(kind):

@@ -891,3 +891,58 @@ def test_the_generated_token_is_kept_across_restarts(start_gcs):
     again = start_gcs(wait_vehicle=False, data_dir=first_run.data_dir)
     assert again.token == first_run.token
     assert not [line for _, line in again.lines if "API token" in line], "a kept token was printed again"
+
+
+def _children_named(pid, name):
+    """The pids of `pid`'s children whose command is `name`."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        comm = stat[stat.index("(") + 1:stat.rindex(")")]
+        ppid = int(stat[stat.rindex(")") + 2:].split()[1])
+        if ppid == pid and comm == name:
+            found.append(int(entry.name))
+    return found
+
+
+def _wait_gone(pid, timeout=5.0):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+        except OSError:
+            return True
+        if state == "Z":  # exited, waiting for its parent (init) to reap it
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.mark.parametrize("how", ["ctrl-c", "sigkill"])
+def test_the_built_in_vehicle_is_a_separate_process_that_stops_with_the_station(start_gcs, how):
+    g = start_gcs()  # waits until the vehicle's heartbeats arrive through the link
+    children = _children_named(g.proc.pid, "fc-sitl")
+    assert len(children) == 1, f"the vehicle runs as fc-sitl beside gcs: {children}"
+    vehicle = children[0]
+    if how == "ctrl-c":
+        g.stop()
+    else:
+        os.kill(g.proc.pid, 9)
+        g.proc.wait(5)
+    assert _wait_gone(vehicle), f"fc-sitl {vehicle} outlived the station ({how})"
+
+
+def test_a_missing_simulator_program_is_an_error_that_says_how_to_build_it(tmp_path):
+    from conftest import gcs_path
+    missing = tmp_path / "no-such-dir" / "fc-sitl"
+    r = subprocess.run([gcs_path(), "--data-dir", str(tmp_path / "data"), "--http", "127.0.0.1:0",
+                        "--no-default-endpoints", "--sitl-program", str(missing)],
+                       stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=20)
+    assert r.returncode != 0
+    assert f"cannot start the SITL vehicle {missing}" in r.stderr, r.stderr
+    assert "cargo build -p sim" in r.stderr, r.stderr

@@ -7,7 +7,8 @@
 //! - [`bryson`]: Bryson's rule for LQR weights;
 //! - [`riccati`]: discrete algebraic Riccati equation, steady-state DLQR, the
 //!   one-step Riccati update, and the continuous LQR;
-//! - [`attitude`]: the thesis's attitude models and their designs.
+//! - [`attitude`]: the thesis's attitude models and their designs;
+//! - [`qp`]: the convex QP solver of the MPC (OSQP's method, band-factorised).
 //!
 //! Every solver has an iteration limit and reports failure as a
 //! [`DesignError`], never a panic or a NaN.
@@ -17,6 +18,8 @@ pub mod bryson;
 pub mod ctrb;
 #[cfg(feature = "std")]
 pub mod predict;
+#[cfg(feature = "std")]
+pub mod qp;
 pub mod riccati;
 pub mod scheduled;
 pub mod sylvester;

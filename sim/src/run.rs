@@ -11,15 +11,15 @@
 //! `time_boot_ms` is simulated time. With `--hil` there is no internal plant:
 //! the vehicle steps on each HIL_SENSOR and answers HIL_ACTUATOR_CONTROLS.
 
-use super::sim::{Sim, TiltSim};
-use crate::core::StepInput;
-use crate::link::framer::{Decoder, MAX_FRAME_LEN};
-use crate::link::outbound::Encoder;
-use crate::vehicle::{Channel, IMAGE_LEN, Vehicle, VehicleConfig};
-use common::airframe::Airframe;
+use crate::board::{Sim, TiltSim};
+use common::airframe::{Airframe, AirframeKind};
 use common::frame::Euler;
 use common::param::{self, ParamSet};
 use common::plant::{DisturbanceSpec, GustSpec, ImuSpec, PlantConfig};
+use fc::core::StepInput;
+use fc::link::framer::{Decoder, MAX_FRAME_LEN};
+use fc::link::outbound::Encoder;
+use fc::vehicle::{Channel, IMAGE_LEN, Vehicle, VehicleConfig};
 use std::io::{Read, Write};
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
@@ -123,11 +123,16 @@ pub struct RunArgs {
     /// shipped, that design for the airframe of model.md).
     #[arg(long, value_name = "FILE")]
     pub gain_table: Option<PathBuf>,
-    /// A signing key given by the program that embeds the vehicle (gcs's
-    /// built-in one, sharing the station's key in process): used instead of
-    /// a stored one, and never stored.
-    #[arg(skip)]
-    pub signing_key: Option<common::signing::SigningKey>,
+    /// Read a signing key from standard input (as a key file holds it):
+    /// used instead of a stored one, and never stored. How gcs gives its
+    /// built-in vehicle the station's key without a command line showing it.
+    #[arg(long)]
+    pub signing_key_stdin: bool,
+    /// Print `udp HOST:PORT`, the bound address, as the first line on
+    /// standard output (with `--listen 127.0.0.1:0`, for the program that
+    /// starts the vehicle).
+    #[arg(long)]
+    pub print_address: bool,
 }
 
 /// The link ids of signed frames: the serial link's and the UDP clients'.
@@ -231,7 +236,7 @@ impl Mode {
 }
 
 /// The thrust-vectoring quad's gain table: from `--gain-table`, or designed.
-fn tilt_gain_table(args: &RunArgs) -> Result<Vec<crate::control::scheduled::GainSet>, String> {
+fn tilt_gain_table(args: &RunArgs) -> Result<Vec<fc::control::scheduled::GainSet>, String> {
     use super::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
     match &args.gain_table {
         Some(path) => {
@@ -259,7 +264,7 @@ pub struct FileStorage {
     pub path: PathBuf,
 }
 
-impl crate::hal::ParamStorage for FileStorage {
+impl fc::hal::ParamStorage for FileStorage {
     type Error = std::io::Error;
     fn load(&mut self, buf: &mut [u8]) -> Result<usize, Self::Error> {
         match std::fs::File::open(&self.path) {
@@ -283,10 +288,21 @@ impl crate::hal::ParamStorage for FileStorage {
 /// The parameter file's name for an airframe: one each, as their
 /// controllers differ (`sitl-params.bin` is quad-plus's).
 pub fn param_file_name(airframe: &str) -> String {
-    match airframe {
-        "quad-plus" => "sitl-params.bin".into(),
-        other => format!("sitl-params-{other}.bin"),
+    match airframe.parse::<AirframeKind>() {
+        Ok(kind) => kind.sitl_param_file().into(),
+        Err(_) => format!("sitl-params-{airframe}.bin"),
     }
+}
+
+/// The key `--signing-key-stdin` reads: at most 4 KiB, as a key file.
+fn signing_key_from_stdin(args: &RunArgs) -> Result<Option<common::signing::SigningKey>, String> {
+    use std::io::Read;
+    if !args.signing_key_stdin {
+        return Ok(None);
+    }
+    let mut bytes = Vec::new();
+    std::io::stdin().take(4096).read_to_end(&mut bytes).map_err(|e| format!("signing key on stdin: {e}"))?;
+    common::signing::parse_key(&bytes).map(Some).map_err(|e| format!("signing key on stdin: {e}"))
 }
 
 fn default_param_file(airframe: &str) -> PathBuf {
@@ -300,7 +316,7 @@ fn default_param_file(airframe: &str) -> PathBuf {
 /// warning. The image read comes back too (the signing key follows the
 /// parameters in it: [`Vehicle::restore_signing`]).
 pub fn load_params(storage: &mut FileStorage) -> (ParamSet, Vec<u8>) {
-    use crate::hal::ParamStorage;
+    use fc::hal::ParamStorage;
     let mut ps = ParamSet::default();
     let mut buf = vec![0u8; IMAGE_LEN + 4096];
     match storage.load(&mut buf) {
@@ -341,13 +357,19 @@ fn open_serial(spec: &str) -> Result<Box<dyn serialport::SerialPort>, String> {
 
 pub fn run(args: &RunArgs) -> Result<String, String> {
     let socket = UdpSocket::bind(args.listen).map_err(|e| format!("cannot listen on {}: {e}", args.listen))?;
+    if args.print_address {
+        use std::io::Write;
+        let addr = socket.local_addr().map_err(|e| e.to_string())?;
+        let mut out = std::io::stdout();
+        writeln!(out, "udp {addr}").and_then(|_| out.flush()).map_err(|e| format!("standard output: {e}"))?;
+    }
     run_on(args, socket, &AtomicBool::new(false))
 }
 
 /// Run on a bound socket until `stop` is set (or `--duration-s` passes):
 /// how a ground station embeds a SITL vehicle.
 pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<String, String> {
-    use crate::hal::ParamStorage;
+    use fc::hal::ParamStorage;
     let tilt = args.plant.airframe == "quad-tilt";
     if tilt && args.hil {
         return Err("--hil flies quad-plus (the firmware's airframe)".into());
@@ -385,7 +407,7 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
     } else {
         Mode::Sim(Box::new(Sim::new(args.plant.airframe()?, args.plant.config()?, params, cfg)?))
     };
-    match args.signing_key {
+    match signing_key_from_stdin(args)? {
         Some(key) => mode.vehicle().use_signing_key(key, wall_timestamp()),
         None => {
             if mode.vehicle().restore_signing(&stored_image) {

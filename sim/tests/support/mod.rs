@@ -10,10 +10,10 @@ use common::param::ParamSet;
 use common::plant::{ImuSpec, PlantConfig};
 use fc::link::framer::{Decoder, MAX_FRAME_LEN};
 use fc::link::outbound::Encoder;
-use fc::sitl::sim::Sim;
 use fc::vehicle::VehicleConfig;
 use mavlink::dialects::common as m;
 use mavlink::{MavHeader, MavlinkVersion, Message};
+use sim::board::Sim;
 
 pub const GCS: MavHeader = MavHeader { system_id: 255, component_id: 190, sequence: 0 };
 

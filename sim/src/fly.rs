@@ -1,16 +1,16 @@
 //! `fc-sitl fly`: an offline lockstep flight of a scenario, with per-axis
 //! metrics and the flight record.
 
-use super::metrics::{AxisMetrics, Step, axis_metrics, estimation_error};
 use super::scenario::Scenario;
-use super::sim::Sim;
-use crate::control::AttitudeSetpoint;
-use crate::vehicle::VehicleConfig;
+use crate::board::Sim;
 use common::airframe::Airframe;
 use common::frame::Euler;
+use common::metrics::{AxisMetrics, Step, axis_metrics, estimation_error};
 use common::param::{self, ParamSet, controller};
 use common::plant::{DisturbanceSpec, ImuSpec, PlantConfig};
 use common::record::RecordSample;
+use fc::control::AttitudeSetpoint;
+use fc::vehicle::VehicleConfig;
 use serde_json::json;
 
 const DEG: f64 = core::f64::consts::PI / 180.0;
@@ -155,17 +155,7 @@ pub(crate) fn write_atomic(path: &std::path::Path, bytes: impl AsRef<[u8]>) -> R
         .map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
-/// `fly --airframe quad-tilt --scenario mpc-*` without the `mpc` feature.
-#[cfg(not(feature = "mpc"))]
-fn run_mpc(args: &FlyArgs) -> Result<Option<String>, String> {
-    match args.scenario.starts_with("mpc-") {
-        true => Err(format!("{}: this build has no MPC (fc's `mpc` feature)", args.scenario)),
-        false => Ok(None),
-    }
-}
-
 /// `fly --airframe quad-tilt --scenario mpc-*`: the MPC's flights.
-#[cfg(feature = "mpc")]
 fn run_mpc(args: &FlyArgs) -> Result<Option<String>, String> {
     use super::mpc::{MpcScenario, fly as fly_mpc};
     let (scenario, seconds, settle_s) = match args.scenario.as_str() {
@@ -239,7 +229,7 @@ fn run_mpc(args: &FlyArgs) -> Result<Option<String>, String> {
 fn run_tilt(args: &FlyArgs) -> Result<String, String> {
     use super::fly_tilt::{SCENARIOS, fly as fly_tilt, from_built_in, gain_table_for, to_csv};
     use super::scenario::BUILT_IN;
-    use crate::control::scheduled::Switching;
+    use fc::control::scheduled::Switching;
     if let Some(text) = run_mpc(args)? {
         return Ok(text);
     }

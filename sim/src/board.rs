@@ -5,11 +5,6 @@
 //! quad: ESC and tilt-servo pulses to its plant, with a ground to take
 //! off from.
 
-use crate::control::scheduled::{GainSet, ScheduledLqr, Switching};
-use crate::core::{FlightCore, StepInput};
-use crate::hal::ImuReading;
-use crate::mixer::{Outputs, TiltOutputStage};
-use crate::vehicle::{Vehicle, VehicleConfig};
 use common::airframe::Airframe;
 use common::param::ParamSet;
 use common::plant::disturbance::Disturbance;
@@ -18,6 +13,11 @@ use common::plant::tiltrotor::{ROTOR_SPIN, TiltAirframe, TiltPlant, TiltState};
 use common::plant::{Plant, PlantConfig};
 use common::record::RecordSample;
 use common::rng::Rng;
+use fc::control::scheduled::{GainSet, ScheduledLqr, Switching};
+use fc::core::{FlightCore, StepInput};
+use fc::hal::ImuReading;
+use fc::mixer::{Outputs, TiltOutputStage};
+use fc::vehicle::{Vehicle, VehicleConfig};
 
 /// Plant and vehicle in lockstep.
 #[derive(Debug)]
@@ -173,9 +173,9 @@ impl TiltSim {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::AttitudeSetpoint;
-    use crate::sitl::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
+    use crate::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
     use common::param::{self, controller};
+    use fc::control::AttitudeSetpoint;
 
     fn run(sim: &mut TiltSim, seconds: f64, sp: AttitudeSetpoint) {
         for _ in 0..(seconds * 100.0) as usize {
@@ -207,8 +207,8 @@ mod tests {
 
     #[test]
     fn with_its_imu_failed_in_flight_the_tilt_quad_keeps_its_rotors_turning_on_the_level_equilibrium() {
-        use crate::hal::SensorFault;
         use common::frame::Euler;
+        use fc::hal::SensorFault;
         let mut ps = ParamSet::default();
         ps.set(param::CTRL_TYPE, controller::SCHEDULED as f32).unwrap();
         let table = gain_table_from_json(SHIPPED_GAIN_TABLE).unwrap();

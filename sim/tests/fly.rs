@@ -4,8 +4,8 @@
 use common::airframe::Airframe;
 use common::design::attitude::{AttitudeParams, THESIS_POLES, pole_placement};
 use common::param::{self, ParamSet};
-use fc::sitl::fly::{controller_index, fly, params_with};
-use fc::sitl::scenario::Scenario;
+use sim::fly::{controller_index, fly, params_with};
+use sim::scenario::Scenario;
 
 fn params(controller: &str, integral: bool) -> ParamSet {
     let mut ps = ParamSet::default();

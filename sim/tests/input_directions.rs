@@ -17,11 +17,11 @@ use fc::core::CoreEvent;
 use fc::hal::{ImuReading, RcFrame};
 use fc::link::framer::MAX_FRAME_LEN;
 use fc::link::outbound::Encoder;
-use fc::sitl::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
-use fc::sitl::sim::{Sim, TiltSim};
 use fc::vehicle::{Vehicle, VehicleConfig};
 use mavlink::MavlinkVersion;
 use mavlink::dialects::common as m;
+use sim::board::{Sim, TiltSim};
+use sim::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
 use support::rig::{self, BOTH, Feed, Frame, Rig};
 use support::{attitude_target, command, frame, heartbeat};
 

@@ -22,11 +22,11 @@ use fc::core::{OffboardSetpoint, StepInput};
 use fc::hal::ImuReading;
 use fc::link::framer::{Decoder, MAX_FRAME_LEN};
 use fc::link::outbound::Encoder;
-use fc::sitl::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
-use fc::sitl::sim::TiltSim;
 use fc::vehicle::VehicleConfig;
 use mavlink::dialects::common as m;
 use mavlink::{MavlinkVersion, Message};
+use sim::board::TiltSim;
+use sim::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
 use support::rig::{self, Frame};
 use support::{attitude_target, command, frame, heartbeat};
 

@@ -9,7 +9,7 @@ use fc::commander::failsafe::FailsafeReason;
 use fc::control::scheduled::{ScheduledLqr, Switching};
 use fc::core::{FlightCore, OffboardSetpoint, StepInput};
 use fc::hal::{ImuReading, RcFrame, SensorFault};
-use fc::sitl::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
+use sim::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
 
 pub const DT_US: u64 = 10_000;
 pub const HOVER: f32 = 0.2749;

@@ -10,11 +10,11 @@
 //! - `fc-sitl params`: the parameter table.
 
 use clap::{Parser, Subcommand};
-use fc::sitl::compare::{self, CompareArgs};
-use fc::sitl::design::{self, DesignArgs};
-use fc::sitl::fly::{self, FlyArgs};
-use fc::sitl::hil_plant::{self, HilPlantArgs};
-use fc::sitl::run::{self, RunArgs};
+use sim::compare::{self, CompareArgs};
+use sim::design::{self, DesignArgs};
+use sim::fly::{self, FlyArgs};
+use sim::hil_plant::{self, HilPlantArgs};
+use sim::run::{self, RunArgs};
 
 #[derive(Parser, Debug)]
 #[command(name = "fc-sitl", version, about = "Vetor flight controller on the host: SITL vehicle, flights and design")]
@@ -51,7 +51,7 @@ fn main() {
         Command::Fly(args) => fly::run(args),
         Command::Design(args) => design::run(args),
         Command::Compare(args) => compare::run(args),
-        Command::Params { .. } => Ok(fc::sitl::params_json()),
+        Command::Params { .. } => Ok(sim::params_json()),
     };
     match result {
         Ok(text) => print!("{text}"),

@@ -3,7 +3,7 @@
 //! of the attitude the vehicle measured (its estimate, as in a real flight
 //! log); in simulation the estimation error is reported beside them.
 
-use common::record::RecordSample;
+use crate::record::RecordSample;
 
 /// Metrics of one axis.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -38,7 +38,7 @@ pub fn estimation_error(samples: &[RecordSample], axis: usize) -> Option<(f64, f
     let errs: Vec<f64> = samples
         .iter()
         .filter(|s| s.true_attitude_rad[axis].is_finite())
-        .map(|s| common::frame::wrap_pi(s.true_attitude_rad[axis] - s.attitude_rad[axis]))
+        .map(|s| crate::frame::wrap_pi(s.true_attitude_rad[axis] - s.attitude_rad[axis]))
         .collect();
     if errs.is_empty() {
         return None;
@@ -53,7 +53,7 @@ const NO_STEP_BAND_RAD: f64 = 1.0 * core::f64::consts::PI / 180.0;
 pub fn axis_metrics(samples: &[RecordSample], axis: usize, step: Option<Step>) -> AxisMetrics {
     let t0 = step.map(|s| s.at_s).unwrap_or(0.0);
     let after: Vec<&RecordSample> = samples.iter().filter(|s| s.time_s >= t0 - 1e-9).collect();
-    let err = |s: &RecordSample| common::frame::wrap_pi(s.attitude_rad[axis] - s.setpoint_rad[axis]);
+    let err = |s: &RecordSample| crate::frame::wrap_pi(s.attitude_rad[axis] - s.setpoint_rad[axis]);
     let n = after.len().max(1);
     let tail = &after[after.len() - (after.len() / 10).max(1).min(after.len())..];
     let steady = tail.iter().map(|s| err(s)).sum::<f64>() / tail.len().max(1) as f64;

@@ -1,6 +1,6 @@
 //! `fc-sitl fly --airframe quad-tilt`: document 001's two scenarios on the
 //! full model of the thrust-vectoring quad, with yaw free, flown by the
-//! gain-scheduled LQR ([`crate::control::scheduled`]).
+//! gain-scheduled LQR ([`fc::control::scheduled`]).
 //!
 //! The gain table is the shipped design for the airframe of model.md, or
 //! designed at start for any other (trim by COBYLA, five-state DLQR at each
@@ -9,8 +9,6 @@
 //! airframe has no IMU model yet). Angles in the record are the document's
 //! (z up), in degrees.
 
-use crate::control::scheduled::{GainSet, ScheduledLqr, Switching, state_from_frd};
-use crate::estimate::Mahony;
 use common::design::scheduled::{DesignPoint, Q_DIAG, R_DIAG, design5};
 use common::design::trim::{RHO1, table_1};
 use common::frame::{Euler, Quat};
@@ -19,6 +17,8 @@ use common::plant::disturbance::{Disturbance, DisturbanceSpec};
 use common::plant::sensor::{ImuSpec, Mpu6050};
 use common::plant::tiltrotor::{TiltAirframe, TiltPlant, TiltState};
 use common::rng::Rng;
+use fc::control::scheduled::{GainSet, ScheduledLqr, Switching, state_from_frd};
+use fc::estimate::Mahony;
 
 /// A flight of the tilt quad (angles in degrees, the document's frame).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -157,7 +157,7 @@ pub fn gain_table_for(af: &TiltAirframe) -> Result<Vec<GainSet>, String> {
 /// The gain table `fc-sitl run --airframe quad-tilt` loads by default: the
 /// design output for the airframe of model.md (checked against a fresh
 /// design by a test), so that the vehicle starts without running the trim.
-pub const SHIPPED_GAIN_TABLE: &str = include_str!("../../assets/quad-tilt-gains.json");
+pub const SHIPPED_GAIN_TABLE: &str = include_str!("../assets/quad-tilt-gains.json");
 
 /// A gain table from the JSON `fc-sitl design --airframe quad-tilt
 /// --controller scheduled-lqr --yaw --json` prints: the equilibria and

@@ -15,8 +15,8 @@ use common::design::attitude::{AttitudeParams, Axis, LqrWeights, lqr_design, pol
 use common::design::predict::{AxisPlant, Law, StepMetrics, step_metrics, step_response};
 use common::design::sylvester::SecondOrder;
 use common::param::{self as p, ParamSet};
-use fc::sitl::fly::{Flight, controller_index, fly_on};
-use fc::sitl::scenario::Scenario;
+use sim::fly::{Flight, controller_index, fly_on};
+use sim::scenario::Scenario;
 
 /// Rise time within this share of the prediction.
 const RISE_REL: f64 = 0.25;
@@ -164,7 +164,7 @@ mod quad_tilt {
     use common::matrix::Mat;
     use common::plant::tiltrotor::{ROTOR_SPIN, TiltAirframe};
     use fc::control::scheduled::Switching;
-    use fc::sitl::fly_tilt::{TiltFlight, TiltScenario, fly, from_built_in, gain_table_for};
+    use sim::fly_tilt::{TiltFlight, TiltScenario, fly, from_built_in, gain_table_for};
 
     struct Prediction {
         roll_rad: Vec<f64>,
@@ -291,8 +291,8 @@ mod mpc {
     use common::design::zoh::zoh;
     use common::matrix::Mat;
     use common::plant::tiltrotor::TiltAirframe;
-    use fc::sitl::fly_tilt::gain_table_for;
-    use fc::sitl::mpc::{HORIZON, MPC_TS, MpcFlight, MpcScenario, Q_POS, Q_VEL, R_COLLECTIVE, R_TILT, Start, fly_with};
+    use sim::fly_tilt::gain_table_for;
+    use sim::mpc::{HORIZON, MPC_TS, MpcFlight, MpcScenario, Q_POS, Q_VEL, R_COLLECTIVE, R_TILT, Start, fly_with};
 
     /// North, east, down [m]: the first plan's tilts stay under the 0.3 rad
     /// a step may move them, and its collective under its 20 rad/s.

@@ -13,10 +13,10 @@
 //! UART, and signs its HIL_SENSOR frames.
 
 use super::run::PlantArgs;
-use super::sim::{esc_commands, imu_reading};
-use crate::link::framer::{Decoder, MAX_FRAME_LEN, sign_frame};
+use crate::board::{esc_commands, imu_reading};
 use common::plant::Plant;
 use common::signing::{Signing, SigningKey};
+use fc::link::framer::{Decoder, MAX_FRAME_LEN, sign_frame};
 use mavlink::dialects::common as m;
 use mavlink::{MavHeader, MavlinkVersion, Message, MessageData};
 use std::io::{ErrorKind, Read, Write};

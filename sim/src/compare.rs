@@ -18,13 +18,13 @@
 
 use super::fly::{controller_index, fly, write_atomic};
 use super::fly_tilt::{SCENARIOS as DOC001, TiltFlight, TiltScenario, fly as fly_tilt, from_built_in, gain_table_for};
-use super::metrics::{AxisMetrics, Step, axis_metrics};
 use super::scenario::{BUILT_IN, Scenario};
-use crate::control::scheduled::Switching;
 use common::airframe::Airframe;
+use common::metrics::{AxisMetrics, Step, axis_metrics};
 use common::param::{self, ParamSet, controller};
 use common::plant::tiltrotor::TiltAirframe;
 use common::record::RecordSample;
+use fc::control::scheduled::Switching;
 use std::path::{Path, PathBuf};
 
 /// Options of `fc-sitl compare`.
@@ -302,11 +302,8 @@ fn draw(plot: &Plot, path: &Path) -> Result<(), String> {
     use plotters::prelude::*;
     FONT.call_once(|| {
         // A vendored font: the plots need no system fonts.
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            include_bytes!("../../assets/DejaVuSans.ttf"),
-        );
+        let _ =
+            plotters::style::register_font("sans-serif", FontStyle::Normal, include_bytes!("../assets/DejaVuSans.ttf"));
     });
     const W: u32 = 960;
     const H: u32 = 540;

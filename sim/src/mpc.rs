@@ -15,20 +15,22 @@
 //!
 //! The QP (states and inputs over the horizon as variables, the dynamics as
 //! equalities; input bounds and rate bounds, the first against the input in
-//! force) is solved by OSQP (the `osqp` crate, ADMM with a sparse LDL'
-//! factorisation, solution polishing on). It is set up and factorised once;
-//! every step changes only its linear cost and bounds. Each solve is
-//! warm-started from the last plan shifted by one step (states, inputs and
-//! the constraints' multipliers), the usual start of a receding horizon;
-//! [`Start::Cold`] starts from zero, for comparison. Solve time, iterations
-//! and whether OSQP converged and polished the plan are kept.
+//! force) is solved by [`common::design::qp`] (OSQP's ADMM, in Rust, with
+//! solution polishing). Its variables are ordered step by step
+//! (`u_0, x_1, u_1, x_2, ...`), so the solver's system is a band a little over
+//! two steps wide. It is set up and factorised once; every step changes only
+//! its linear cost and bounds. Each solve is warm-started from the last plan
+//! shifted by one step (states, inputs and the constraints' multipliers), the
+//! usual start of a receding horizon; [`Start::Cold`] starts from zero, for
+//! comparison. Solve time, iterations and whether the solver converged and
+//! polished the plan are kept.
 use super::fly_tilt::{controller_state, gain_table_for};
-use crate::control::scheduled::{GainSet, ScheduledLqr, Switching};
+use common::design::qp::{Qp, QpData, QpSettings, QpStatus};
 use common::design::zoh::zoh;
 use common::frame::frd_from_zup;
 use common::matrix::Mat;
 use common::plant::tiltrotor::{ROTOR_SPIN, TiltAirframe, TiltPlant, TiltState};
-use osqp::{CscMatrix, PolishStatus, Problem, Settings, Status};
+use fc::control::scheduled::{GainSet, ScheduledLqr, Switching};
 use std::time::Duration;
 
 const NX: usize = 6;
@@ -69,29 +71,6 @@ pub const R_COLLECTIVE: f64 = 1e-4;
 /// A reference point: position and velocity (NED).
 pub type Reference = [f64; NX];
 
-/// Triplets to CSC (duplicates summed).
-fn csc(nrows: usize, ncols: usize, mut t: Vec<(usize, usize, f64)>) -> CscMatrix<'static> {
-    t.sort_by_key(|&(r, c, _)| (c, r));
-    let mut indptr = vec![0; ncols + 1];
-    let (mut indices, mut data): (Vec<usize>, Vec<f64>) = (Vec::new(), Vec::new());
-    let mut last = None;
-    for (r, c, x) in t {
-        if last == Some((r, c)) {
-            *data.last_mut().expect("an entry") += x;
-            continue;
-        }
-        last = Some((r, c));
-        indices.push(r);
-        data.push(x);
-        indptr[c + 1] = indices.len();
-    }
-    // Columns without entries end where the previous one did.
-    for c in 1..=ncols {
-        indptr[c] = indptr[c].max(indptr[c - 1]);
-    }
-    CscMatrix { nrows, ncols, indptr: indptr.into(), indices: indices.into(), data: data.into() }
-}
-
 /// Where each solve starts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Start {
@@ -106,8 +85,8 @@ pub enum Start {
 pub struct SolveStats {
     pub time: Duration,
     pub iterations: u32,
-    /// OSQP reported `Solved` (residuals within `eps_abs`, `eps_rel`), not
-    /// `SolvedInaccurate` (stopped short, its answer accepted all the same).
+    /// Residuals within `eps_abs`, `eps_rel` (always so for a plan that is
+    /// returned: the iteration limit is an error).
     pub converged: bool,
     /// Polishing succeeded: the plan solves the KKT system of the active
     /// set ADMM found, so bounds it touches are met exactly.
@@ -121,7 +100,7 @@ pub struct Mpc {
     /// Effect of a unit force on the state over one step.
     ed: Mat<f64, NX, 3>,
     limits: MpcLimits,
-    solver: Problem,
+    solver: Qp,
     start: Start,
     /// The last solution (primal, dual), for the warm start.
     last: Option<(Vec<f64>, Vec<f64>)>,
@@ -148,12 +127,14 @@ const N_DYN: usize = HORIZON * NX;
 const N_BOX: usize = HORIZON * NU;
 const N_RATE: usize = HORIZON * NU;
 
+/// Step k's block is `[u_k, x_{k+1}]`: the order that keeps the solver's
+/// system a narrow band.
 fn x_index(k: usize, i: usize) -> usize {
-    k * NX + i // x_{k+1}, k = 0..HORIZON
+    k * (NX + NU) + NU + i // x_{k+1}, k = 0..HORIZON
 }
 
 fn u_index(k: usize, i: usize) -> usize {
-    HORIZON * NX + k * NU + i
+    k * (NX + NU) + i
 }
 
 impl Mpc {
@@ -234,19 +215,9 @@ impl Mpc {
             }
         }
         let q = vec![0.0; N_VARS];
-        let settings = Settings::default()
-            .verbose(false)
-            .eps_abs(1e-5)
-            .eps_rel(1e-5)
-            .max_iter(4000)
-            .polish(true)
-            // Fixed intervals, not OSQP's default (a fraction of the
-            // measured setup time): the same iterations on any machine.
-            .adaptive_rho_interval(Some(25))
-            .check_termination(Some(5))
-            .warm_start(start == Start::Shifted);
-        let solver = Problem::new(csc(N_VARS, N_VARS, p), &q, csc(rows, N_VARS, t), &l, &u, &settings)
-            .map_err(|e| format!("MPC setup: {e:?}"))?;
+        let settings = QpSettings { eps_abs: 1e-5, eps_rel: 1e-5, max_iter: 4000, ..QpSettings::default() };
+        let data = QpData { n: N_VARS, p: &p, q: &q, a: &t, l: &l, u: &u };
+        let solver = Qp::new(&data, settings).map_err(|e| format!("MPC setup: {e}"))?;
         Ok(Self {
             ad,
             bd,
@@ -275,8 +246,7 @@ impl Mpc {
             }
         };
         let (mut xs, mut ys) = (Vec::with_capacity(x.len()), Vec::with_capacity(y.len()));
-        shift(x, 0, NX, &mut xs);
-        shift(x, HORIZON * NX, NU, &mut xs);
+        shift(x, 0, NX + NU, &mut xs);
         shift(y, 0, NX, &mut ys);
         shift(y, N_DYN, NU, &mut ys);
         shift(y, N_DYN + N_BOX, NU, &mut ys);
@@ -320,30 +290,30 @@ impl Mpc {
             self.l[N_DYN + N_BOX + j] = self.u_applied[j] - rate[j];
             self.u[N_DYN + N_BOX + j] = self.u_applied[j] + rate[j];
         }
-        self.solver.update_lin_cost(&self.q);
-        self.solver.update_bounds(&self.l, &self.u);
-        if let (Start::Shifted, Some((x, y))) = (self.start, &self.last) {
-            let (x, y) = Self::shifted(x, y);
-            self.solver.warm_start(&x, &y);
+        let qp_err = |e: common::design::qp::QpError| format!("MPC QP: {e}");
+        self.solver.update_lin_cost(&self.q).map_err(qp_err)?;
+        self.solver.update_bounds(&self.l, &self.u).map_err(qp_err)?;
+        match (self.start, &self.last) {
+            (Start::Shifted, Some((x, y))) => {
+                let (x, y) = Self::shifted(x, y);
+                self.solver.warm_start(&x, &y).map_err(qp_err)?;
+            }
+            (Start::Shifted, None) => {}
+            (Start::Cold, _) => self.solver.cold_start(),
         }
         let t0 = std::time::Instant::now();
-        let status = self.solver.solve();
+        let sol = self.solver.solve();
         let time = t0.elapsed();
-        let iterations = status.iter();
-        let converged = matches!(status, Status::Solved(_));
-        let sol = match status {
-            Status::Solved(sol) | Status::SolvedInaccurate(sol) => sol,
-            Status::MaxIterationsReached(_) => return Err("MPC QP not solved: iteration limit".into()),
-            Status::PrimalInfeasible(_) | Status::PrimalInfeasibleInaccurate(_) => {
-                return Err("MPC QP not solved: constraints infeasible".into());
-            }
-            _ => return Err("MPC QP not solved".into()),
-        };
-        let polished = sol.polish_status() == PolishStatus::Successful;
-        self.stats.push(SolveStats { time, iterations, converged, polished });
-        let z = sol.x();
-        self.last = Some((z.to_vec(), sol.y().to_vec()));
+        match sol.status {
+            QpStatus::Solved => {}
+            QpStatus::MaxIterations => return Err("MPC QP not solved: iteration limit".into()),
+            QpStatus::PrimalInfeasible => return Err("MPC QP not solved: constraints infeasible".into()),
+        }
+        let iterations = sol.iterations as u32;
+        self.stats.push(SolveStats { time, iterations, converged: true, polished: sol.polished });
+        let z = &sol.x;
         let u: [f64; NU] = core::array::from_fn(|j| z[u_index(0, j)]);
+        self.last = Some((sol.x.clone(), sol.y.clone()));
         let mut pred = [0.0; NX];
         for i in 0..NX {
             pred[i] = (0..NX).map(|j| self.ad[(i, j)] * x0[j]).sum::<f64>()
@@ -514,7 +484,7 @@ pub fn fly_with(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sitl::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
+    use crate::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
 
     /// How far past a bound an input may be: OSQP's tolerance, scaled.
     const TOL: f64 = 1e-3;
