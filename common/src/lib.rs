@@ -1,5 +1,8 @@
 //! Physics, airframes and control design shared by the Vetor flight
-//! controller (`fc`) and ground station (`gcs`).
+//! controller (`fc`), the simulator (`sim`) and the ground station (`gcs`),
+//! and the schemas they exchange (parameters, flight records, metrics,
+//! signing). It depends on no other crate of the workspace and on nothing
+//! that needs an operating system outside the `std` feature.
 //!
 //! Data flows through it as it does on the vehicle:
 //! [`plant`] (rigid body, rotors, ESCs, IMU, disturbances) produces sensor
@@ -16,8 +19,12 @@
 pub mod airframe;
 #[cfg(feature = "std")]
 pub mod bench;
+#[cfg(feature = "std")]
+pub mod csv;
 pub mod design;
 pub mod dot;
+#[cfg(feature = "std")]
+pub mod files;
 pub mod frame;
 pub mod matrix;
 #[cfg(feature = "std")]

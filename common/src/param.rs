@@ -80,6 +80,57 @@ pub enum ParamError {
     Inconsistent(&'static str),
 }
 
+/// Why a vehicle refused a parameter, as MAVLink's PARAM_ERROR carries it
+/// (MAV_PARAM_ERROR's values): written by the flight controller beside its
+/// STATUSTEXT, read by the ground station, so a refusal is known by its
+/// kind and never by parsing prose.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Refusal {
+    DoesNotExist = 1,
+    ValueOutOfRange = 2,
+    PermissionDenied = 3,
+    TypeMismatch = 7,
+}
+
+impl Refusal {
+    pub const ALL: [Self; 4] = [Self::DoesNotExist, Self::ValueOutOfRange, Self::PermissionDenied, Self::TypeMismatch];
+
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
+    pub fn from_code(code: u8) -> Option<Self> {
+        Self::ALL.into_iter().find(|r| r.code() == code)
+    }
+
+    /// The name the API gives it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::DoesNotExist => "does-not-exist",
+            Self::ValueOutOfRange => "value-out-of-range",
+            Self::PermissionDenied => "permission-denied",
+            Self::TypeMismatch => "type-mismatch",
+        }
+    }
+}
+
+impl ParamError {
+    /// The refusal a vehicle reports for this error.
+    pub const fn refusal(&self) -> Refusal {
+        match self {
+            ParamError::UnknownName => Refusal::DoesNotExist,
+            ParamError::WrongType => Refusal::TypeMismatch,
+            ParamError::Locked(_) => Refusal::PermissionDenied,
+            ParamError::NotFinite
+            | ParamError::OutOfRange { .. }
+            | ParamError::NotAnInteger
+            | ParamError::DesignFailed
+            | ParamError::Inconsistent(_) => Refusal::ValueOutOfRange,
+        }
+    }
+}
+
 impl core::fmt::Display for ParamError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {

@@ -66,24 +66,12 @@ impl RecordSample {
 /// Write samples as CSV text (header first).
 #[cfg(feature = "std")]
 pub fn to_csv(samples: &[RecordSample]) -> String {
-    use core::fmt::Write;
-    let mut s = String::with_capacity(samples.len() * 200 + 256);
-    s.push_str(CSV_HEADER);
-    s.push('\n');
+    let header: Vec<&str> = CSV_HEADER.split(',').collect();
+    let mut t = crate::csv::Csv::new(&header);
     for r in samples {
-        let v = r.values();
-        for (i, x) in v.iter().enumerate() {
-            if i > 0 {
-                s.push(',');
-            }
-            if x.is_nan() {
-                continue; // empty cell: unknown
-            }
-            let _ = write!(s, "{x}");
-        }
-        s.push('\n');
+        t.row(r.values().iter().map(|&x| crate::csv::Num(x, None)));
     }
-    s
+    t.finish()
 }
 
 /// Read CSV text written by [`to_csv`].

@@ -8,6 +8,12 @@
 //! them. Frames are encoded whole into a transmit ring, so a slow UART drops
 //! complete frames (counted) and never sends half of one.
 //!
+//! [`Firmware`] is that loop for a board with one serial link. Its parts,
+//! [`Cycle`] (sample, loop reports), [`store_params`] (only while disarmed)
+//! and [`Links`] (where frames go), are what the SITL board runs around its
+//! vehicle and its UDP and serial links, so both loops behave alike by
+//! construction.
+//!
 //! ```no_run
 //! # use fc::firmware::Firmware;
 //! # use fc::hal::{ByteLink, Imu};
@@ -32,6 +38,7 @@ use crate::hal::{ByteLink, ParamStorage};
 use crate::link::framer::MAX_FRAME_LEN;
 use crate::link::outbound::{Encoder, LoopStats, Outbound, severity};
 use crate::mixer::Outputs;
+use crate::ring::Ring;
 use crate::vehicle::{IMAGE_LEN, Vehicle, VehicleConfig};
 use common::airframe::Airframe;
 use common::param::ParamSet;
@@ -41,34 +48,59 @@ pub const TX_RING_LEN: usize = 2048;
 /// Cycles per loop report (1 s at 100 Hz).
 const REPORT_CYCLES: u32 = 100;
 
-/// Bytes waiting for the UART.
-#[derive(Clone, Debug)]
-struct TxRing {
-    buf: [u8; TX_RING_LEN],
-    head: usize,
-    len: usize,
+/// Where the loop's messages go. Each link encodes a message for its own
+/// peer (MAVLink version, signing link id) and queues the frame whole, or
+/// drops it (and counts it) when it has no room: never half a frame.
+pub trait Links {
+    fn send(&mut self, vehicle: &mut Vehicle, msg: &Outbound);
 }
 
-impl TxRing {
-    fn free(&self) -> usize {
-        TX_RING_LEN - self.len
+/// A board's one serial link: its encoder and transmit ring.
+#[derive(Clone, Debug)]
+pub struct SerialTx {
+    encoder: Encoder,
+    ring: Ring<u8, TX_RING_LEN>,
+    dropped: u32,
+    /// Scratch for one frame: kept, not zeroed again for every message.
+    frame: [u8; MAX_FRAME_LEN],
+}
+
+impl Default for SerialTx {
+    fn default() -> Self {
+        Self { encoder: Encoder::default(), ring: Ring::new(0), dropped: 0, frame: [0; MAX_FRAME_LEN] }
     }
-    fn push(&mut self, data: &[u8]) {
-        debug_assert!(data.len() <= self.free());
-        let tail = (self.head + self.len) % TX_RING_LEN;
-        let first = data.len().min(TX_RING_LEN - tail);
-        self.buf[tail..tail + first].copy_from_slice(&data[..first]);
-        self.buf[..data.len() - first].copy_from_slice(&data[first..]);
-        self.len += data.len();
+}
+
+impl SerialTx {
+    /// The peer's version, from a frame it sent: replies follow it.
+    pub fn peer_spoke(&mut self, version: mavlink::MavlinkVersion) {
+        self.encoder.peer_spoke(version);
     }
-    /// The longest contiguous run of queued bytes.
-    fn front(&self) -> &[u8] {
-        let end = (self.head + self.len).min(TX_RING_LEN);
-        &self.buf[self.head..end]
+
+    /// Frames dropped because the UART could not keep up.
+    pub fn dropped(&self) -> u32 {
+        self.dropped
     }
-    fn consume(&mut self, n: usize) {
-        self.head = (self.head + n) % TX_RING_LEN;
-        self.len -= n;
+
+    /// Hand queued bytes to the UART as far as it takes them.
+    pub fn transmit(&mut self, link: &mut impl ByteLink) {
+        while !self.ring.is_empty() {
+            let n = link.write(self.ring.front());
+            if n == 0 {
+                break;
+            }
+            self.ring.consume(n);
+        }
+    }
+}
+
+impl Links for SerialTx {
+    fn send(&mut self, vehicle: &mut Vehicle, msg: &Outbound) {
+        if let Some(n) = vehicle.encode(msg, &mut self.encoder, &mut self.frame)
+            && !self.ring.push_slice(&self.frame[..n])
+        {
+            self.dropped += 1;
+        }
     }
 }
 
@@ -78,6 +110,89 @@ struct Window {
     cycles: u32,
     sum_ns: u64,
     max_ns: u32,
+}
+
+/// The loop around a vehicle that every board runs, the SITL board too:
+/// a control sample and what it queued sent to the links, the loop's timing
+/// reported once a second, and changed parameters stored only while
+/// disarmed. It holds neither the vehicle nor the links, so a board keeps
+/// them where its hardware needs them.
+#[derive(Clone, Copy, Debug)]
+pub struct Cycle {
+    window: Window,
+    overruns: u32,
+    period_ns: u32,
+}
+
+impl Cycle {
+    pub fn new(sample_time_s: f64) -> Self {
+        Self { window: Window::default(), overruns: 0, period_ns: (sample_time_s * 1e9) as u32 }
+    }
+
+    /// Ticks missed so far.
+    pub fn overruns(&self) -> u32 {
+        self.overruns
+    }
+
+    /// One control sample: step the vehicle and send what it queued.
+    /// Kept out of line so that profiles of the firmware show the cycle whole.
+    #[inline(never)]
+    pub fn sample(&mut self, vehicle: &mut Vehicle, links: &mut impl Links, input: &StepInput) -> Outputs {
+        let out = vehicle.step(input);
+        send_queued(vehicle, links);
+        out
+    }
+
+    /// What the cycle just run cost, and how many ticks were missed before it
+    /// started. Once per second the window goes to the links.
+    pub fn end_cycle(&mut self, vehicle: &mut Vehicle, links: &mut impl Links, cycle_ns: u32, missed_ticks: u32) {
+        self.overruns += missed_ticks;
+        let w = &mut self.window;
+        w.cycles += 1;
+        w.sum_ns += cycle_ns as u64;
+        w.max_ns = w.max_ns.max(cycle_ns);
+        if w.cycles >= REPORT_CYCLES {
+            let stats = LoopStats {
+                period_ns: self.period_ns,
+                cycle_avg_ns: (w.sum_ns / w.cycles as u64) as u32,
+                cycle_max_ns: w.max_ns,
+                overruns: self.overruns,
+            };
+            self.window = Window::default();
+            vehicle.report_loop(stats);
+            send_queued(vehicle, links);
+        }
+    }
+}
+
+/// Encode and send every queued message.
+pub fn send_queued(vehicle: &mut Vehicle, links: &mut impl Links) {
+    while let Some(msg) = vehicle.pop() {
+        links.send(vehicle, &msg);
+    }
+}
+
+/// Store changed parameters, only while disarmed (a flash write stalls the
+/// bank being written for milliseconds). A failed write stays pending, to be
+/// retried, and its error comes back; `Ok(true)` when an image was stored.
+pub fn store_params<S: ParamStorage>(
+    vehicle: &mut Vehicle,
+    links: &mut impl Links,
+    storage: &mut S,
+) -> Result<bool, S::Error> {
+    if !vehicle.store_pending() || vehicle.core().armed() {
+        return Ok(false);
+    }
+    let mut image = [0u8; IMAGE_LEN];
+    let Some(n) = vehicle.take_param_image(&mut image) else {
+        return Ok(false);
+    };
+    let stored = storage.store(&image[..n]);
+    if stored.is_err() {
+        vehicle.store_failed();
+    }
+    send_queued(vehicle, links);
+    stored.map(|()| true)
 }
 
 /// Where the parameters came from at boot.
@@ -90,16 +205,25 @@ pub enum ParamOrigin {
     DefaultsAfterBadImage,
 }
 
-/// The vehicle with the board-facing half of the loop.
+/// The parameters a stored image (empty when none) gives, and where they came from.
+pub fn boot_params(stored: &[u8]) -> (ParamSet, ParamOrigin) {
+    let mut params = ParamSet::default();
+    if stored.is_empty() {
+        return (params, ParamOrigin::Defaults);
+    }
+    match params.decode(stored) {
+        Some(_) => (params, ParamOrigin::Stored),
+        None => (ParamSet::default(), ParamOrigin::DefaultsAfterBadImage),
+    }
+}
+
+/// The vehicle with the board-facing half of the loop, for a board with one
+/// serial link.
 #[derive(Clone, Debug)]
 pub struct Firmware {
     vehicle: Vehicle,
-    encoder: Encoder,
-    tx: TxRing,
-    tx_dropped: u32,
-    window: Window,
-    overruns: u32,
-    period_ns: u32,
+    tx: SerialTx,
+    cycle: Cycle,
     origin: ParamOrigin,
 }
 
@@ -107,12 +231,7 @@ impl Firmware {
     /// Start from the stored parameter image (empty when none): a bad image
     /// falls back to the defaults and says so on the link.
     pub fn new(af: &Airframe, stored: &[u8], cfg: VehicleConfig) -> Self {
-        let mut params = ParamSet::default();
-        let mut origin = ParamOrigin::Defaults;
-        if !stored.is_empty() {
-            origin =
-                if params.decode(stored).is_some() { ParamOrigin::Stored } else { ParamOrigin::DefaultsAfterBadImage };
-        }
+        let (params, mut origin) = boot_params(stored);
         let mut vehicle = match Vehicle::new(af, params, cfg) {
             Ok(v) => v,
             Err(_) => {
@@ -122,20 +241,10 @@ impl Firmware {
         };
         // The signing key stored after the parameters, if any.
         vehicle.restore_signing(stored);
-        let mut fw = Self {
-            vehicle,
-            encoder: Encoder::default(),
-            tx: TxRing { buf: [0; TX_RING_LEN], head: 0, len: 0 },
-            tx_dropped: 0,
-            window: Window::default(),
-            overruns: 0,
-            period_ns: (af.sample_time_s * 1e9) as u32,
-            origin,
-        };
         if origin == ParamOrigin::DefaultsAfterBadImage {
-            fw.vehicle.notify(Outbound::status_text(severity::WARNING, "Stored parameters invalid; using defaults"));
+            vehicle.notify(Outbound::status_text(severity::WARNING, "Stored parameters invalid; using defaults"));
         }
-        fw
+        Self { vehicle, tx: SerialTx::default(), cycle: Cycle::new(af.sample_time_s), origin }
     }
 
     pub fn vehicle(&self) -> &Vehicle {
@@ -152,87 +261,38 @@ impl Firmware {
 
     /// Frames dropped because the UART could not keep up.
     pub fn tx_dropped(&self) -> u32 {
-        self.tx_dropped
+        self.tx.dropped()
     }
 
     pub fn overruns(&self) -> u32 {
-        self.overruns
+        self.cycle.overruns()
     }
 
     pub fn receive(&mut self, now_us: u64, bytes: &[u8]) {
         if let Some(v) = self.vehicle.receive(now_us, bytes).version {
-            self.encoder.peer_spoke(v);
+            self.tx.peer_spoke(v);
         }
     }
 
-    /// One control sample: step the vehicle and encode what it queued.
-    /// Kept out of line so that profiles of the firmware show the cycle whole.
-    #[inline(never)]
+    /// One control sample; returns the outputs to write.
     pub fn sample(&mut self, input: &StepInput) -> Outputs {
-        let out = self.vehicle.step(input);
-        self.encode_queued();
-        out
+        self.cycle.sample(&mut self.vehicle, &mut self.tx, input)
     }
 
-    /// Encode queued messages while whole frames fit in the transmit ring.
-    fn encode_queued(&mut self) {
-        let mut frame = [0u8; MAX_FRAME_LEN];
-        while let Some(msg) = self.vehicle.pop() {
-            if let Some(n) = self.vehicle.encode(&msg, &mut self.encoder, &mut frame) {
-                if n <= self.tx.free() {
-                    self.tx.push(&frame[..n]);
-                } else {
-                    self.tx_dropped += 1;
-                }
-            }
-        }
-    }
-
-    /// What the cycle just run cost, and how many ticks were missed before it
-    /// started. Once per second the window goes to the link.
+    /// See [`Cycle::end_cycle`].
     pub fn end_cycle(&mut self, cycle_ns: u32, missed_ticks: u32) {
-        self.overruns += missed_ticks;
-        let w = &mut self.window;
-        w.cycles += 1;
-        w.sum_ns += cycle_ns as u64;
-        w.max_ns = w.max_ns.max(cycle_ns);
-        if w.cycles >= REPORT_CYCLES {
-            let stats = LoopStats {
-                period_ns: self.period_ns,
-                cycle_avg_ns: (w.sum_ns / w.cycles as u64) as u32,
-                cycle_max_ns: w.max_ns,
-                overruns: self.overruns,
-            };
-            self.window = Window::default();
-            self.vehicle.report_loop(stats);
-            self.encode_queued();
-        }
+        self.cycle.end_cycle(&mut self.vehicle, &mut self.tx, cycle_ns, missed_ticks);
     }
 
     /// Hand queued bytes to the link as far as it takes them.
     pub fn transmit(&mut self, link: &mut impl ByteLink) {
-        while self.tx.len > 0 {
-            let n = link.write(self.tx.front());
-            if n == 0 {
-                break;
-            }
-            self.tx.consume(n);
-        }
+        self.tx.transmit(link);
     }
 
-    /// Store changed parameters, only while disarmed (a flash write stalls
-    /// the bank being written for milliseconds). A failed write is retried.
+    /// See [`store_params`]; the board has nowhere to report a failed write
+    /// but the retry.
     pub fn store_params<S: ParamStorage>(&mut self, storage: &mut S) {
-        if !self.vehicle.store_pending() || self.vehicle.core().armed() {
-            return;
-        }
-        let mut image = [0u8; IMAGE_LEN];
-        if let Some(n) = self.vehicle.take_param_image(&mut image)
-            && storage.store(&image[..n]).is_err()
-        {
-            self.vehicle.store_failed();
-        }
-        self.encode_queued();
+        let _ = store_params(&mut self.vehicle, &mut self.tx, storage);
     }
 }
 

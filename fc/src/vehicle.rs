@@ -24,6 +24,7 @@ use crate::link::inbound::{Inbound, Target, decode};
 use crate::link::outbound::{Context, Encoder, LoopStats, Outbound, result, severity};
 use crate::link::telemetry::Streams;
 use crate::mixer::Outputs;
+use crate::ring::Ring;
 use common::airframe::Airframe;
 use common::frame::Quat;
 use common::param::{PARAMS, ParamError, ParamId, ParamSet, ParamType, find_bytes, locked_while_armed};
@@ -31,16 +32,38 @@ use common::signing::{self, RADIO_STATUS_ID, Refusal, SETUP_SIGNING_ID, Signing,
 use core::fmt::Write as _;
 use mavlink::MavlinkVersion;
 
-/// MAV_CMD values the vehicle acts on.
+/// MAV_CMD values the vehicle acts on, by the dialect's names (the
+/// deprecated ones too: QGroundControl, MAVProxy and MAVSDK still send them).
+#[allow(deprecated)]
 pub mod cmd {
-    pub const COMPONENT_ARM_DISARM: u16 = 400;
-    pub const GET_MESSAGE_INTERVAL: u16 = 510;
-    pub const SET_MESSAGE_INTERVAL: u16 = 511;
-    pub const REQUEST_MESSAGE: u16 = 512;
-    pub const REQUEST_PROTOCOL_VERSION: u16 = 519;
-    pub const REQUEST_AUTOPILOT_CAPABILITIES: u16 = 520;
-    /// param2 of ARM_DISARM that forces a disarm in flight.
+    use mavlink::dialects::common::MavCmd;
+    pub const COMPONENT_ARM_DISARM: u16 = MavCmd::MAV_CMD_COMPONENT_ARM_DISARM as u16;
+    pub const GET_MESSAGE_INTERVAL: u16 = MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL as u16;
+    pub const SET_MESSAGE_INTERVAL: u16 = MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL as u16;
+    pub const REQUEST_MESSAGE: u16 = MavCmd::MAV_CMD_REQUEST_MESSAGE as u16;
+    pub const REQUEST_PROTOCOL_VERSION: u16 = MavCmd::MAV_CMD_REQUEST_PROTOCOL_VERSION as u16;
+    pub const REQUEST_AUTOPILOT_CAPABILITIES: u16 = MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES as u16;
+    /// param2 of ARM_DISARM that forces a disarm in flight (PX4's and ArduPilot's value).
     pub const FORCE_MAGIC: f32 = 21196.0;
+}
+
+/// Dialect values the vehicle matches on.
+#[allow(deprecated)]
+mod dialect {
+    use mavlink::MessageData;
+    use mavlink::dialects::common as m;
+    pub const MAV_TYPE_GCS: u8 = m::MavType::MAV_TYPE_GCS as u8;
+    pub const PARAM_TYPE_REAL32: u8 = m::MavParamType::MAV_PARAM_TYPE_REAL32 as u8;
+    pub const PARAM_TYPE_UINT8: u8 = m::MavParamType::MAV_PARAM_TYPE_UINT8 as u8;
+    pub const PARAM_TYPE_INT32: u8 = m::MavParamType::MAV_PARAM_TYPE_INT32 as u8;
+    pub const IGNORE_ROLL_RATE: u8 = m::AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE.bits();
+    pub const IGNORE_PITCH_RATE: u8 = m::AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE.bits();
+    pub const IGNORE_YAW_RATE: u8 = m::AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE.bits();
+    pub const IGNORE_THRUST: u8 = m::AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE.bits();
+    pub const IGNORE_ATTITUDE: u8 = m::AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE.bits();
+    pub const AUTOPILOT_VERSION: u32 = m::AUTOPILOT_VERSION_DATA::ID;
+    pub const PROTOCOL_VERSION: u32 = m::PROTOCOL_VERSION_DATA::ID;
+    pub const PARAM_VALUE: u32 = m::PARAM_VALUE_DATA::ID;
 }
 
 const QUEUE_LEN: usize = 64;
@@ -139,39 +162,6 @@ pub struct RxInfo {
     pub version: Option<MavlinkVersion>,
 }
 
-/// A fixed ring of outbound descriptors.
-#[derive(Clone, Debug)]
-struct Queue {
-    items: [Option<Outbound>; QUEUE_LEN],
-    head: usize,
-    len: usize,
-    dropped: u32,
-}
-
-impl Queue {
-    fn push(&mut self, m: Outbound) {
-        if self.len == QUEUE_LEN {
-            self.dropped += 1;
-            return;
-        }
-        self.items[(self.head + self.len) % QUEUE_LEN] = Some(m);
-        self.len += 1;
-    }
-    fn pop(&mut self) -> Option<Outbound> {
-        if self.len == 0 {
-            return None;
-        }
-        // Copy out without clearing the slot: it is overwritten before it is read again.
-        let m = self.items[self.head];
-        self.head = (self.head + 1) % QUEUE_LEN;
-        self.len -= 1;
-        m
-    }
-    fn free(&self) -> usize {
-        QUEUE_LEN - self.len
-    }
-}
-
 /// A small formatter into a fixed buffer (STATUSTEXT is 50 bytes).
 struct Text {
     buf: [u8; 50],
@@ -241,7 +231,9 @@ pub struct Vehicle {
     decoder: Decoder,
     /// What the decoders of other links have seen ([`Vehicle::receive_on`]).
     links_rx: RxStats,
-    queue: Queue,
+    queue: Ring<Outbound, QUEUE_LEN>,
+    /// Messages the full queue refused.
+    queue_dropped: u32,
     streams: Streams,
     param_cursor: Option<usize>,
     store_pending: bool,
@@ -273,7 +265,8 @@ impl Vehicle {
             params,
             decoder: Decoder::default(),
             links_rx: RxStats::default(),
-            queue: Queue { items: [None; QUEUE_LEN], head: 0, len: 0, dropped: 0 },
+            queue: Ring::new(Outbound::Heartbeat),
+            queue_dropped: 0,
             streams: Streams::new(min_interval),
             param_cursor: None,
             store_pending: false,
@@ -308,7 +301,14 @@ impl Vehicle {
     }
 
     pub fn queue_dropped(&self) -> u32 {
-        self.queue.dropped
+        self.queue_dropped
+    }
+
+    /// Queue a message; a full queue drops it (counted).
+    fn enqueue(&mut self, m: Outbound) {
+        if !self.queue.push(m) {
+            self.queue_dropped += 1;
+        }
     }
 
     /// Bytes from the board's link (its serial port: [`Channel::Direct`]), at `now_us`.
@@ -416,12 +416,12 @@ impl Vehicle {
     fn setup_signing(&mut self, key: [u8; 32], initial_timestamp: u64) {
         let key = SigningKey(key);
         if self.core.armed() {
-            self.queue.push(Outbound::status_text(severity::WARNING, "SETUP_SIGNING refused: armed"));
+            self.enqueue(Outbound::status_text(severity::WARNING, "SETUP_SIGNING refused: armed"));
             return;
         }
         if key.is_zero() {
             if initial_timestamp != 0 {
-                self.queue.push(Outbound::status_text(
+                self.enqueue(Outbound::status_text(
                     severity::WARNING,
                     "SETUP_SIGNING: a zero key turns signing off only with timestamp 0",
                 ));
@@ -429,14 +429,14 @@ impl Vehicle {
             }
             self.signing = None;
             self.store_pending = true;
-            self.queue.push(Outbound::status_text(severity::INFO, "Signing off"));
+            self.enqueue(Outbound::status_text(severity::INFO, "Signing off"));
             return;
         }
         // The timestamp never goes back, even with a new key.
         let t = initial_timestamp.max(self.signing_timestamp().unwrap_or(0));
         self.set_key(key, t, true);
         self.store_pending = true;
-        self.queue.push(Outbound::status_text(severity::INFO, "Signing on"));
+        self.enqueue(Outbound::status_text(severity::INFO, "Signing on"));
     }
 
     /// The newest HIL_SENSOR reading (HIL mode), taken once.
@@ -449,23 +449,23 @@ impl Vehicle {
     }
 
     fn ack(&mut self, command: u16, res: u8, sys: u8, comp: u8) {
-        self.queue.push(Outbound::CommandAck { command, result: res, target_system: sys, target_component: comp });
+        self.enqueue(Outbound::CommandAck { command, result: res, target_system: sys, target_component: comp });
     }
 
     fn handle(&mut self, now_us: u64, sys: u8, comp: u8, msg: Inbound) {
         match msg {
-            // MAV_TYPE_GCS: the ground station is alive.
-            Inbound::Heartbeat { mav_type: 6, .. } => self.core.gcs_heartbeat(now_us),
+            // A ground station's heartbeat: it is alive.
+            Inbound::Heartbeat { mav_type: dialect::MAV_TYPE_GCS, .. } => self.core.gcs_heartbeat(now_us),
             Inbound::SetAttitudeTarget { target, q, body_rate_rad_s, thrust, type_mask } if self.for_me(&target) => {
                 let rate = |bit: u8, v: f32| if type_mask & bit != 0 { None } else { Some(v) };
                 let sp = OffboardSetpoint {
-                    attitude: if type_mask & 0x80 != 0 { None } else { Some(Quat::from_array(q)) },
+                    attitude: if type_mask & dialect::IGNORE_ATTITUDE != 0 { None } else { Some(Quat::from_array(q)) },
                     body_rate_rad_s: [
-                        rate(1, body_rate_rad_s[0]),
-                        rate(2, body_rate_rad_s[1]),
-                        rate(4, body_rate_rad_s[2]),
+                        rate(dialect::IGNORE_ROLL_RATE, body_rate_rad_s[0]),
+                        rate(dialect::IGNORE_PITCH_RATE, body_rate_rad_s[1]),
+                        rate(dialect::IGNORE_YAW_RATE, body_rate_rad_s[2]),
                     ],
-                    thrust: if type_mask & 0x40 != 0 { None } else { Some(thrust) },
+                    thrust: if type_mask & dialect::IGNORE_THRUST != 0 { None } else { Some(thrust) },
                 };
                 self.core.offboard_setpoint(now_us, sp);
             }
@@ -486,26 +486,26 @@ impl Vehicle {
             Inbound::ParamRequestRead { target, index, name } if self.for_me(&target) => {
                 let id = if index >= 0 { (index as usize) < PARAMS.len() } else { false };
                 match if id { Some(ParamId(index as usize)) } else { find_bytes(&name) } {
-                    Some(pid) => self.queue.push(Outbound::ParamValue(pid)),
-                    None => self.queue.push(status(
+                    Some(pid) => self.enqueue(Outbound::ParamValue(pid)),
+                    None => self.enqueue(status(
                         severity::WARNING,
                         format_args!("Unknown parameter '{}' (index {index})", name_str(&name)),
                     )),
                 }
             }
             Inbound::ParamSet { target, name, value, param_type } if self.for_me(&target) => {
-                self.param_set(&name, value, param_type);
+                self.param_set(&name, value, param_type, sys, comp);
             }
             Inbound::Command { target, command, params, .. } if self.for_me(&target) => {
                 self.command(command, params, sys, comp);
             }
             Inbound::MissionRequestList { target, mission_type } if self.for_me(&target) => {
-                self.queue.push(Outbound::MissionCount { target_system: sys, target_component: comp, mission_type });
+                self.enqueue(Outbound::MissionCount { target_system: sys, target_component: comp, mission_type });
             }
             Inbound::FileTransfer { target, seq, session, opcode }
                 if (target.system == 0 || target.system == self.cfg.system_id) && opcode < 128 =>
             {
-                self.queue.push(Outbound::FtpNak {
+                self.enqueue(Outbound::FtpNak {
                     target_system: sys,
                     target_component: comp,
                     seq,
@@ -514,10 +514,10 @@ impl Vehicle {
                 });
             }
             Inbound::Ping { target, time_usec, seq } if target.system == 0 => {
-                self.queue.push(Outbound::Ping { target_system: sys, target_component: comp, time_usec, seq });
+                self.enqueue(Outbound::Ping { target_system: sys, target_component: comp, time_usec, seq });
             }
             Inbound::Timesync { tc1: 0, ts1 } => {
-                self.queue.push(Outbound::Timesync { tc1: (now_us * 1000) as i64, ts1 });
+                self.enqueue(Outbound::Timesync { tc1: (now_us * 1000) as i64, ts1 });
             }
             Inbound::HilSensor { time_usec, accel_frd_m_s2, gyro_frd_rad_s } if self.cfg.hil => {
                 self.hil_sensor = Some((time_usec, ImuReading { gyro_frd_rad_s, accel_frd_m_s2 }));
@@ -541,33 +541,46 @@ impl Vehicle {
         if self.core.armed() && locked_while_armed(id) && candidate.get(id) != self.params.get(id) {
             return Err(ParamError::Locked("changes only while disarmed"));
         }
-        let prepared = self.core.prepare(&candidate)?;
+        self.core.retune(&candidate)?;
         self.params = candidate;
-        self.core.schedule(prepared);
         self.store_pending = true;
         Ok(())
     }
 
     /// Queue a message of the board's own (a boot warning, say).
     pub fn notify(&mut self, msg: Outbound) {
-        self.queue.push(msg);
+        self.enqueue(msg);
     }
 
-    fn param_set(&mut self, name: &[u8; 16], value: f32, param_type: u8) {
+    /// PARAM_SET from `(sys, comp)`. A refusal is told twice: PARAM_ERROR
+    /// with its kind (for programs) and STATUSTEXT with its reason (for
+    /// people), then PARAM_VALUE with the value kept.
+    fn param_set(&mut self, name: &[u8; 16], value: f32, param_type: u8, sys: u8, comp: u8) {
+        let refuse = |index: i16, e: ParamError| Outbound::ParamError {
+            target_system: sys,
+            target_component: comp,
+            index,
+            name: *name,
+            error: e.refusal().code(),
+        };
         let Some(id) = find_bytes(name) else {
-            self.queue
-                .push(status(severity::WARNING, format_args!("PARAM_SET: unknown parameter '{}'", name_str(name))));
+            self.enqueue(refuse(-1, ParamError::UnknownName));
+            self.enqueue(status(severity::WARNING, format_args!("PARAM_SET: unknown parameter '{}'", name_str(name))));
             return;
         };
         let meta = &PARAMS[id.0];
-        // REAL32 is accepted for every parameter (pymavlink's default); integer types only for INT32 ones.
-        let type_ok = param_type == 9 || (meta.ty == ParamType::Int32 && (1..=6).contains(&param_type));
+        // REAL32 for every parameter (pymavlink's default); any integer type
+        // for an INT32 one (clients differ).
+        let integer = dialect::PARAM_TYPE_UINT8..=dialect::PARAM_TYPE_INT32;
+        let type_ok =
+            param_type == dialect::PARAM_TYPE_REAL32 || (meta.ty == ParamType::Int32 && integer.contains(&param_type));
         let outcome = if type_ok { self.set_param(id, value) } else { Err(ParamError::WrongType) };
         if let Err(e) = outcome {
-            self.queue.push(status(severity::WARNING, format_args!("{}: {e}", meta.name)));
+            self.enqueue(refuse(id.0 as i16, e));
+            self.enqueue(status(severity::WARNING, format_args!("{}: {e}", meta.name)));
         }
         // Accepted: the new value; refused: the unchanged one.
-        self.queue.push(Outbound::ParamValue(id));
+        self.enqueue(Outbound::ParamValue(id));
     }
 
     fn command(&mut self, command: u16, p: [f32; 7], sys: u8, comp: u8) {
@@ -589,7 +602,7 @@ impl Vehicle {
                         Ok(()) => self.ack(command, result::ACCEPTED, sys, comp),
                         Err(DisarmRefusal::ThrustNotLow) => {
                             self.ack(command, result::DENIED, sys, comp);
-                            self.queue.push(Outbound::status_text(
+                            self.enqueue(Outbound::status_text(
                                 severity::WARNING,
                                 "Disarm denied: thrust not low (21196 forces)",
                             ));
@@ -609,18 +622,18 @@ impl Vehicle {
             cmd::GET_MESSAGE_INTERVAL => {
                 self.ack(command, result::ACCEPTED, sys, comp);
                 let interval_us = self.streams.interval_us(p[0] as u32);
-                self.queue.push(Outbound::MessageInterval { message_id: p[0] as u16, interval_us });
+                self.enqueue(Outbound::MessageInterval { message_id: p[0] as u16, interval_us });
             }
             cmd::REQUEST_MESSAGE | cmd::REQUEST_AUTOPILOT_CAPABILITIES | cmd::REQUEST_PROTOCOL_VERSION => {
                 let id = match command {
-                    cmd::REQUEST_AUTOPILOT_CAPABILITIES => 148,
-                    cmd::REQUEST_PROTOCOL_VERSION => 300,
+                    cmd::REQUEST_AUTOPILOT_CAPABILITIES => dialect::AUTOPILOT_VERSION,
+                    cmd::REQUEST_PROTOCOL_VERSION => dialect::PROTOCOL_VERSION,
                     _ => p[0] as u32,
                 };
                 let msg = match id {
-                    148 => Some(Outbound::AutopilotVersion),
-                    300 => Some(Outbound::ProtocolVersion),
-                    22 if (p[1] as usize) < PARAMS.len() && p[1] >= 0.0 => {
+                    dialect::AUTOPILOT_VERSION => Some(Outbound::AutopilotVersion),
+                    dialect::PROTOCOL_VERSION => Some(Outbound::ProtocolVersion),
+                    dialect::PARAM_VALUE if (p[1] as usize) < PARAMS.len() && p[1] >= 0.0 => {
                         Some(Outbound::ParamValue(ParamId(p[1] as usize)))
                     }
                     _ => crate::link::telemetry::DEFAULT_INTERVALS_US.iter().find(|s| s.0 == id).map(|s| s.1),
@@ -628,7 +641,7 @@ impl Vehicle {
                 match msg {
                     Some(m) => {
                         self.ack(command, result::ACCEPTED, sys, comp);
-                        self.queue.push(m);
+                        self.enqueue(m);
                     }
                     None => self.ack(command, result::DENIED, sys, comp),
                 }
@@ -663,7 +676,7 @@ impl Vehicle {
                 CoreEvent::ImuFault => Outbound::status_text(severity::CRITICAL, "IMU fault"),
                 CoreEvent::ArmRefused(r) => status(severity::WARNING, format_args!("{r}")),
             };
-            self.queue.push(msg);
+            self.enqueue(msg);
         }
     }
 
@@ -684,13 +697,17 @@ impl Vehicle {
         if let Some(j) = set
             && (set != last_set || input.time_us >= last_us + 1_000_000)
         {
-            self.queue.push(Outbound::NamedValueInt { name: *b"SCHED_SET\0", value: j as i32 });
+            self.enqueue(Outbound::NamedValueInt { name: *b"SCHED_SET\0", value: j as i32 });
             self.scheduled_report = (set, input.time_us);
         }
-        let queue = &mut self.queue;
-        self.streams.due(input.time_us, |m| queue.push(m));
+        let (queue, dropped) = (&mut self.queue, &mut self.queue_dropped);
+        self.streams.due(input.time_us, |m| {
+            if !queue.push(m) {
+                *dropped += 1;
+            }
+        });
         if self.cfg.hil {
-            self.queue.push(Outbound::HilActuatorControls);
+            self.enqueue(Outbound::HilActuatorControls);
         }
         if let Some(mut next) = self.param_cursor {
             let budget = self.cfg.params_per_step.min(self.queue.free().saturating_sub(8));
@@ -698,7 +715,7 @@ impl Vehicle {
                 if next >= PARAMS.len() {
                     break;
                 }
-                self.queue.push(Outbound::ParamValue(ParamId(next)));
+                self.enqueue(Outbound::ParamValue(ParamId(next)));
                 next += 1;
             }
             self.param_cursor = if next >= PARAMS.len() { None } else { Some(next) };
@@ -736,8 +753,8 @@ impl Vehicle {
     pub fn report_loop(&mut self, stats: LoopStats) {
         self.loop_stats = stats;
         let clamp = |ns: u32| ns.min(i32::MAX as u32) as i32;
-        self.queue.push(Outbound::NamedValueInt { name: *b"LOOP_AVG\0\0", value: clamp(stats.cycle_avg_ns) });
-        self.queue.push(Outbound::NamedValueInt { name: *b"LOOP_MAX\0\0", value: clamp(stats.cycle_max_ns) });
+        self.enqueue(Outbound::NamedValueInt { name: *b"LOOP_AVG\0\0", value: clamp(stats.cycle_avg_ns) });
+        self.enqueue(Outbound::NamedValueInt { name: *b"LOOP_MAX\0\0", value: clamp(stats.cycle_max_ns) });
     }
 
     /// Whether changed parameters wait to be stored.
@@ -759,6 +776,6 @@ impl Vehicle {
 
     pub fn store_failed(&mut self) {
         self.store_pending = true;
-        self.queue.push(Outbound::status_text(severity::WARNING, "Parameter storage failed; will retry"));
+        self.enqueue(Outbound::status_text(severity::WARNING, "Parameter storage failed; will retry"));
     }
 }

@@ -221,6 +221,10 @@ impl Frame {
             name: &'static str,
             id: u32,
             message: M,
+            /// ATTITUDE_TARGET's attitude in degrees: the dashboard's angles
+            /// come from here, not from its own quaternion arithmetic.
+            #[serde(skip_serializing_if = "Option::is_none")]
+            attitude_target: Option<serde_json::Value>,
         }
         let time = self.received.duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
         serde_json::to_string(&Stream {
@@ -231,6 +235,12 @@ impl Frame {
             name: self.name(),
             id: self.message_id,
             message,
+            attitude_target: match self.message() {
+                Some(mavlink::dialects::common::MavMessage::ATTITUDE_TARGET(t)) => {
+                    Some(crate::vehicle::setpoint::AttitudeTarget::of(t).json())
+                }
+                _ => None,
+            },
         })
     }
 

@@ -4,9 +4,13 @@
 //! endpoints (QGroundControl, MAVProxy, pymavlink, MAVSDK), and from the
 //! router to the ground station's own consumers: the vehicle store and
 //! state ([`vehicle`]), the HTTP API ([`api`]), flight records
-//! ([`records`]) and the telemetry log ([`tlog`]); [`web`] is the dashboard. With no link given, a
-//! SITL vehicle ([`sitl`]) runs in process. With a key, [`signing`] signs the
-//! station's frames and checks every frame received.
+//! ([`records`]) and the telemetry log ([`tlog`]); [`web`] is the dashboard. With no link given, it
+//! starts the simulator's `fc-sitl` as its vehicle ([`sitl`], a child
+//! process). With a key, [`signing`] signs the station's frames and checks
+//! every frame received.
+//!
+//! It depends on `common` and on `fc` for the frame decoder only: never on
+//! the simulator, so no plotting, solver or simulation code is linked in.
 
 pub mod api;
 pub mod auth;

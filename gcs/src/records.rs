@@ -8,9 +8,10 @@
 //! One record at a time; it can be cancelled, and however it ends (stored,
 //! failed, cancelled, even a panic) the slot is freed.
 
-use crate::api::commands::Setpoint;
 use crate::frame::Frame;
 use crate::vehicle::Hub;
+use crate::vehicle::setpoint::{AttitudeSetpoint, AttitudeTarget};
+use common::files::write_atomic;
 use common::metrics::{Step, axis_metrics};
 use common::record::{RecordSample, to_csv};
 use mavlink::dialects::common as m;
@@ -183,22 +184,6 @@ pub fn utc_stamp(unix: f64) -> String {
     let mo = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(mo <= 2);
     format!("{y:04}{mo:02}{d:02}-{:02}{:02}{:02}", rem / 3600, rem % 3600 / 60, rem % 60)
-}
-
-/// Write `data` to `path` atomically.
-pub fn write_atomic(path: &Path, data: &[u8]) -> std::io::Result<()> {
-    use std::io::Write;
-    let tmp = path.with_extension(format!("{}.tmp", path.extension().and_then(|e| e.to_str()).unwrap_or("")));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(data)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
 }
 
 /// Where the latest messages stand while sampling.
@@ -408,10 +393,11 @@ impl Records {
                 _ = &mut cancel => { cancelled = true; break }
                 _ = setpoint_tick.tick(), if step_axis.is_some() => {
                     let st = req.step.as_ref().expect("step");
-                    let mut sp = Setpoint { roll_deg: 0.0, pitch_deg: 0.0, yaw_deg: 0.0, thrust: hover };
+                    let mut sp = AttitudeSetpoint::level(hover);
                     if record_time_s >= st.at_s {
-                        match step_axis { Some(0) => sp.roll_deg = st.deg, Some(1) => sp.pitch_deg = st.deg, _ => sp.yaw_deg = st.deg }
-                        if step_axis != Some(2) {
+                        let axis = step_axis.expect("a step axis");
+                        sp.euler_rad[axis] = st.deg.to_radians();
+                        if axis != 2 {
                             sp.thrust = hover / st.deg.to_radians().cos();
                         }
                     }
@@ -456,7 +442,7 @@ impl Records {
         }
         // Back to level when a step test ends, and held there.
         if step_axis.is_some() {
-            let level = Setpoint { roll_deg: 0.0, pitch_deg: 0.0, yaw_deg: 0.0, thrust: hover }.message(sys, comp);
+            let level = AttitudeSetpoint::level(hover).message(sys, comp);
             hub.held.set(level.clone());
             hub.send(level).await;
         }
@@ -565,15 +551,8 @@ impl Records {
 }
 
 fn sample(t: f64, a: &m::ATTITUDE_DATA, latest: &Latest) -> RecordSample {
-    let (sp, rate_sp, thrust) = match &latest.target {
-        Some(tg) => {
-            let e = common::frame::Quat::from_array(tg.q).to_euler();
-            (
-                [e.roll_rad as f64, e.pitch_rad as f64, e.yaw_rad as f64],
-                [tg.body_roll_rate as f64, tg.body_pitch_rate as f64, tg.body_yaw_rate as f64],
-                tg.thrust as f64,
-            )
-        }
+    let (sp, rate_sp, thrust) = match latest.target.as_ref().map(AttitudeTarget::of) {
+        Some(t) => (t.euler_rad, t.rate_frd_rad_s, t.thrust),
         None => ([f64::NAN; 3], [f64::NAN; 3], f64::NAN),
     };
     let esc = latest

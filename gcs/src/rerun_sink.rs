@@ -67,14 +67,14 @@ pub fn spawn_live(url: &str, mut rx: mpsc::Receiver<Arc<Frame>>) -> Result<Recor
                     }
                     m::MavMessage::ATTITUDE_TARGET(t) => {
                         rec.set_time(TIMELINE, Duration::from_millis(t.time_boot_ms as u64));
-                        let e = common::frame::Quat::from_array(t.q).to_euler();
-                        for (i, v) in [e.roll_rad, e.pitch_rad, e.yaw_rad].into_iter().enumerate() {
-                            log(&rec, &format!("attitude/{}/setpoint", AXES[i]), (v as f64).to_degrees());
+                        let target = crate::vehicle::setpoint::AttitudeTarget::of(t);
+                        for (i, v) in target.euler_rad.into_iter().enumerate() {
+                            log(&rec, &format!("attitude/{}/setpoint", AXES[i]), v.to_degrees());
                         }
-                        for (i, v) in [t.body_roll_rate, t.body_pitch_rate, t.body_yaw_rate].into_iter().enumerate() {
-                            log(&rec, &format!("rates/{}/setpoint", RATES[i]), (v as f64).to_degrees());
+                        for (i, v) in target.rate_frd_rad_s.into_iter().enumerate() {
+                            log(&rec, &format!("rates/{}/setpoint", RATES[i]), v.to_degrees());
                         }
-                        log(&rec, "thrust/setpoint", t.thrust as f64);
+                        log(&rec, "thrust/setpoint", target.thrust);
                     }
                     m::MavMessage::SERVO_OUTPUT_RAW(s) => {
                         rec.set_time(TIMELINE, Duration::from_micros(s.time_usec as u64));
@@ -128,18 +128,13 @@ fn send_record(rec: &RecordingStream, prefix: &str, rows: &[RecordSample], t0_s:
 /// Write a record as `.rrd` (atomically: a temporary file, then rename).
 /// Blocks: call it off the async runtime.
 pub fn write_record(path: &Path, id: &str, rows: &[RecordSample], t0_s: f64) -> Result<(), String> {
-    let tmp = path.with_extension("rrd.tmp");
-    let result = (|| {
-        let rec = RecordingStreamBuilder::new(APP).recording_name(id).save(&tmp).map_err(|e| e.to_string())?;
-        send_record(&rec, "", rows, t0_s)?;
-        rec.flush_with_timeout(Duration::from_secs(10)).map_err(|e| e.to_string())?;
-        drop(rec);
-        std::fs::rename(&tmp, path).map_err(|e| e.to_string())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    let written = common::files::write_atomic_with(path, |tmp| {
+        let fail = |e: String| std::io::Error::other(e);
+        let rec = RecordingStreamBuilder::new(APP).recording_name(id).save(tmp).map_err(|e| fail(e.to_string()))?;
+        send_record(&rec, "", rows, t0_s).map_err(fail)?;
+        rec.flush_with_timeout(Duration::from_secs(10)).map_err(|e| fail(e.to_string()))
+    });
+    written.map_err(|e| e.to_string())
 }
 
 /// Send a stored record to the live stream as `records/<id>/...`. Blocks

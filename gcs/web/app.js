@@ -99,23 +99,15 @@ function pushAttitude(a) {
   $('v-yaw').textContent = row.yaw.toFixed(2);
 }
 
-function eulerOf(q) {
-  const [w, x, y, z] = q;
-  const sinp = Math.max(-1, Math.min(1, 2 * (w * y - z * x)));
-  return {
-    roll: Math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)) * DEG,
-    pitch: Math.asin(sinp) * DEG,
-    yaw: Math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)) * DEG,
-  };
-}
-
 function onMessage(m) {
   const msg = m.message;
   if (!msg) return;
   if (m.name === 'ATTITUDE') pushAttitude(msg);
-  else if (m.name === 'ATTITUDE_TARGET') {
-    const e = eulerOf(msg.q);
-    latest.target = { ...e, p: msg.body_roll_rate * DEG, q: msg.body_pitch_rate * DEG, r: msg.body_yaw_rate * DEG };
+  else if (m.name === 'ATTITUDE_TARGET' && m.attitude_target) {
+    // The station gives the setpoint's angles in degrees beside the message.
+    const t = m.attitude_target;
+    latest.target = { roll: t.roll_deg, pitch: t.pitch_deg, yaw: t.yaw_deg,
+      p: t.roll_rate_deg_s, q: t.pitch_rate_deg_s, r: t.yaw_rate_deg_s };
     ui.thrustSp = msg.thrust;
   } else if (m.name === 'SERVO_OUTPUT_RAW') {
     latest.servo = [msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw];

@@ -12,7 +12,7 @@ use fc::control::AttitudeSetpoint;
 use fc::link::framer::MAX_FRAME_LEN;
 use fc::link::outbound::Encoder;
 use fc::vehicle::VehicleConfig;
-use sim::board::Sim;
+use sim::board::{Board, Sim};
 use std::time::Instant;
 
 fn main() {

@@ -1,15 +1,15 @@
 //! The SITL board: the flight controller's `Vehicle` against `common`'s
-//! plant, in lockstep. One [`Sim::step`] is one control sample: sensors at
-//! time t, the vehicle's step, ESC pulses held over the next 10 ms of
-//! plant integration. [`TiltSim`] is the same for the thrust-vectoring
-//! quad: ESC and tilt-servo pulses to its plant, with a ground to take
-//! off from.
+//! plant, in lockstep. One [`Board::step`] is one control sample: sensors
+//! at time t ([`Board::sense`]), the vehicle's step, its pulses held over
+//! the next 10 ms of plant integration ([`Board::actuate`]). [`Sim`] is the
+//! "+" quad's; [`TiltSim`] the thrust-vectoring quad's: ESC and tilt-servo
+//! pulses to its plant, with a ground to take off from.
 
 use common::airframe::Airframe;
 use common::param::ParamSet;
 use common::plant::disturbance::Disturbance;
 use common::plant::sensor::{ImuSample, Mpu6050};
-use common::plant::tiltrotor::{ROTOR_SPIN, TiltAirframe, TiltPlant, TiltState};
+use common::plant::tiltrotor::{TILT_ROTORS, TiltAirframe, TiltPlant, TiltState};
 use common::plant::{Plant, PlantConfig};
 use common::record::RecordSample;
 use common::rng::Rng;
@@ -18,6 +18,26 @@ use fc::core::{FlightCore, StepInput};
 use fc::hal::ImuReading;
 use fc::mixer::{Outputs, TiltOutputStage};
 use fc::vehicle::{Vehicle, VehicleConfig};
+
+/// A simulated vehicle: a plant and the flight controller flying it.
+pub trait Board {
+    fn vehicle(&mut self) -> &mut Vehicle;
+    /// Simulated time of the next sample.
+    fn time_us(&self) -> u64;
+    fn sample_time_s(&self) -> f64;
+    /// The sensors as the vehicle reads them at this sample.
+    fn sense(&mut self) -> StepInput;
+    /// The vehicle's outputs to the plant, and the plant one sample on.
+    fn actuate(&mut self, out: &Outputs);
+
+    /// One control sample.
+    fn step(&mut self) -> Outputs {
+        let input = self.sense();
+        let out = self.vehicle().step(&input);
+        self.actuate(&out);
+        out
+    }
+}
 
 /// Plant and vehicle in lockstep.
 #[derive(Debug)]
@@ -64,21 +84,6 @@ impl Sim {
         Ok(Self { plant: Plant::new(truth, plant), vehicle, time_us: 0, sample_us })
     }
 
-    pub fn time_us(&self) -> u64 {
-        self.time_us
-    }
-
-    /// One control sample.
-    pub fn step(&mut self) -> Outputs {
-        let input = StepInput { time_us: self.time_us, imu: Ok(imu_reading(&self.plant)), rc: None };
-        let out = self.vehicle.step(&input);
-        let cmds = esc_commands(self.plant.airframe(), out.esc_pulse_us);
-        self.plant.set_esc_commands(cmds);
-        self.plant.run_sample();
-        self.time_us += self.sample_us;
-        out
-    }
-
     /// The sample the last step produced, as a flight record row.
     pub fn record_sample(&self) -> RecordSample {
         let t = self.vehicle.core().telemetry();
@@ -98,6 +103,31 @@ impl Sim {
                 [e.roll_rad, e.pitch_rad, e.yaw_rad]
             },
         }
+    }
+}
+
+impl Board for Sim {
+    fn vehicle(&mut self) -> &mut Vehicle {
+        &mut self.vehicle
+    }
+
+    fn time_us(&self) -> u64 {
+        self.time_us
+    }
+
+    fn sample_time_s(&self) -> f64 {
+        self.plant.airframe().sample_time_s
+    }
+
+    fn sense(&mut self) -> StepInput {
+        StepInput { time_us: self.time_us, imu: Ok(imu_reading(&self.plant)), rc: None }
+    }
+
+    fn actuate(&mut self, out: &Outputs) {
+        let cmds = esc_commands(self.plant.airframe(), out.esc_pulse_us);
+        self.plant.set_esc_commands(cmds);
+        self.plant.run_sample();
+        self.time_us += self.sample_us;
     }
 }
 
@@ -129,7 +159,7 @@ impl TiltSim {
         let core = FlightCore::new_tilt(&af, controller, &params).map_err(|e| format!("parameters: {e}"))?;
         let hover = af.hover_rotor_speed_rad_s();
         let spin = if plant.rotors_at_hover { hover } else { 0.0 };
-        let mut state = TiltState::hovering(ROTOR_SPIN.map(|s| s * spin));
+        let mut state = TiltState::hovering(TILT_ROTORS.map(|r| r.speed_sign() * spin));
         state.position_ned_m = plant.position_ned_m;
         state.attitude = common::frame::Quat::from_euler(plant.attitude);
         Ok(Self {
@@ -142,19 +172,32 @@ impl TiltSim {
             sample_us: (af.sample_time_s * 1e6) as u64,
         })
     }
+}
 
-    pub fn time_us(&self) -> u64 {
+impl Board for TiltSim {
+    fn vehicle(&mut self) -> &mut Vehicle {
+        &mut self.vehicle
+    }
+
+    fn time_us(&self) -> u64 {
         self.time_us
     }
 
-    /// One control sample.
-    pub fn step(&mut self) -> Outputs {
+    fn sample_time_s(&self) -> f64 {
+        self.plant.airframe().sample_time_s
+    }
+
+    fn sense(&mut self) -> StepInput {
         let truth = self.plant.state();
         self.imu.update(self.plant.time_s(), truth.rate_frd_rad_s, self.plant.specific_force_frd_m_s2());
         let imu = reading_of(&self.imu.read());
-        let out = self.vehicle.step(&StepInput { time_us: self.time_us, imu: Ok(imu), rc: None });
+        StepInput { time_us: self.time_us, imu: Ok(imu), rc: None }
+    }
+
+    fn actuate(&mut self, out: &Outputs) {
         // The ESCs spin each motor its own way; the pulses carry speed and tilt.
-        let speeds = core::array::from_fn(|i| ROTOR_SPIN[i] * self.stage.speed_rad_s(out.esc_pulse_us[i]) as f64);
+        let speeds =
+            core::array::from_fn(|i| TILT_ROTORS[i].speed_sign() * self.stage.speed_rad_s(out.esc_pulse_us[i]) as f64);
         let tilts = out.servo_pulse_us.map(|p| self.stage.tilt_rad(p) as f64);
         self.plant.command(speeds, tilts);
         let dt = self.plant.airframe().sample_time_s;
@@ -166,7 +209,6 @@ impl TiltSim {
         }
         self.plant.run_sample();
         self.time_us += self.sample_us;
-        out
     }
 }
 

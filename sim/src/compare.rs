@@ -19,7 +19,7 @@
 use super::fly::{controller_index, fly, write_atomic};
 use super::fly_tilt::{SCENARIOS as DOC001, TiltFlight, TiltScenario, fly as fly_tilt, from_built_in, gain_table_for};
 use super::scenario::{BUILT_IN, Scenario};
-use common::airframe::Airframe;
+use common::airframe::{Airframe, AirframeKind};
 use common::metrics::{AxisMetrics, Step, axis_metrics};
 use common::param::{self, ParamSet, controller};
 use common::plant::tiltrotor::TiltAirframe;
@@ -35,13 +35,13 @@ pub struct CompareArgs {
     pub out: PathBuf,
     /// Airframes to compare (quad-plus, quad-tilt).
     #[arg(long, value_delimiter = ',', default_value = "quad-plus,quad-tilt")]
-    pub airframes: Vec<String>,
+    pub airframes: Vec<AirframeKind>,
 }
 
 /// One line of the table.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Row {
-    pub airframe: &'static str,
+    pub airframe: AirframeKind,
     pub scenario: String,
     pub controller: String,
     pub axis: &'static str,
@@ -130,12 +130,12 @@ fn tilt_axes(sc: &TiltScenario) -> Vec<(usize, &'static str, Option<Step>)> {
 }
 
 /// Fly everything; `tick` after each flight.
-pub fn compare(airframes: &[String], mut tick: impl FnMut(&str)) -> Result<(Vec<Row>, Vec<Plot>), String> {
+pub fn compare(airframes: &[AirframeKind], mut tick: impl FnMut(&str)) -> Result<(Vec<Row>, Vec<Plot>), String> {
     let mut rows = Vec::new();
     let mut plots = Vec::new();
-    for af_name in airframes {
-        match af_name.as_str() {
-            "quad-plus" => {
+    for airframe in airframes {
+        match airframe {
+            AirframeKind::QuadPlus => {
                 for scenario_name in BUILT_IN {
                     let scenario = Scenario::load(scenario_name)?;
                     let axis = primary_axis(&scenario)?;
@@ -145,7 +145,7 @@ pub fn compare(airframes: &[String], mut tick: impl FnMut(&str)) -> Result<(Vec<
                         ps.set(param::CTRL_TYPE, controller_index(c)? as f32).map_err(|e| e.to_string())?;
                         let flight = fly(Airframe::quad_plus(), &scenario, ps)?;
                         rows.push(Row {
-                            airframe: "quad-plus",
+                            airframe: AirframeKind::QuadPlus,
                             scenario: scenario_name.to_string(),
                             controller: c.to_string(),
                             axis: AXES[axis],
@@ -175,7 +175,7 @@ pub fn compare(airframes: &[String], mut tick: impl FnMut(&str)) -> Result<(Vec<
                     });
                 }
             }
-            "quad-tilt" => {
+            AirframeKind::QuadTilt => {
                 let af = TiltAirframe::quad_tilt();
                 let table = gain_table_for(&af)?;
                 for sc in tilt_scenarios()? {
@@ -192,7 +192,7 @@ pub fn compare(airframes: &[String], mut tick: impl FnMut(&str)) -> Result<(Vec<
                         for (name, f) in &flights {
                             let rec = tilt_records(f, axis);
                             rows.push(Row {
-                                airframe: "quad-tilt",
+                                airframe: AirframeKind::QuadTilt,
                                 scenario: sc.name.to_string(),
                                 controller: name.to_string(),
                                 axis: axis_name,
@@ -218,20 +218,18 @@ pub fn compare(airframes: &[String], mut tick: impl FnMut(&str)) -> Result<(Vec<
                     }
                 }
             }
-            other => return Err(format!("unknown airframe '{other}' (quad-plus, quad-tilt)")),
         }
     }
     Ok((rows, plots))
 }
 
 /// Flights `compare` makes for these airframes (for the progress bar).
-pub fn flight_count(airframes: &[String]) -> usize {
+pub fn flight_count(airframes: &[AirframeKind]) -> usize {
     airframes
         .iter()
-        .map(|a| match a.as_str() {
-            "quad-plus" => plus_jobs().len(),
-            "quad-tilt" => tilt_scenarios().map(|v| v.len()).unwrap_or(0) * TILT_CONTROLLERS.len(),
-            _ => 0,
+        .map(|a| match a {
+            AirframeKind::QuadPlus => plus_jobs().len(),
+            AirframeKind::QuadTilt => tilt_scenarios().map(|v| v.len()).unwrap_or(0) * TILT_CONTROLLERS.len(),
         })
         .sum()
 }
@@ -272,11 +270,11 @@ fn cells(r: &Row) -> [String; 11] {
 }
 
 pub fn to_csv(rows: &[Row]) -> String {
-    let mut s = COLUMNS.join(",") + "\n";
+    let mut t = common::csv::Csv::new(&COLUMNS);
     for r in rows {
-        s += &(cells(r).join(",") + "\n");
+        t.row(cells(r));
     }
-    s
+    t.finish()
 }
 
 pub fn to_markdown(rows: &[Row]) -> String {

@@ -1,6 +1,6 @@
 //! `fc-sitl design`: print the gains of the thesis's controllers.
 
-use common::airframe::Airframe;
+use common::airframe::{Airframe, AirframeKind};
 use common::design::attitude::{AttitudeParams, Axis, AxisDesign, LqrWeights, TvLqr, lqr_design, pole_placement};
 use common::design::predict::{AxisPlant, Law, StepMetrics, step_metrics, step_response};
 use common::design::sylvester::SecondOrder;
@@ -154,11 +154,14 @@ fn predictions(af: &Airframe, axes: &[AxisDesign<f64>; 3]) -> Result<Vec<StepMet
 
 /// Run the subcommand; returns the text to print or an error message.
 pub fn run(args: &DesignArgs) -> Result<String, String> {
-    match (args.airframe.as_str(), args.controller) {
-        ("quad-tilt", DesignKind::ScheduledLqr) => return super::design_tilt::run(args.json, args.yaw),
-        ("quad-tilt", _) => return Err("quad-tilt has the controller scheduled-lqr".into()),
-        (_, DesignKind::ScheduledLqr) => return Err("scheduled-lqr is the controller of --airframe quad-tilt".into()),
-        _ => {}
+    let tilt = args.airframe.parse() == Ok(AirframeKind::QuadTilt);
+    match (tilt, args.controller) {
+        (true, DesignKind::ScheduledLqr) => return super::design_tilt::run(args.json, args.yaw),
+        (true, _) => return Err("quad-tilt has the controller scheduled-lqr".into()),
+        (false, DesignKind::ScheduledLqr) => {
+            return Err("scheduled-lqr is the controller of --airframe quad-tilt".into());
+        }
+        (false, _) => {}
     }
     let af = Airframe::load(&args.airframe).map_err(|e| e.to_string())?;
     let params = AttitudeParams::<f64>::from_airframe(&af);

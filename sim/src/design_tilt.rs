@@ -5,7 +5,7 @@
 use super::design::prediction_json;
 use common::design::predict::{StepMetrics, state_feedback_step, step_metrics};
 use common::design::scheduled::{DesignPoint, Q_DIAG, R_DIAG, ScheduledGain, design4, design5};
-use common::design::trim::{RHO1, Trim, table_1};
+use common::design::trim::{RHO1, table_1};
 use common::matrix::Mat;
 use common::plant::tiltrotor::{TILT_FIELDS, TiltAirframe};
 use serde_json::{Value, json};
@@ -18,15 +18,6 @@ fn source_json(s: &common::airframe::Source) -> Value {
     match s {
         common::airframe::Source::Document(w) => json!({"document": w}),
         common::airframe::Source::Assumed(w) => json!({"assumed": w}),
-    }
-}
-
-pub fn point(t: &Trim) -> DesignPoint {
-    DesignPoint {
-        theta0_rad: t.theta0_rad,
-        phi0_rad: t.phi0_rad,
-        rotor_speed_rad_s: t.rotor_speed_rad_s,
-        tilt_rad: t.tilt_rad,
     }
 }
 
@@ -66,11 +57,11 @@ pub fn run(json_out: bool, five_state: bool) -> Result<String, String> {
         let gain = |k: Value, ad: Value, bd: Value| json!({"k": k, "ad": ad, "bd": bd});
         let (g, k_text, steps) = if five_state {
             let g: ScheduledGain<5> =
-                design5(&af, point(t), Q_DIAG, R_DIAG).map_err(|e| format!("LQR {}: {e}", j + 1))?;
+                design5(&af, DesignPoint::from(t), Q_DIAG, R_DIAG).map_err(|e| format!("LQR {}: {e}", j + 1))?;
             (gain(mat_json(&g.k), mat_json(&g.ad), mat_json(&g.bd)), format!("{:.3?}", g.k.m), predicted_steps(&g, ts))
         } else {
             let g: ScheduledGain<4> =
-                design4(&af, point(t), Q_DIAG, R_DIAG).map_err(|e| format!("LQR {}: {e}", j + 1))?;
+                design4(&af, DesignPoint::from(t), Q_DIAG, R_DIAG).map_err(|e| format!("LQR {}: {e}", j + 1))?;
             (gain(mat_json(&g.k), mat_json(&g.ad), mat_json(&g.bd)), format!("{:.3?}", g.k.m), predicted_steps(&g, ts))
         };
         rows.push(json!({

@@ -2,8 +2,8 @@
 //! metrics and the flight record.
 
 use super::scenario::Scenario;
-use crate::board::Sim;
-use common::airframe::Airframe;
+use crate::board::{Board, Sim};
+use common::airframe::{Airframe, AirframeKind};
 use common::frame::Euler;
 use common::metrics::{AxisMetrics, Step, axis_metrics, estimation_error};
 use common::param::{self, ParamSet, controller};
@@ -145,14 +145,9 @@ fn metrics_json(m: &AxisMetrics, est: (f64, f64)) -> serde_json::Value {
     })
 }
 
-/// Write a file whole: to a temporary beside it, then renamed over it.
+/// Write a file whole ([`common::files::write_atomic`]), the error naming it.
 pub(crate) fn write_atomic(path: &std::path::Path, bytes: impl AsRef<[u8]>) -> Result<(), String> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = std::path::PathBuf::from(tmp);
-    std::fs::write(&tmp, bytes)
-        .and_then(|_| std::fs::rename(&tmp, path))
-        .map_err(|e| format!("cannot write {}: {e}", path.display()))
+    common::files::write_atomic(path, bytes).map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
 /// `fly --airframe quad-tilt --scenario mpc-*`: the MPC's flights.
@@ -212,7 +207,7 @@ fn run_mpc(args: &FlyArgs) -> Result<Option<String>, String> {
         return Ok(Some(serde_json::to_string_pretty(&v).expect("json") + "\n"));
     }
     Ok(Some(format!(
-        "scenario {} on quad-tilt, MPC (horizon {} x {} s, OSQP warm-started) over the scheduled LQR's hover set\n\
+        "scenario {} on quad-tilt, MPC (horizon {} x {} s, warm-started) over the scheduled LQR's hover set\n\
          horizontal tracking error from {settle_s} s: RMS {:.4} m, max {:.4} m\n\
          {} QP solves: {mean:.3} ms mean, {p99:.3} ms p99, {max:.3} ms max, {iters:.1} iterations mean\n",
         args.scenario,
@@ -309,7 +304,7 @@ fn run_tilt(args: &FlyArgs) -> Result<String, String> {
 }
 
 pub fn run(args: &FlyArgs) -> Result<String, String> {
-    if args.airframe == "quad-tilt" {
+    if args.airframe.parse() == Ok(AirframeKind::QuadTilt) {
         return run_tilt(args);
     }
     let af = Airframe::load(&args.airframe).map_err(|e| e.to_string())?;

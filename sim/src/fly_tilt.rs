@@ -126,12 +126,7 @@ pub fn gain_table(af: &TiltAirframe) -> Result<Vec<GainSet>, String> {
     trims
         .iter()
         .map(|t| {
-            let pt = DesignPoint {
-                theta0_rad: t.theta0_rad,
-                phi0_rad: t.phi0_rad,
-                rotor_speed_rad_s: t.rotor_speed_rad_s,
-                tilt_rad: t.tilt_rad,
-            };
+            let pt = DesignPoint::from(t);
             let g = design5(af, pt, Q_DIAG, R_DIAG).map_err(|e| format!("LQR: {e}"))?;
             Ok(GainSet {
                 phi0_rad: t.phi0_rad as f32,
@@ -327,35 +322,40 @@ pub fn fly(
 
 /// The record as CSV (angles in degrees, the document's frame).
 pub fn to_csv(samples: &[TiltSample]) -> String {
-    let mut s = String::from(
-        "time_s,p_rad_s,q_rad_s,r_rad_s,phi_deg,theta_deg,psi_deg,phi_ref_deg,theta_ref_deg,\
-         omega1_rad_s,omega2_rad_s,omega3_rad_s,omega4_rad_s,alpha1_deg,alpha2_deg,alpha3_deg,alpha4_deg,controller\n",
-    );
+    use common::csv::{Csv, Num};
+    let mut t = Csv::new(&[
+        "time_s",
+        "p_rad_s",
+        "q_rad_s",
+        "r_rad_s",
+        "phi_deg",
+        "theta_deg",
+        "psi_deg",
+        "phi_ref_deg",
+        "theta_ref_deg",
+        "omega1_rad_s",
+        "omega2_rad_s",
+        "omega3_rad_s",
+        "omega4_rad_s",
+        "alpha1_deg",
+        "alpha2_deg",
+        "alpha3_deg",
+        "alpha4_deg",
+        "controller",
+    ]);
     for x in samples {
         let d = f64::to_degrees;
-        s += &format!(
-            "{:.2},{:.6},{:.6},{:.6},{:.5},{:.5},{:.5},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.4},{:.4},{:.4},{:.4},{}\n",
-            x.time_s,
-            x.rate_rad_s[0],
-            x.rate_rad_s[1],
-            x.rate_rad_s[2],
-            d(x.attitude_rad[0]),
-            d(x.attitude_rad[1]),
-            d(x.attitude_rad[2]),
-            d(x.reference_rad[0]),
-            d(x.reference_rad[1]),
-            x.rotor_speed_rad_s[0],
-            x.rotor_speed_rad_s[1],
-            x.rotor_speed_rad_s[2],
-            x.rotor_speed_rad_s[3],
-            d(x.tilt_rad[0]),
-            d(x.tilt_rad[1]),
-            d(x.tilt_rad[2]),
-            d(x.tilt_rad[3]),
-            x.controller
-        );
+        let mut cells = vec![Num(x.time_s, Some(2))];
+        cells.extend(x.rate_rad_s.map(|v| Num(v, Some(6))));
+        cells.extend(x.attitude_rad.map(|v| Num(d(v), Some(5))));
+        cells.extend(x.reference_rad.map(|v| Num(d(v), Some(3))));
+        cells.extend(x.rotor_speed_rad_s.map(|v| Num(v, Some(3))));
+        cells.extend(x.tilt_rad.map(|v| Num(d(v), Some(4))));
+        let mut cells: Vec<String> = cells.iter().map(ToString::to_string).collect();
+        cells.push(x.controller.to_string());
+        t.row(cells);
     }
-    s
+    t.finish()
 }
 
 #[cfg(test)]

@@ -29,7 +29,7 @@ use common::design::qp::{Qp, QpData, QpSettings, QpStatus};
 use common::design::zoh::zoh;
 use common::frame::frd_from_zup;
 use common::matrix::Mat;
-use common::plant::tiltrotor::{ROTOR_SPIN, TiltAirframe, TiltPlant, TiltState};
+use common::plant::tiltrotor::{TILT_ROTORS, TiltAirframe, TiltPlant, TiltState};
 use fc::control::scheduled::{GainSet, ScheduledLqr, Switching};
 use std::time::Duration;
 
@@ -441,7 +441,8 @@ pub fn fly_with(
         // Rotor 2 is on the left (FRD -y): a tilt of -t on it and +t on rotor 4 pushes right.
         let tilt = [tilt_x, -tilt_y_frd, -tilt_x, tilt_y_frd];
         debug_assert!(frd_from_zup(af.rotor_position_zup(1))[1] < 0.0);
-        let speeds: [f64; 4] = core::array::from_fn(|i| out.rotor_speed_rad_s[i] as f64 + ROTOR_SPIN[i] * u[2]);
+        let speeds: [f64; 4] =
+            core::array::from_fn(|i| out.rotor_speed_rad_s[i] as f64 + TILT_ROTORS[i].speed_sign() * u[2]);
         plant.command(speeds, tilt);
         samples.push(MpcSample {
             time_s: t,
@@ -486,7 +487,7 @@ mod tests {
     use super::*;
     use crate::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
 
-    /// How far past a bound an input may be: OSQP's tolerance, scaled.
+    /// How far past a bound an input may be: the solver's tolerance, scaled.
     const TOL: f64 = 1e-3;
 
     /// The inner loop's table: the shipped design (a test of its own checks
@@ -548,7 +549,7 @@ mod tests {
         let north = f.samples.iter().map(|s| s.position_ned_m[0]).fold(f64::MIN, f64::max);
         let south = f.samples.iter().map(|s| s.position_ned_m[0]).fold(f64::MAX, f64::min);
         assert!(north > 1.8 && south < -1.8, "{south}..{north}");
-        // Every plan met OSQP's tolerance (none stopped short and was taken
+        // Every plan met the solver's tolerance (none stopped short and was taken
         // all the same) and was polished: the inputs checked above are the
         // QP's optimum on its active set, not an ADMM iterate near it.
         assert!(f.stats.iter().all(|s| s.converged && s.polished), "{:?}", f.stats.iter().find(|s| !s.polished));
@@ -559,7 +560,7 @@ mod tests {
         xs.into_iter().fold((0, 0), |(run, best), x| if x { (run + 1, best.max(run + 1)) } else { (0, best) }).1
     }
 
-    /// On a bound of size `bound` (either sign), to OSQP's tolerance:
+    /// On a bound of size `bound` (either sign), to the solver's tolerance:
     /// absolute for bounds below one, relative above.
     fn at_bound(x: f64, bound: f64) -> bool {
         x.abs() >= bound - TOL * bound.max(1.0)
@@ -571,7 +572,7 @@ mod tests {
         let f = fly_with(af, &table(), MpcScenario::STEP, 6.0, 5.0, Start::Shifted, 1.0).unwrap();
         let l = f.limits;
         check_constraints(&f);
-        // Every plan met OSQP's tolerance. (Not all are polished: with the
+        // Every plan met the solver's tolerance. (Not all are polished: with the
         // collective on a bound too, polishing sometimes misses the active set.)
         assert!(f.stats.iter().all(|s| s.converged));
         // Rates as the rate rows see them: against the input in force, zero at the start.

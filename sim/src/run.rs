@@ -11,14 +11,16 @@
 //! `time_boot_ms` is simulated time. With `--hil` there is no internal plant:
 //! the vehicle steps on each HIL_SENSOR and answers HIL_ACTUATOR_CONTROLS.
 
-use crate::board::{Sim, TiltSim};
+use crate::board::{Board, Sim, TiltSim};
 use common::airframe::{Airframe, AirframeKind};
 use common::frame::Euler;
 use common::param::{self, ParamSet};
 use common::plant::{DisturbanceSpec, GustSpec, ImuSpec, PlantConfig};
 use fc::core::StepInput;
+use fc::firmware::{self, Cycle, Links, ParamOrigin};
 use fc::link::framer::{Decoder, MAX_FRAME_LEN};
-use fc::link::outbound::Encoder;
+use fc::link::outbound::{Encoder, Outbound, severity};
+use fc::mixer::Outputs;
 use fc::vehicle::{Channel, IMAGE_LEN, Vehicle, VehicleConfig};
 use std::io::{Read, Write};
 use std::net::{SocketAddr, UdpSocket};
@@ -220,17 +222,44 @@ fn receive_datagram(
 }
 
 enum Mode {
-    Sim(Box<Sim>),
-    Tilt(Box<TiltSim>),
+    /// A simulated plant: the "+" quad's or the tilt quad's.
+    Sim(Box<dyn Board>),
     Hil(Box<Vehicle>),
 }
 
 impl Mode {
     fn vehicle(&mut self) -> &mut Vehicle {
         match self {
-            Mode::Sim(s) => &mut s.vehicle,
-            Mode::Tilt(s) => &mut s.vehicle,
+            Mode::Sim(s) => s.vehicle(),
             Mode::Hil(v) => v,
+        }
+    }
+
+    fn sample_time_s(&self) -> f64 {
+        match self {
+            Mode::Sim(s) => s.sample_time_s(),
+            Mode::Hil(_) => Airframe::quad_plus().sample_time_s,
+        }
+    }
+
+    /// This sample's sensors: from the plant, or in HIL from the last
+    /// HIL_SENSOR (none yet: no sample).
+    fn sense(&mut self) -> Option<StepInput> {
+        match self {
+            Mode::Sim(s) => Some(s.sense()),
+            Mode::Hil(v) => v.take_hil_sensor().map(|(t, imu)| StepInput { time_us: t, imu: Ok(imu), rc: None }),
+        }
+    }
+
+    /// The outputs to the plant (in HIL the vehicle sends them itself);
+    /// returns the simulated time after the sample.
+    fn actuate(&mut self, input: &StepInput, out: &Outputs) -> u64 {
+        match self {
+            Mode::Sim(s) => {
+                s.actuate(out);
+                s.time_us()
+            }
+            Mode::Hil(_) => input.time_us,
         }
     }
 }
@@ -277,11 +306,7 @@ impl fc::hal::ParamStorage for FileStorage {
         if let Some(dir) = self.path.parent() {
             std::fs::create_dir_all(dir)?;
         }
-        let tmp = self.path.with_extension("tmp");
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(image)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, &self.path)
+        common::files::write_atomic(&self.path, image)
     }
 }
 
@@ -315,24 +340,22 @@ fn default_param_file(airframe: &str) -> PathBuf {
 /// Load stored parameters; a missing file gives defaults, a corrupt one a
 /// warning. The image read comes back too (the signing key follows the
 /// parameters in it: [`Vehicle::restore_signing`]).
-pub fn load_params(storage: &mut FileStorage) -> (ParamSet, Vec<u8>) {
+pub fn load_params(storage: &mut FileStorage) -> (ParamSet, ParamOrigin, Vec<u8>) {
     use fc::hal::ParamStorage;
-    let mut ps = ParamSet::default();
     let mut buf = vec![0u8; IMAGE_LEN + 4096];
     match storage.load(&mut buf) {
-        Ok(0) => buf.clear(),
-        Ok(n) => {
-            buf.truncate(n);
-            if ps.decode(&buf).is_none() {
-                eprintln!("fc-sitl: {} is not a valid parameter file; using defaults", storage.path.display());
-            }
-        }
+        Ok(n) => buf.truncate(n),
         Err(e) => {
             buf.clear();
             eprintln!("fc-sitl: cannot read {}: {e}; using defaults", storage.path.display());
         }
     }
-    (ps, buf)
+    // As the firmware boots: a bad image gives the defaults.
+    let (ps, origin) = firmware::boot_params(&buf);
+    if origin == ParamOrigin::DefaultsAfterBadImage {
+        eprintln!("fc-sitl: {} is not a valid parameter file; using defaults", storage.path.display());
+    }
+    (ps, origin, buf)
 }
 
 /// The host's clock as a signing timestamp.
@@ -366,11 +389,9 @@ pub fn run(args: &RunArgs) -> Result<String, String> {
     run_on(args, socket, &AtomicBool::new(false))
 }
 
-/// Run on a bound socket until `stop` is set (or `--duration-s` passes):
-/// how a ground station embeds a SITL vehicle.
+/// Run on a bound socket until `stop` is set (or `--duration-s` passes).
 pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<String, String> {
-    use fc::hal::ParamStorage;
-    let tilt = args.plant.airframe == "quad-tilt";
+    let tilt = args.plant.airframe.parse() == Ok(AirframeKind::QuadTilt);
     if tilt && args.hil {
         return Err("--hil flies quad-plus (the firmware's airframe)".into());
     }
@@ -382,7 +403,7 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
     }
     let mut storage =
         FileStorage { path: args.param_file.clone().unwrap_or_else(|| default_param_file(&args.plant.airframe)) };
-    let (mut params, stored_image) = load_params(&mut storage);
+    let (mut params, origin, stored_image) = load_params(&mut storage);
     // quad-tilt has one controller: a stored CTRL_TYPE of the "+" quad's gives way to it.
     let controller = match &args.controller {
         Some(c) => Some(super::fly::controller_index(c)?),
@@ -400,13 +421,16 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
     let cfg = VehicleConfig { system_id: args.system_id, hil: args.hil, ..VehicleConfig::default() };
     let mut mode = if tilt {
         let af = common::plant::tiltrotor::TiltAirframe::quad_tilt();
-        Mode::Tilt(Box::new(TiltSim::new(af, &tilt_gain_table(args)?, &args.plant.config()?, params, cfg)?))
+        Mode::Sim(Box::new(TiltSim::new(af, &tilt_gain_table(args)?, &args.plant.config()?, params, cfg)?))
     } else if args.hil {
         let af = args.plant.airframe()?;
         Mode::Hil(Box::new(Vehicle::new(&af, params, cfg).map_err(|e| format!("parameters: {e}"))?))
     } else {
         Mode::Sim(Box::new(Sim::new(args.plant.airframe()?, args.plant.config()?, params, cfg)?))
     };
+    if origin == ParamOrigin::DefaultsAfterBadImage {
+        mode.vehicle().notify(Outbound::status_text(severity::WARNING, "Stored parameters invalid; using defaults"));
+    }
     match signing_key_from_stdin(args)? {
         Some(key) => mode.vehicle().use_signing_key(key, wall_timestamp()),
         None => {
@@ -416,10 +440,10 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
         }
     }
     socket.set_nonblocking(true).map_err(|e| e.to_string())?;
-    let mut serial = None;
     let mut serial_spec: Option<String> = None;
     let mut serial_retry: Option<Instant> = None;
     let mut udpout = args.udpout.clone();
+    let mut serial = None;
     for link in &args.mavlink {
         if let Some(a) = link.strip_prefix("udpout:") {
             udpout.push(a.parse().map_err(|_| format!("--mavlink {link}: expected udpout:HOST:PORT"))?);
@@ -431,12 +455,15 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
         }
     }
     let now = Instant::now();
-    let mut clients: Vec<Client> = udpout.iter().map(|a| Client::new(*a, now, true)).collect();
+    let mut links = SitlLinks {
+        socket: &socket,
+        clients: udpout.iter().map(|a| Client::new(*a, now, true)).collect(),
+        serial,
+        serial_tx: Vec::with_capacity(SERIAL_TX_MAX),
+        serial_tx_dropped: 0,
+    };
     let mut udp_stats = UdpStats::default();
     let mut serial_decoder = Box::<Decoder>::default();
-    // Frames waiting for the serial device, and those it had no room for.
-    let mut serial_tx: Vec<u8> = Vec::with_capacity(SERIAL_TX_MAX);
-    let mut serial_tx_dropped = 0u64;
     eprintln!(
         "fc-sitl: vehicle {} on udp {}{}, airframe {}, parameters in {}{}",
         args.system_id,
@@ -447,11 +474,13 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
         if args.hil { ", HIL (waiting for HIL_SENSOR)" } else { "" },
     );
     let client_timeout = Duration::from_secs_f64(args.client_timeout_s.max(0.1));
+    let sample_s = mode.sample_time_s();
+    // The firmware's loop: sample, loop reports, storage while disarmed.
+    let mut cycle = Cycle::new(sample_s);
+    let mut missed_ticks = 0u32;
     let start = Instant::now();
     let mut sim_time_us: u64 = 0;
     let mut buf = vec![0u8; 65_536];
-    let mut frame = [0u8; MAX_FRAME_LEN];
-    let mut image = vec![0u8; IMAGE_LEN];
     while !stop.load(Ordering::Relaxed) {
         // Bytes in: the datagrams waiting, up to a budget per sample so that
         // a flood cannot stall the control loop (the rest wait in the
@@ -461,14 +490,14 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
             budget -= 1;
             match socket.recv_from(&mut buf) {
                 Ok((n, addr)) => {
-                    receive_datagram(mode.vehicle(), &mut clients, &mut udp_stats, sim_time_us, addr, &buf[..n]);
+                    receive_datagram(mode.vehicle(), &mut links.clients, &mut udp_stats, sim_time_us, addr, &buf[..n]);
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
                 // ICMP port unreachable from a client that left: ignore.
                 Err(_) => break,
             }
         }
-        if let Some((port, enc)) = &mut serial {
+        if let Some((port, enc)) = &mut links.serial {
             match port.read(&mut buf) {
                 Ok(n) if n > 0 => {
                     // The serial link is the direct one, where a signing key may be set.
@@ -483,7 +512,7 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
                 Err(e) => {
                     // The device went away (a cable, a pty): keep flying, reopen it when it is back.
                     eprintln!("fc-sitl: serial link lost ({e}); reopening");
-                    serial = None;
+                    links.serial = None;
                     serial_retry = Some(Instant::now());
                 }
             }
@@ -493,74 +522,31 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
             match open_serial(spec) {
                 Ok(p) => {
                     eprintln!("fc-sitl: serial link {spec} reopened");
-                    serial = Some((p, serial_encoder()));
+                    links.serial = Some((p, serial_encoder()));
                     *serial_decoder = Decoder::default();
                     serial_retry = None;
                 }
                 Err(_) => serial_retry = Some(Instant::now()),
             }
         }
-        // One control sample.
-        match &mut mode {
-            Mode::Sim(sim) => {
-                sim.step();
-                sim_time_us = sim.time_us();
-            }
-            Mode::Tilt(sim) => {
-                sim.step();
-                sim_time_us = sim.time_us();
-            }
-            Mode::Hil(v) => match v.take_hil_sensor() {
-                Some((t, imu)) => {
-                    sim_time_us = t;
-                    v.step(&StepInput { time_us: t, imu: Ok(imu), rc: None });
-                }
-                None => {
-                    std::thread::sleep(Duration::from_micros(200));
-                    continue;
-                }
-            },
-        }
+        let Some(input) = mode.sense() else {
+            // HIL: no sensor frame yet.
+            std::thread::sleep(Duration::from_micros(200));
+            continue;
+        };
         // Signing timestamps follow the host's clock.
         mode.vehicle().signing_clock(wall_timestamp());
-        // Frames out, per destination.
         let wall = Instant::now();
-        clients.retain(|c| c.permanent || wall.duration_since(c.last_seen) < client_timeout);
-        let vehicle = mode.vehicle();
-        while let Some(msg) = vehicle.pop() {
-            for c in clients.iter_mut() {
-                if let Some(n) = vehicle.encode(&msg, &mut c.encoder, &mut frame) {
-                    let _ = socket.send_to(&frame[..n], c.addr);
-                }
-            }
-            if let Some((_, enc)) = &mut serial
-                && let Some(n) = vehicle.encode(&msg, enc, &mut frame)
-            {
-                // Whole frames only: a slow device drops frames (counted),
-                // never sends half of one.
-                if serial_tx.len() + n <= SERIAL_TX_MAX {
-                    serial_tx.extend_from_slice(&frame[..n]);
-                } else {
-                    serial_tx_dropped += 1;
-                }
-            }
-        }
-        if let Some((port, _)) = &mut serial {
-            // What the device takes now; the rest of a frame goes first next time.
-            match port.write(&serial_tx) {
-                Ok(n) => drop(serial_tx.drain(..n)),
-                Err(e) if matches!(e.kind(), std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock) => {}
-                Err(_) => {}
-            }
-        } else {
-            serial_tx.clear();
-        }
-        if vehicle.store_pending()
-            && let Some(n) = vehicle.take_param_image(&mut image)
-            && let Err(e) = storage.store(&image[..n])
-        {
+        links.clients.retain(|c| c.permanent || wall.duration_since(c.last_seen) < client_timeout);
+        // One control sample, its frames out to every link.
+        let t0 = Instant::now();
+        let out = cycle.sample(mode.vehicle(), &mut links, &input);
+        sim_time_us = mode.actuate(&input, &out);
+        let cycle_ns = t0.elapsed().as_nanos().min(u32::MAX as u128) as u32;
+        cycle.end_cycle(mode.vehicle(), &mut links, cycle_ns, std::mem::take(&mut missed_ticks));
+        links.flush_serial();
+        if let Err(e) = firmware::store_params(mode.vehicle(), &mut links, &mut storage) {
             eprintln!("fc-sitl: cannot store parameters in {}: {e}", storage.path.display());
-            vehicle.store_failed();
         }
         if let Some(d) = args.duration_s
             && sim_time_us as f64 * 1e-6 >= d
@@ -572,6 +558,9 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
             let now = Instant::now();
             if due > now {
                 std::thread::sleep(due - now);
+            } else {
+                // Behind the clock by whole samples: ticks missed, as a board counts them.
+                missed_ticks = ((now - due).as_secs_f64() * args.speed / sample_s) as u32;
             }
         }
     }
@@ -589,6 +578,53 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
         udp_stats.ignored,
         udp_stats.oversize,
         udp_stats.evicted,
-        serial_tx_dropped,
+        links.serial_tx_dropped,
     ))
+}
+
+/// The SITL vehicle's links: the UDP clients (each with its own encoder)
+/// and the serial device, whose frames queue whole for a slow device.
+struct SitlLinks<'a> {
+    socket: &'a UdpSocket,
+    clients: Vec<Client>,
+    serial: Option<(Box<dyn serialport::SerialPort>, Encoder)>,
+    serial_tx: Vec<u8>,
+    serial_tx_dropped: u64,
+}
+
+impl Links for SitlLinks<'_> {
+    fn send(&mut self, vehicle: &mut Vehicle, msg: &Outbound) {
+        let mut frame = [0u8; MAX_FRAME_LEN];
+        for c in self.clients.iter_mut() {
+            if let Some(n) = vehicle.encode(msg, &mut c.encoder, &mut frame) {
+                let _ = self.socket.send_to(&frame[..n], c.addr);
+            }
+        }
+        if let Some((_, enc)) = &mut self.serial
+            && let Some(n) = vehicle.encode(msg, enc, &mut frame)
+        {
+            // Whole frames only: a slow device drops frames (counted),
+            // never sends half of one.
+            if self.serial_tx.len() + n <= SERIAL_TX_MAX {
+                self.serial_tx.extend_from_slice(&frame[..n]);
+            } else {
+                self.serial_tx_dropped += 1;
+            }
+        }
+    }
+}
+
+impl SitlLinks<'_> {
+    /// What the serial device takes now; the rest of a frame goes first next time.
+    fn flush_serial(&mut self) {
+        if let Some((port, _)) = &mut self.serial {
+            match port.write(&self.serial_tx) {
+                Ok(n) => drop(self.serial_tx.drain(..n)),
+                Err(e) if matches!(e.kind(), std::io::ErrorKind::TimedOut | std::io::ErrorKind::WouldBlock) => {}
+                Err(_) => {}
+            }
+        } else {
+            self.serial_tx.clear();
+        }
+    }
 }

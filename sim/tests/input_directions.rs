@@ -20,7 +20,7 @@ use fc::link::outbound::Encoder;
 use fc::vehicle::{Vehicle, VehicleConfig};
 use mavlink::MavlinkVersion;
 use mavlink::dialects::common as m;
-use sim::board::{Sim, TiltSim};
+use sim::board::{Board, Sim, TiltSim};
 use sim::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
 use support::rig::{self, BOTH, Feed, Frame, Rig};
 use support::{attitude_target, command, frame, heartbeat};

@@ -1,6 +1,8 @@
 //! `fc-sitl run`'s UDP side against hostile and interleaved clients on
 //! loopback: a client is learned only from a valid frame, each client's
-//! frames are decoded apart from the others', and learned clients are capped.
+//! frames are decoded apart from the others', and learned clients are capped;
+//! and the loop it shares with the firmware: parameters are stored only
+//! while disarmed, and the loop's timing is reported.
 
 use mavlink::dialects::common as m;
 use mavlink::{MavHeader, MavlinkVersion, Message};
@@ -8,7 +10,7 @@ use std::net::UdpSocket;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-struct Vehicle(Child, u16);
+struct Vehicle(Child, u16, std::path::PathBuf);
 
 impl Drop for Vehicle {
     fn drop(&mut self) {
@@ -29,7 +31,7 @@ fn start() -> Vehicle {
         .stderr(Stdio::null())
         .spawn()
         .expect("fc-sitl runs");
-    Vehicle(child, port)
+    Vehicle(child, port, dir.join("params.bin"))
 }
 
 fn client(v: &Vehicle) -> UdpSocket {
@@ -156,4 +158,93 @@ fn a_datagram_over_2048_bytes_is_read_whole() {
     a.send(&big).unwrap();
     let (_, msgs) = listen(&a, Duration::from_millis(1000));
     assert_eq!(param_values(&msgs, "PP_ZETA"), 1, "the frame after 3000 bytes was read, not cut off");
+}
+
+fn command(cmd: m::MavCmd, param1: f32) -> Vec<u8> {
+    frame(&m::MavMessage::COMMAND_LONG(m::COMMAND_LONG_DATA {
+        param1,
+        command: cmd,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    }))
+}
+
+/// Heartbeats every 0.5 s for `wait`, and what came back.
+fn keep_company(s: &UdpSocket, wait: Duration) -> Vec<m::MavMessage> {
+    let mut msgs = Vec::new();
+    let end = Instant::now() + wait;
+    while Instant::now() < end {
+        s.send(&heartbeat()).unwrap();
+        msgs.extend(listen(s, Duration::from_millis(500)).1);
+    }
+    msgs
+}
+
+fn armed(msgs: &[m::MavMessage]) -> Option<bool> {
+    msgs.iter().rev().find_map(|x| match x {
+        m::MavMessage::HEARTBEAT(h) if h.mavtype != m::MavType::MAV_TYPE_GCS => {
+            Some(h.base_mode.contains(m::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED))
+        }
+        _ => None,
+    })
+}
+
+fn stored_value(path: &std::path::Path, name: &str) -> Option<f32> {
+    let bytes = std::fs::read(path).ok()?;
+    let mut ps = common::param::ParamSet::default();
+    ps.decode(&bytes)?;
+    Some(ps.f32(common::param::find(name).expect("a parameter")))
+}
+
+#[test]
+fn a_gain_set_while_armed_takes_effect_at_once_but_is_stored_only_once_disarmed() {
+    let v = start();
+    let s = learn(&v);
+    // Aligned on the ground (1.5 s), then armed by command.
+    keep_company(&s, Duration::from_secs(2));
+    s.send(&command(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0)).unwrap();
+    assert_eq!(armed(&keep_company(&s, Duration::from_secs(1))), Some(true), "the vehicle armed");
+    s.send(&frame(&m::MavMessage::PARAM_SET(m::PARAM_SET_DATA {
+        param_value: 0.9,
+        target_system: 1,
+        target_component: 1,
+        param_id: "PP_ZETA".into(),
+        param_type: m::MavParamType::MAV_PARAM_TYPE_REAL32,
+    })))
+    .unwrap();
+    let msgs = keep_company(&s, Duration::from_millis(1500));
+    let echoed = msgs.iter().rev().find_map(|x| match x {
+        m::MavMessage::PARAM_VALUE(p) if p.param_id.to_str() == Ok("PP_ZETA") => Some(p.param_value),
+        _ => None,
+    });
+    assert_eq!(echoed, Some(0.9), "the new gain is in force in flight");
+    assert_eq!(armed(&msgs), Some(true), "still armed");
+    // A flash write stalls the Due's loop: the firmware stores only on the
+    // ground, disarmed. The SITL vehicle must behave the same.
+    assert_ne!(stored_value(&v.2, "PP_ZETA"), Some(0.9), "stored while armed");
+    s.send(&command(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 0.0)).unwrap();
+    let msgs = keep_company(&s, Duration::from_secs(1));
+    assert_eq!(armed(&msgs), Some(false), "disarmed");
+    assert_eq!(stored_value(&v.2, "PP_ZETA"), Some(0.9), "stored once disarmed");
+}
+
+#[test]
+fn the_loop_reports_its_timing_once_a_second_as_the_firmware_does() {
+    let v = start();
+    let s = learn(&v);
+    let msgs = keep_company(&s, Duration::from_millis(2500));
+    let named = |name: &str| {
+        msgs.iter()
+            .filter_map(|x| match x {
+                m::MavMessage::NAMED_VALUE_INT(n) if n.name.to_str() == Ok(name) => Some(n.value),
+                _ => None,
+            })
+            .collect::<Vec<i32>>()
+    };
+    let (avg, max) = (named("LOOP_AVG"), named("LOOP_MAX"));
+    assert!((2..=3).contains(&avg.len()), "LOOP_AVG once a second: {avg:?}");
+    // A cycle of the host's loop takes microseconds, well inside its 10 ms.
+    assert!(avg.iter().all(|&ns| ns > 0 && ns < 10_000_000), "{avg:?}");
+    assert!(avg.iter().zip(&max).all(|(a, m)| a <= m), "{avg:?} {max:?}");
 }

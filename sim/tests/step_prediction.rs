@@ -162,7 +162,7 @@ mod quad_tilt {
     use common::design::predict::{StepMetrics, state_feedback_step, step_metrics};
     use common::design::scheduled::{DesignPoint, Q_DIAG, R_DIAG, design5};
     use common::matrix::Mat;
-    use common::plant::tiltrotor::{ROTOR_SPIN, TiltAirframe};
+    use common::plant::tiltrotor::{TILT_ROTORS, TiltAirframe};
     use fc::control::scheduled::Switching;
     use sim::fly_tilt::{TiltFlight, TiltScenario, fly, from_built_in, gain_table_for};
 
@@ -177,7 +177,7 @@ mod quad_tilt {
         let hover = DesignPoint {
             theta0_rad: 0.0,
             phi0_rad: 0.0,
-            rotor_speed_rad_s: ROTOR_SPIN.map(|s| s * w),
+            rotor_speed_rad_s: TILT_ROTORS.map(|r| r.speed_sign() * w),
             tilt_rad: [0.0; 4],
         };
         let g = design5(af, hover, Q_DIAG, R_DIAG).unwrap();

@@ -25,7 +25,7 @@ use fc::link::outbound::Encoder;
 use fc::vehicle::VehicleConfig;
 use mavlink::dialects::common as m;
 use mavlink::{MavlinkVersion, Message};
-use sim::board::TiltSim;
+use sim::board::{Board, TiltSim};
 use sim::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
 use support::rig::{self, Frame};
 use support::{attitude_target, command, frame, heartbeat};

@@ -248,7 +248,21 @@ def test_a_put_the_vehicle_refuses_is_answered_409_with_its_reason(gcs):
     assert told and told[0].startswith("CTRL_TYPE: "), f"the vehicle gave no reason: {told}"
     reason = told[0].removeprefix("CTRL_TYPE: ")
     assert "refused" in error_of(r) and reason in error_of(r), f"the vehicle said {told[0]!r}; {r}"
+    # The kind comes typed, from the vehicle's PARAM_ERROR, not from the words.
+    assert r.json()["refusal"] == "permission-denied" and r.json()["kept"] == 0, r
     assert gcs.get("/params/CTRL_TYPE")["value"] == 0
+
+
+def test_a_refusal_reaches_a_pymavlink_client_as_param_error_with_its_kind(gcs, gcs_mav, param_table):
+    """A damping ratio out of range: the client that asked gets PARAM_ERROR
+    (VALUE_OUT_OF_RANGE), then PARAM_VALUE with the value kept."""
+    mark = gcs_mav.param_set("PP_ZETA", 50.0, REAL32)
+    err = gcs_mav.wait("PARAM_ERROR", lambda m: m.param_id == "PP_ZETA", since=mark)
+    assert err.error == mavlink.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
+    assert err.target_system == gcs_mav.mav.srcSystem, "addressed to the client that asked"
+    assert err.param_index == param_table["PP_ZETA"]["index"]
+    kept = gcs_mav.wait("PARAM_VALUE", lambda m: m.param_id == "PP_ZETA", since=mark)
+    assert kept.param_value == pytest.approx(param_table["PP_ZETA"]["default"]), "the vehicle kept its damping ratio"
 
 
 def test_a_put_the_vehicle_never_confirms_is_answered_504(start_gcs):

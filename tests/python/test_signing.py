@@ -386,7 +386,8 @@ def test_mavproxy_signing_setup_over_serial_sets_the_key_and_then_arms_the_vehic
         watcher = SignedLink(serial_sitl, KEY, link_id=8)
         watcher.wait_until_talking(15)  # the vehicle now signs with MAVProxy's key (MAVProxy is slow when busy)
         deadline = time.monotonic() + 30
-        while not is_armed(watcher, 1.0):
+        # A 1 Hz HEARTBEAT always falls in a 1.5 s window; 1.0 s could miss it.
+        while not is_armed(watcher, 1.5):
             assert time.monotonic() < deadline, "MAVProxy never armed the vehicle:\n" + "\n".join(mp.output[-20:])
             mp.send("arm throttle")
     finally:

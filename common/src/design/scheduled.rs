@@ -216,12 +216,7 @@ mod tests {
     fn the_closed_loops_are_stable_at_every_design_point_in_both_designs() {
         let af = TiltAirframe::quad_tilt();
         for t in crate::design::trim::quad_tilt_table_1() {
-            let pt = DesignPoint {
-                theta0_rad: t.theta0_rad,
-                phi0_rad: t.phi0_rad,
-                rotor_speed_rad_s: t.rotor_speed_rad_s,
-                tilt_rad: t.tilt_rad,
-            };
+            let pt = DesignPoint::from(t);
             let g4 = design4(&af, pt, Q_DIAG, R_DIAG).unwrap();
             let g5 = design5(&af, pt, Q_DIAG, R_DIAG).unwrap();
             // Spectral radius below one: |M^k|^(1/k) tends to it.

@@ -20,7 +20,8 @@
 //! assert!((hover.rotor_speed_rad_s[0] - 198.9).abs() < 0.05);
 //! ```
 
-use crate::plant::tiltrotor::{ROTOR_SPIN, TiltAirframe};
+use crate::design::scheduled::DesignPoint;
+use crate::plant::tiltrotor::{TILT_ROTORS, TiltAirframe};
 
 /// Table 1: the nine design points, `(theta_0, phi_0)` in degrees.
 pub const TABLE_1_DEG: [(f64, f64); 9] = [
@@ -49,6 +50,18 @@ pub struct Trim {
     pub cost: f64,
     /// Largest balance error, as a share of `m g` (force) and `m g l` (moment).
     pub residual: f64,
+}
+
+impl From<&Trim> for DesignPoint {
+    /// The equilibrium a trim found, as the LQR design takes it.
+    fn from(t: &Trim) -> Self {
+        Self {
+            theta0_rad: t.theta0_rad,
+            phi0_rad: t.phi0_rad,
+            rotor_speed_rad_s: t.rotor_speed_rad_s,
+            tilt_rad: t.tilt_rad,
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -139,8 +152,8 @@ pub fn trim_from(af: &TiltAirframe, theta0: f64, phi0: f64, rho1: f64, start: ([
     let cons: Vec<_> =
         (0..12).map(|j| constraint(af, &memo, j / 2, if j % 2 == 0 { 1.0 } else { -1.0 }, theta0, phi0)).collect();
     let mut bounds = [(-1.0, 1.0); 8];
-    for (i, spin) in ROTOR_SPIN.iter().enumerate() {
-        bounds[i] = if *spin > 0.0 { (0.0, 1.0) } else { (-1.0, 0.0) };
+    for (i, r) in TILT_ROTORS.iter().enumerate() {
+        bounds[i] = if r.speed_sign() > 0.0 { (0.0, 1.0) } else { (-1.0, 0.0) };
     }
     let scale = 4.0 * af.rotor_speed_max_rad_s.powi(2);
     let objective = |z: &[f64], _: &mut ()| {
@@ -182,7 +195,7 @@ pub fn trim(af: &TiltAirframe, theta0: f64, phi0: f64, rho1: f64) -> Result<Trim
     let mut best_residual = f64::INFINITY;
     for pattern in 0..81 {
         let tilt: [f64; 4] = core::array::from_fn(|i| levels[(pattern / 3usize.pow(i as u32)) % 3]);
-        let speeds = ROTOR_SPIN.map(|s| s * hover);
+        let speeds = TILT_ROTORS.map(|r| r.speed_sign() * hover);
         let Some(t) = trim_from(af, theta0, phi0, rho1, (speeds, tilt)) else { continue };
         best_residual = best_residual.min(t.residual);
         if t.residual <= FEASIBLE && best.is_none_or(|b| t.cost < b.cost * (1.0 - 1e-9)) {
@@ -230,7 +243,7 @@ mod tests {
     #[test]
     fn the_balance_is_scaled_by_the_weight_and_the_weight_times_the_arm() {
         let af = TiltAirframe::quad_tilt();
-        let hover = ROTOR_SPIN.map(|s| s * af.hover_rotor_speed_rad_s());
+        let hover = TILT_ROTORS.map(|r| r.speed_sign() * af.hover_rotor_speed_rad_s());
         let level = balance(&af, &hover, &[0.0; 4], 0.0, 0.0);
         assert!(level.iter().all(|r| r.abs() < 1e-12), "hover balances: {level:?}");
         // Rotors stopped at an attitude: the balance is gravity alone, in

@@ -32,13 +32,33 @@
 //! ```
 
 use crate::airframe::Source::{self, Assumed, Document};
+use crate::airframe::Spin;
 use crate::frame::{Euler, Quat, Vec3, add, cross, frd_from_zup, scale};
 
-/// Rotor azimuths from body x, counter-clockwise seen from above (z-up).
-pub const ROTOR_AZIMUTH_RAD: [f64; 4] =
-    [0.0, core::f64::consts::FRAC_PI_2, core::f64::consts::PI, 3.0 * core::f64::consts::FRAC_PI_2];
-/// Spin of each rotor: `+1` counter-clockwise seen from above (rotors 1, 3).
-pub const ROTOR_SPIN: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
+/// One rotor of the tilt quad: where its arm points and which way it turns.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TiltRotor {
+    /// Azimuth of the arm from body x, counter-clockwise seen from above (z-up).
+    pub azimuth_rad: f64,
+    pub spin: Spin,
+}
+
+impl TiltRotor {
+    /// The sign of this rotor's speed in the document's z-up convention:
+    /// `+1` counter-clockwise seen from above.
+    pub const fn speed_sign(&self) -> f64 {
+        -self.spin.sign_z_frd()
+    }
+}
+
+/// The four rotors, as [`crate::airframe::PLUS_ROTORS`] lists the "+" quad's:
+/// at 90 deg steps, rotors 1 and 3 turning counter-clockwise.
+pub const TILT_ROTORS: [TiltRotor; 4] = [
+    TiltRotor { azimuth_rad: 0.0, spin: Spin::CounterClockwise },
+    TiltRotor { azimuth_rad: core::f64::consts::FRAC_PI_2, spin: Spin::Clockwise },
+    TiltRotor { azimuth_rad: core::f64::consts::PI, spin: Spin::CounterClockwise },
+    TiltRotor { azimuth_rad: 3.0 * core::f64::consts::FRAC_PI_2, spin: Spin::Clockwise },
+];
 
 /// The physical parameters of `quad-tilt`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -150,14 +170,14 @@ impl TiltAirframe {
 
     /// Rotor i's thrust axis in the z-up body frame.
     pub fn thrust_axis_zup(i: usize, tilt_rad: f64) -> Vec3<f64> {
-        let (sg, cg) = libm::sincos(ROTOR_AZIMUTH_RAD[i]);
+        let (sg, cg) = libm::sincos(TILT_ROTORS[i].azimuth_rad);
         let (sa, ca) = libm::sincos(tilt_rad);
         [cg * sa, sg * sa, ca]
     }
 
     /// Rotor i's position in the z-up body frame.
     pub fn rotor_position_zup(&self, i: usize) -> Vec3<f64> {
-        let (sg, cg) = libm::sincos(ROTOR_AZIMUTH_RAD[i]);
+        let (sg, cg) = libm::sincos(TILT_ROTORS[i].azimuth_rad);
         [self.arm_length_m * cg, self.arm_length_m * sg, 0.0]
     }
 

@@ -8,7 +8,7 @@
 
 use super::framer::{MAX_FRAME_LEN, RxStats, encode_frame};
 use crate::core::Telemetry;
-use common::param::{PARAMS, ParamId, ParamSet, ParamType, ParamValue};
+use common::param::{PARAMS, ParamId, ParamSet, ParamValue};
 use mavlink::MavlinkVersion;
 use mavlink::MessageData;
 use mavlink::dialects::common as m;
@@ -57,6 +57,14 @@ pub enum Outbound {
     Timesync {
         tc1: i64,
         ts1: i64,
+    },
+    /// PARAM_ERROR: a PARAM_SET refused (`index` -1 for a name unknown).
+    ParamError {
+        target_system: u8,
+        target_component: u8,
+        index: i16,
+        name: [u8; 16],
+        error: u8,
     },
     MessageInterval {
         message_id: u16,
@@ -318,10 +326,9 @@ impl Encoder {
             Outbound::ParamValue(pid) => {
                 let meta = PARAMS.get(pid.0)?;
                 let (value, ty) = match ctx.params.get(pid) {
-                    ParamValue::Real(v) => (v, 9),
-                    ParamValue::Int(i) => (i as f32, 6), // C-cast encoding
+                    ParamValue::Real(v) => (v, m::MavParamType::MAV_PARAM_TYPE_REAL32 as u8),
+                    ParamValue::Int(i) => (i as f32, m::MavParamType::MAV_PARAM_TYPE_INT32 as u8), // C-cast encoding
                 };
-                debug_assert!(matches!((meta.ty, ty), (ParamType::Real32, 9) | (ParamType::Int32, 6)));
                 w.f32(0, value);
                 w.u16(4, PARAMS.len() as u16);
                 w.u16(6, pid.0 as u16);
@@ -390,6 +397,15 @@ impl Encoder {
                 w.u32(4, value as u32);
                 w.bytes(8, &name);
                 (m::NAMED_VALUE_INT_DATA::ID, m::NAMED_VALUE_INT_DATA::EXTRA_CRC, 18, 18)
+            }
+            Outbound::ParamError { target_system, target_component, index, name, error } => {
+                w.u16(0, index as u16);
+                w.u8(2, target_system);
+                w.u8(3, target_component);
+                w.bytes(4, &name);
+                w.u8(20, error);
+                // Id 345: MAVLink 2 only (encode_frame refuses it in 1).
+                (m::PARAM_ERROR_DATA::ID, m::PARAM_ERROR_DATA::EXTRA_CRC, 21, 21)
             }
             Outbound::MessageInterval { message_id, interval_us } => {
                 w.u32(0, interval_us as u32);
@@ -543,6 +559,39 @@ mod tests {
         match &decode_all(&out[..n])[0].1 {
             m::MavMessage::PROTOCOL_VERSION(p) => assert_eq!(p.version, 200),
             other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_refused_parameter_goes_out_as_param_error_with_the_dialects_codes() {
+        // The codes common defines are MAV_PARAM_ERROR's.
+        use common::param::Refusal;
+        let dialect = [
+            (Refusal::DoesNotExist, m::MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST),
+            (Refusal::ValueOutOfRange, m::MavParamError::MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE),
+            (Refusal::PermissionDenied, m::MavParamError::MAV_PARAM_ERROR_PERMISSION_DENIED),
+            (Refusal::TypeMismatch, m::MavParamError::MAV_PARAM_ERROR_TYPE_MISMATCH),
+        ];
+        let t = telemetry();
+        let ps = ParamSet::default();
+        let ctx = context(&t, &ps, LoopStats::default());
+        for (r, want) in dialect {
+            assert_eq!(r.code() as u32, want as u32, "{r:?}");
+            let mut name = [0u8; 16];
+            name[..8].copy_from_slice(b"PP_ZETA\0");
+            let msg =
+                Outbound::ParamError { target_system: 255, target_component: 190, index: 9, name, error: r.code() };
+            let mut out = [0u8; MAX_FRAME_LEN];
+            assert!(Encoder::new(MavlinkVersion::V1).encode(&msg, &ctx, &mut out).is_none(), "id 345: MAVLink 2 only");
+            let n = Encoder::new(MavlinkVersion::V2).encode(&msg, &ctx, &mut out).unwrap();
+            match &decode_all(&out[..n])[0].1 {
+                m::MavMessage::PARAM_ERROR(e) => {
+                    assert_eq!((e.target_system, e.target_component, e.param_index), (255, 190, 9));
+                    assert_eq!(e.param_id.to_str().unwrap(), "PP_ZETA");
+                    assert_eq!(e.error, want);
+                }
+                other => panic!("{other:?}"),
+            }
         }
     }
 }

@@ -2,11 +2,11 @@
 
 use super::{ApiError, ApiResult, AppState, body};
 use crate::vehicle::commands::{CommandError, command};
+use crate::vehicle::setpoint::{AttitudeSetpoint, AttitudeTarget};
 use axum::Json;
 use axum::body::Bytes;
 use axum::extract::State;
 use axum::http::StatusCode;
-use common::frame::{Euler, Quat};
 use mavlink::dialects::common as m;
 use serde_json::{Value, json};
 use std::time::Duration;
@@ -16,7 +16,8 @@ async fn arm_disarm(st: &AppState, arm: bool, force: bool) -> ApiResult<Json<Val
         // No setpoint is streamed into a disarm or a kill.
         st.hub.held.release();
     }
-    let p = [if arm { 1.0 } else { 0.0 }, if force { 21196.0 } else { 0.0 }, 0.0, 0.0, 0.0, 0.0, 0.0];
+    let p =
+        [if arm { 1.0 } else { 0.0 }, if force { fc::vehicle::cmd::FORCE_MAGIC } else { 0.0 }, 0.0, 0.0, 0.0, 0.0, 0.0];
     match command(&st.hub, m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, p).await {
         Ok((r, reason)) => {
             if r == m::MavResult::MAV_RESULT_ACCEPTED {
@@ -46,10 +47,10 @@ pub async fn kill(State(st): State<AppState>) -> ApiResult<Json<Value>> {
     arm_disarm(&st, false, true).await
 }
 
-/// An attitude setpoint, degrees at the interface.
+/// An attitude setpoint as the API takes it: degrees at the interface.
 #[derive(Debug, Clone, Copy, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Setpoint {
+pub struct SetpointRequest {
     #[serde(default)]
     pub roll_deg: f64,
     #[serde(default)]
@@ -60,8 +61,9 @@ pub struct Setpoint {
     pub thrust: f64,
 }
 
-impl Setpoint {
-    pub fn validate(&self) -> Result<(), String> {
+impl SetpointRequest {
+    /// The setpoint in SI, or what is wrong with the request.
+    pub fn validate(&self) -> Result<AttitudeSetpoint, String> {
         for (n, v) in [("roll_deg", self.roll_deg), ("pitch_deg", self.pitch_deg)] {
             if !v.is_finite() || v.abs() > 80.0 {
                 return Err(format!("{n} must be finite and within +-80"));
@@ -73,35 +75,15 @@ impl Setpoint {
         if !(0.0..=1.0).contains(&self.thrust) {
             return Err("thrust must be within 0..1".into());
         }
-        Ok(())
-    }
-
-    pub fn message(&self, sys: u8, comp: u8) -> m::MavMessage {
-        let q = Quat::from_euler(Euler {
-            roll_rad: self.roll_deg.to_radians() as f32,
-            pitch_rad: self.pitch_deg.to_radians() as f32,
-            yaw_rad: self.yaw_deg.to_radians() as f32,
-        });
-        m::MavMessage::SET_ATTITUDE_TARGET(m::SET_ATTITUDE_TARGET_DATA {
-            time_boot_ms: 0,
-            q: q.to_array(),
-            body_roll_rate: 0.0,
-            body_pitch_rate: 0.0,
-            body_yaw_rate: 0.0,
-            thrust: self.thrust as f32,
-            target_system: sys,
-            target_component: comp,
-            // Ignore body rates: attitude and thrust only.
-            type_mask: m::AttitudeTargetTypemask::from_bits_truncate(0x07),
-            ..Default::default()
-        })
+        let euler_rad = [self.roll_deg, self.pitch_deg, self.yaw_deg].map(f64::to_radians);
+        Ok(AttitudeSetpoint { euler_rad, thrust: self.thrust })
     }
 }
 
 /// Send a setpoint; answered with the vehicle's ATTITUDE_TARGET that shows it taken.
 pub async fn setpoint(State(st): State<AppState>, raw: Bytes) -> ApiResult<Json<Value>> {
-    let sp: Setpoint = body(&raw)?;
-    sp.validate().map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e))?;
+    let req: SetpointRequest = body(&raw)?;
+    let sp = req.validate().map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e))?;
     let (sys, comp) =
         st.hub.vehicle_id().ok_or_else(|| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "no vehicle connected"))?;
     let mut rx = st.hub.subscribe();
@@ -125,11 +107,7 @@ pub async fn setpoint(State(st): State<AppState>, raw: Bytes) -> ApiResult<Json<
         }
     }
     match taken {
-        Some(t) => {
-            let e = Quat::from_array(t.q).to_euler();
-            Ok(Json(json!({ "accepted": true, "attitude_target": {
-                "roll_deg": e.roll_rad.to_degrees(), "pitch_deg": e.pitch_rad.to_degrees(), "yaw_deg": e.yaw_rad.to_degrees(), "thrust": t.thrust }})))
-        }
+        Some(t) => Ok(Json(json!({ "accepted": true, "attitude_target": AttitudeTarget::of(&t).json() }))),
         None => {
             Err(ApiError::new(StatusCode::GATEWAY_TIMEOUT, "the vehicle's ATTITUDE_TARGET did not show the setpoint"))
         }

@@ -70,6 +70,8 @@ fn vehicle_errors(v: Value, refused: &str) -> Value {
 }
 
 fn schemas() -> Value {
+    let mut refusals: Vec<Value> = common::param::Refusal::ALL.iter().map(|r| json!(r.name())).collect();
+    refusals.push(Value::Null);
     let int = json!({"type": "integer", "minimum": 0});
     let heartbeat = json!({ "type": ["object", "null"], "properties": {
         "system_id": int, "component_id": int, "type": {"type": "string"}, "autopilot": {"type": "string"},
@@ -139,6 +141,10 @@ fn schemas() -> Value {
     json!({
         "Error": { "type": "object", "required": ["error"], "additionalProperties": false,
             "properties": { "error": { "type": "string", "description": "what was wrong" } } },
+        "ParamRefusal": { "type": "object", "required": ["error", "refusal", "kept"], "additionalProperties": false,
+            "properties": { "error": { "type": "string", "description": "what was wrong, with the vehicle's reason" },
+                "refusal": { "enum": refusals, "description": "the kind, from the vehicle's PARAM_ERROR (null: it sent none)" },
+                "kept": { "type": "number", "description": "the value the vehicle kept" } } },
         "Vehicle": vehicle, "Message": message, "Messages": messages, "Attitude": attitude, "Param": param, "Params": params,
         "ActiveRecord": active, "Record": record, "Records": records,
         "CommandResult": { "type": "object", "required": ["result", "accepted"], "properties": {
@@ -196,7 +202,7 @@ fn stream() -> Value {
         { "name": "filter", "in": "query", "schema": {"type": "string", "maxLength": 256}, "description": "regex on message names" },
         { "name": "access_token", "in": "query", "schema": {"type": "string"},
             "description": "the bearer token, for a browser's WebSocket (it cannot set headers)" }]);
-    v["responses"]["101"] = json!({ "description": "WebSocket: one text message per MAVLink message, its JSON; {\"lagged\": n} when n were lost" });
+    v["responses"]["101"] = json!({ "description": "WebSocket: one text message per MAVLink message, its JSON (time, system_id, component_id, sequence, name, id, message; ATTITUDE_TARGET also has attitude_target, its angles and rates in degrees); {\"lagged\": n} when n were lost" });
     v["responses"]["400"] = error("bad filter regex, too large once compiled, or over 256 characters");
     v["responses"]["403"] = error(&format!("cross-origin WebSocket upgrade, or {HOST_REFUSED}"));
     v["responses"]["429"] = json!({ "description": "32 streams are open, the most at once",
@@ -255,7 +261,11 @@ pub fn spec() -> Value {
         true,
     );
     let param_put = respond(param_put, "404", error("unknown parameter"));
-    let param_put = vehicle_errors(param_put, "refused by the vehicle (e.g. locked while armed), with its reason");
+    let mut param_put = vehicle_errors(param_put, "");
+    param_put["responses"]["409"] = answer(
+        "refused by the vehicle (e.g. locked while armed): its reason, its kind and the value kept",
+        json!({ "$ref": "#/components/schemas/ParamRefusal" }),
+    );
     let export = op(
         "Export as a QGroundControl .params file",
         false,

@@ -7,7 +7,7 @@ use axum::Json;
 use axum::body::Bytes;
 use axum::extract::{Path, State};
 use axum::http::{StatusCode, header};
-use axum::response::IntoResponse;
+use axum::response::{IntoResponse, Response};
 use serde_json::{Value, json};
 
 pub async fn list(State(st): State<AppState>) -> Json<Value> {
@@ -39,11 +39,21 @@ struct SetBody {
     value: Value,
 }
 
-pub async fn set(State(st): State<AppState>, Path(name): Path<String>, raw: Bytes) -> ApiResult<Json<Value>> {
-    let b: SetBody = body(&raw)?;
+pub async fn set(State(st): State<AppState>, Path(name): Path<String>, raw: Bytes) -> Response {
+    let b: SetBody = match body(&raw) {
+        Ok(b) => b,
+        Err(e) => return e.into_response(),
+    };
+    let name = name.to_ascii_uppercase();
     match vp::set(&st.hub, &name, &b.value).await {
-        Ok(e) => Ok(Json(json!({ "name": name.to_ascii_uppercase(), "value": e.value, "confirmed": true }))),
-        Err(e) => Err(ApiError::new(status_of(&e), format!("{}: {e}", name.to_ascii_uppercase()))),
+        Ok(e) => Json(json!({ "name": name, "value": e.value, "confirmed": true })).into_response(),
+        // The vehicle's refusal: its words, its kind and the value it kept.
+        Err(e @ SetError::Rejected { current, refusal, .. }) => (
+            StatusCode::CONFLICT,
+            Json(json!({ "error": format!("{name}: {e}"), "refusal": refusal.map(|r| r.name()), "kept": current })),
+        )
+            .into_response(),
+        Err(e) => ApiError::new(status_of(&e), format!("{name}: {e}")).into_response(),
     }
 }
 

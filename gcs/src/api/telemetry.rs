@@ -67,11 +67,7 @@ pub async fn attitude(State(st): State<AppState>) -> ApiResult<Json<Value>> {
         return Err(ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "no ATTITUDE received from the vehicle yet"));
     };
     let sp = target.as_ref().and_then(|f| match f.message() {
-        Some(m::MavMessage::ATTITUDE_TARGET(t)) => {
-            let e = common::frame::Quat::from_array(t.q).to_euler();
-            Some(json!({"roll_deg": e.roll_rad.to_degrees(), "pitch_deg": e.pitch_rad.to_degrees(), "yaw_deg": e.yaw_rad.to_degrees(), "thrust": t.thrust,
-                "roll_rate_deg_s": t.body_roll_rate.to_degrees(), "pitch_rate_deg_s": t.body_pitch_rate.to_degrees(), "yaw_rate_deg_s": t.body_yaw_rate.to_degrees()}))
-        }
+        Some(m::MavMessage::ATTITUDE_TARGET(t)) => Some(crate::vehicle::setpoint::AttitudeTarget::of(t).json()),
         _ => None,
     });
     Ok(Json(json!({

@@ -3,7 +3,7 @@
 //! Values are checked against the table before anything is sent.
 
 use super::{Hub, ParamEntry};
-use common::param::{PARAMS, ParamError, ParamMeta, ParamType, find};
+use common::param::{PARAMS, ParamError, ParamMeta, ParamType, Refusal, find};
 use mavlink::dialects::common as m;
 use serde_json::{Value, json};
 use std::time::Duration;
@@ -19,6 +19,9 @@ pub enum SetError {
     /// The vehicle answered with another value (its reason, if it gave one).
     Rejected {
         current: f32,
+        /// The kind, from the vehicle's PARAM_ERROR.
+        refusal: Option<Refusal>,
+        /// The reason in words, from its STATUSTEXT.
         reason: Option<String>,
     },
     Timeout,
@@ -31,7 +34,7 @@ impl std::fmt::Display for SetError {
             SetError::WrongType(t) => write!(f, "value must be a number, got {t}"),
             SetError::Invalid(e) => write!(f, "{e}"),
             SetError::NoVehicle => write!(f, "no vehicle connected"),
-            SetError::Rejected { current, reason } => match reason {
+            SetError::Rejected { current, reason, .. } => match reason {
                 Some(r) => write!(f, "the vehicle refused the value and kept {current}: {r}"),
                 None => write!(f, "the vehicle refused the value and kept {current}"),
             },
@@ -91,10 +94,13 @@ pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, Set
     let (sys, comp) = hub.vehicle_id().ok_or(SetError::NoVehicle)?;
     let ty = mav_type(meta);
     let mut rx = hub.subscribe();
-    // The vehicle says why it refuses in a STATUSTEXT just before its
-    // PARAM_VALUE. Another value with no reason before it is not an answer
-    // to this PARAM_SET: it can be one already on its way (another client's
-    // read, a late duplicate), so the wait goes on for the echo.
+    // A refusal comes as PARAM_ERROR (its kind) and STATUSTEXT (its words)
+    // just before the PARAM_VALUE of the value kept. Another value with
+    // neither before it is not an answer to this PARAM_SET: it can be one
+    // already on its way (another client's read, a late duplicate), so the
+    // wait goes on for the echo.
+    let mut refusal: Option<Refusal> = None;
+    let mut refused = false;
     let mut reason: Option<String> = None;
     let mut unexplained: Option<f32> = None;
     let matches = |p: &m::PARAM_VALUE_DATA| p.param_type == ty && (p.param_value - v).abs() <= 1e-6 * v.abs().max(1.0);
@@ -111,12 +117,21 @@ pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, Set
             Some(m::MavMessage::PARAM_VALUE(p))
                 if f.from_vehicle_link() && f.system_id == sys && p.param_id.to_str() == Ok(meta.name) =>
             {
-                if matches(p) || reason.is_some() {
+                if matches(p) || refused || reason.is_some() {
                     Some(p.clone())
                 } else {
                     unexplained = Some(p.param_value);
                     None
                 }
+            }
+            Some(m::MavMessage::PARAM_ERROR(e))
+                if f.from_vehicle_link() && f.system_id == sys && e.param_id.to_str() == Ok(meta.name) =>
+            {
+                // A code this station does not know (another stack's) is a
+                // refusal all the same, of no kind it can name.
+                refused = true;
+                refusal = Refusal::from_code(e.error as u8);
+                None
             }
             Some(m::MavMessage::STATUSTEXT(t)) if f.from_vehicle_link() && f.system_id == sys => {
                 let text = t.text.to_str().unwrap_or("");
@@ -139,12 +154,12 @@ pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, Set
         if matches(&p) {
             return Ok(entry);
         }
-        return Err(SetError::Rejected { current: p.param_value, reason });
+        return Err(SetError::Rejected { current: p.param_value, refusal, reason });
     }
     // Only other values came back, every attempt: the vehicle keeps its own
     // without saying why.
     match unexplained {
-        Some(current) => Err(SetError::Rejected { current, reason: None }),
+        Some(current) => Err(SetError::Rejected { current, refusal: None, reason: None }),
         None => Err(SetError::Timeout),
     }
 }

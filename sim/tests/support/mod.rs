@@ -13,6 +13,7 @@ use fc::link::outbound::Encoder;
 use fc::vehicle::VehicleConfig;
 use mavlink::dialects::common as m;
 use mavlink::{MavHeader, MavlinkVersion, Message};
+pub use sim::board::Board;
 use sim::board::Sim;
 
 pub const GCS: MavHeader = MavHeader { system_id: 255, component_id: 190, sequence: 0 };

@@ -1,0 +1,244 @@
+//! Control chains: what turns the commander's setpoint and the estimate into
+//! actuator outputs, one per airframe, behind one trait.
+//!
+//! - [`PlusChain`]: the "+" quad: pole placement, LQR, TV-LQR or the
+//!   cascaded PID, then the mixer and the ESC curve;
+//! - [`TiltChain`]: the thrust-vectoring quad: the gain-scheduled LQR over
+//!   its table of equilibria, then its ESCs and tilt servos.
+//!
+//! A chain designs only its own laws ([`ControlChain::retune`]), so a law of
+//! one airframe cannot reach the other's chain.
+
+use crate::control::pid::CascadedPid;
+use crate::control::scheduled::{self, ScheduledLqr, Switching};
+use crate::control::state_feedback::StateFeedback;
+use crate::control::{AttitudeSetpoint, AttitudeState, ControlInputs};
+use crate::estimate::AttitudeEstimate;
+use crate::mixer::{OutputStage, Outputs, TiltOutputStage};
+use crate::params::{self, PlusLaw};
+use common::airframe::Airframe;
+use common::design::attitude::AttitudeParams;
+use common::param::{ParamError, ParamSet};
+use common::plant::tiltrotor::TiltAirframe;
+
+/// What a chain is given each sample.
+#[derive(Clone, Copy, Debug)]
+pub struct ChainInput<'a> {
+    pub armed: bool,
+    /// The IMU works: the estimate can be flown on.
+    pub imu_ok: bool,
+    pub setpoint: &'a AttitudeSetpoint,
+    pub estimate: &'a AttitudeEstimate,
+    pub thrust_hover: f32,
+    pub dt_s: f32,
+}
+
+/// What a chain produced.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ChainOutput {
+    pub outputs: Outputs,
+    /// The "+" quad's control inputs (zero for the tilt quad).
+    pub control: ControlInputs,
+    /// The scheduled LQR's active gain set, 1-based as in Table 1.
+    pub scheduled_set: Option<u8>,
+}
+
+/// One airframe's control chain.
+pub trait ControlChain {
+    /// Design the law `ps` selects and hold it until [`Self::apply_pending`];
+    /// an error changes nothing.
+    fn retune(&mut self, ps: &ParamSet) -> Result<(), ParamError>;
+    /// Put the law designed last into force (at a sample boundary). `same`:
+    /// the controller kind did not change, so its state carries over.
+    fn apply_pending(&mut self, same: bool);
+    /// Forget the controller's state (at arming).
+    fn reset(&mut self);
+    fn run(&mut self, input: &ChainInput<'_>) -> ChainOutput;
+}
+
+/// The "+" quad's controller.
+// No heap on the vehicle: the larger variant lives in place.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug)]
+enum PlusController {
+    StateFeedback(StateFeedback),
+    Pid(CascadedPid),
+}
+
+/// The "+" quad: its controller, the model its laws are designed on, its
+/// mixer and ESCs.
+#[derive(Clone, Debug)]
+pub struct PlusChain {
+    controller: PlusController,
+    pending: Option<PlusLaw>,
+    attitude_params: AttitudeParams<f32>,
+    output: OutputStage,
+    rotor_momentum_per_speed: [f32; 4],
+    thrust_coeff: f32,
+    /// The last sample's outputs: rotor thrusts (the TV-LQR's rotor
+    /// momentum) and saturation (the integrators hold on it).
+    last: Outputs,
+}
+
+impl PlusChain {
+    pub fn new(af: &Airframe, ps: &ParamSet) -> Self {
+        let attitude_params = AttitudeParams::from_airframe(af);
+        let mut momentum = [0.0; 4];
+        for (m, r) in momentum.iter_mut().zip(af.rotors()) {
+            *m = (r.spin.sign_z_frd() * af.rotor_inertia_kg_m2) as f32;
+        }
+        Self {
+            controller: PlusController::Pid(CascadedPid::new(params::pid_config(ps, &attitude_params))),
+            pending: None,
+            attitude_params,
+            output: OutputStage::new(af),
+            rotor_momentum_per_speed: momentum,
+            thrust_coeff: af.thrust_coeff_n_s2_rad2 as f32,
+            last: Outputs::default(),
+        }
+    }
+}
+
+impl ControlChain for PlusChain {
+    fn retune(&mut self, ps: &ParamSet) -> Result<(), ParamError> {
+        self.pending = Some(params::plus_law(ps, &self.attitude_params)?);
+        Ok(())
+    }
+
+    fn apply_pending(&mut self, same: bool) {
+        let Some(law) = self.pending.take() else { return };
+        match (law, &mut self.controller) {
+            // New gains, same integrator: no bump when tuning in flight.
+            (PlusLaw::StateFeedback(gains, integral), PlusController::StateFeedback(sf)) if same => {
+                let integrator_kept = sf.clone();
+                *sf = StateFeedback::new(gains, integral);
+                sf.take_integrator_from(&integrator_kept);
+            }
+            (PlusLaw::StateFeedback(gains, integral), c) => {
+                *c = PlusController::StateFeedback(StateFeedback::new(gains, integral));
+            }
+            (PlusLaw::Pid(config), PlusController::Pid(pid)) if same => pid.set_config(config),
+            (PlusLaw::Pid(config), c) => *c = PlusController::Pid(CascadedPid::new(config)),
+        }
+    }
+
+    fn reset(&mut self) {
+        match &mut self.controller {
+            PlusController::StateFeedback(c) => c.reset(),
+            PlusController::Pid(c) => c.reset(),
+        }
+    }
+
+    fn run(&mut self, i: &ChainInput<'_>) -> ChainOutput {
+        let rotor_momentum: f32 = (0..4)
+            .map(|k| {
+                self.rotor_momentum_per_speed[k] * libm::sqrtf(self.last.rotor_thrust_n[k].max(0.0) / self.thrust_coeff)
+            })
+            .sum();
+        let e = &i.estimate.euler;
+        let x = AttitudeState {
+            euler_rad: [e.roll_rad, e.pitch_rad, e.yaw_rad],
+            rate_frd_rad_s: i.estimate.rate_frd_rad_s,
+            rotor_momentum_z: rotor_momentum,
+        };
+        let sat = self.last.saturation;
+        let mut u = [0.0; 3];
+        // Without an attitude (the IMU failed) no control input: the
+        // vehicle flies on its collective while the failsafe descends.
+        if i.armed && i.imu_ok {
+            u = match &mut self.controller {
+                PlusController::StateFeedback(c) => c.step(i.setpoint, &x, &sat, i.dt_s),
+                PlusController::Pid(c) => c.step(i.setpoint, &x, &sat, i.dt_s),
+            };
+        }
+        if !u.iter().all(|v| v.is_finite()) {
+            u = [0.0; 3];
+        }
+        self.last = self.output.run(i.armed, i.setpoint.thrust, u);
+        ChainOutput { outputs: self.last, control: u, scheduled_set: None }
+    }
+}
+
+/// The thrust-vectoring quad: the scheduled LQR with its gain table, its
+/// ESCs and tilt servos.
+#[derive(Clone, Debug)]
+pub struct TiltChain {
+    controller: ScheduledLqr,
+    pending: Option<Switching>,
+    output: TiltOutputStage,
+}
+
+impl TiltChain {
+    pub fn new(af: &TiltAirframe, controller: ScheduledLqr) -> Self {
+        Self { controller, pending: None, output: TiltOutputStage::new(af) }
+    }
+}
+
+impl ControlChain for TiltChain {
+    fn retune(&mut self, ps: &ParamSet) -> Result<(), ParamError> {
+        self.pending = Some(params::switching(ps)?);
+        Ok(())
+    }
+
+    fn apply_pending(&mut self, _same: bool) {
+        if let Some(s) = self.pending.take() {
+            self.controller.set_switching(s);
+        }
+    }
+
+    fn reset(&mut self) {
+        self.controller.reset();
+    }
+
+    fn run(&mut self, i: &ChainInput<'_>) -> ChainOutput {
+        let x_ref = scheduled::reference_from_frd(i.setpoint);
+        // Without an attitude (the IMU failed) the law runs open loop, on
+        // the equilibrium of the set nearest the reference, as the "+" quad
+        // flies on with no control input.
+        let x = match i.imu_ok {
+            true => scheduled::state_from_frd(i.estimate.rate_frd_rad_s, i.estimate.euler),
+            false => x_ref,
+        };
+        let cmd = if i.armed { self.controller.step(&x, &x_ref) } else { Default::default() };
+        let scheduled_set = self.controller.active().filter(|_| i.armed).map(|j| (j + 1) as u8);
+        // The table's speeds hold the vehicle at THR_HOVER; thrust goes with
+        // the square of speed.
+        let scale = libm::sqrtf((i.setpoint.thrust / i.thrust_hover).max(0.0));
+        ChainOutput { outputs: self.output.run(i.armed, &cmd, scale), control: [0.0; 3], scheduled_set }
+    }
+}
+
+/// The chain a core flies: one of the airframes'.
+// No heap on the vehicle: the larger variant lives in place.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug)]
+pub enum Chain {
+    Plus(PlusChain),
+    Tilt(TiltChain),
+}
+
+/// Each method hands the call to the airframe's chain (a match, not a
+/// vtable: the firmware inlines it).
+macro_rules! each {
+    ($self:ident, $c:ident => $call:expr) => {
+        match $self {
+            Chain::Plus($c) => $call,
+            Chain::Tilt($c) => $call,
+        }
+    };
+}
+
+impl ControlChain for Chain {
+    fn retune(&mut self, ps: &ParamSet) -> Result<(), ParamError> {
+        each!(self, c => c.retune(ps))
+    }
+    fn apply_pending(&mut self, same: bool) {
+        each!(self, c => c.apply_pending(same))
+    }
+    fn reset(&mut self) {
+        each!(self, c => c.reset())
+    }
+    fn run(&mut self, input: &ChainInput<'_>) -> ChainOutput {
+        each!(self, c => c.run(input))
+    }
+}

@@ -1,0 +1,140 @@
+//! From a parameter set to what the core flies: the commander's and the
+//! estimator's settings ([`Tuning`], typed, not looked up by name) and each
+//! control chain's law, designed ([`PlusLaw`], [`switching`]).
+//!
+//! Everything here is a pure function of the parameters and the airframe
+//! model: a set that cannot be designed is refused here, before anything
+//! changes on the vehicle.
+
+use crate::commander::rc::RcCalibration;
+use crate::control::pid::{AxisPid, PidConfig};
+use crate::control::scheduled::Switching;
+use crate::control::state_feedback::{Gains, IntegralAction, lqr_gains, pole_placement_gains, tvlqr_gains};
+use common::design::attitude::{AttitudeParams, LqrWeights};
+use common::design::sylvester::SecondOrder;
+use common::param::{self as p, ParamError, ParamSet, controller};
+
+const DEG: f32 = core::f32::consts::PI / 180.0;
+
+/// Limits and settings read from parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tuning {
+    pub angle_max_rad: f32,
+    pub rate_max_rad_s: f32,
+    pub yaw_rate_max_rad_s: f32,
+    pub arm_max_tilt_rad: f32,
+    pub arm_thrust_max: f32,
+    pub fs_rc_timeout_s: f32,
+    pub fs_gcs_timeout_s: f32,
+    pub fs_gcs_enable: bool,
+    pub fs_descent_thrust: f32,
+    pub fs_descent_time_s: f32,
+    pub offboard_loss_s: f32,
+    pub disarm_preflight_s: f32,
+    pub disarm_land_s: f32,
+    pub rc_map: [usize; 4],
+    pub rc: RcCalibration,
+    pub est_kp: f32,
+    pub est_kp_ground: f32,
+    pub est_ki: f32,
+    pub thrust_hover: f32,
+}
+
+impl Tuning {
+    pub fn from_params(ps: &ParamSet) -> Self {
+        let ch = |id| (ps.i32(id).clamp(1, 6) - 1) as usize;
+        Self {
+            angle_max_rad: ps.f32(p::ATT_ANG_MAX) * DEG,
+            rate_max_rad_s: ps.f32(p::ATT_RATE_MAX) * DEG,
+            yaw_rate_max_rad_s: ps.f32(p::ATT_YRATE_MAX) * DEG,
+            arm_max_tilt_rad: ps.f32(p::ARM_MAX_TILT) * DEG,
+            arm_thrust_max: ps.f32(p::ARM_THR_MAX),
+            fs_rc_timeout_s: ps.f32(p::FS_RC_TIMEOUT),
+            fs_gcs_timeout_s: ps.f32(p::FS_GCS_TIMEOUT),
+            fs_gcs_enable: ps.i32(p::FS_GCS_ENABLE) != 0,
+            fs_descent_thrust: ps.f32(p::FS_DESC_THR) * ps.f32(p::THR_HOVER),
+            fs_descent_time_s: ps.f32(p::FS_DESC_TIME),
+            offboard_loss_s: ps.f32(p::COM_OF_LOSS_T),
+            disarm_preflight_s: ps.f32(p::COM_DISARM_PRFLT),
+            disarm_land_s: ps.f32(p::COM_DISARM_LAND),
+            rc_map: [ch(p::RC_MAP_ROLL), ch(p::RC_MAP_PITCH), ch(p::RC_MAP_THR), ch(p::RC_MAP_YAW)],
+            rc: RcCalibration {
+                min_us: ps.f32(p::RC_MIN_US),
+                max_us: ps.f32(p::RC_MAX_US),
+                deadband_us: ps.f32(p::RC_DZ_US),
+            },
+            est_kp: ps.f32(p::EST_KP),
+            est_kp_ground: ps.f32(p::EST_KP_GND),
+            est_ki: ps.f32(p::EST_KI),
+            thrust_hover: ps.f32(p::THR_HOVER),
+        }
+    }
+}
+
+/// The "+" quad's law a parameter set selects, designed.
+// No heap on the vehicle: the larger variant lives in place.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug)]
+pub enum PlusLaw {
+    StateFeedback(Gains, IntegralAction),
+    Pid(PidConfig),
+}
+
+/// Design the "+" quad's law for CTRL_TYPE on the airframe's model.
+pub fn plus_law(ps: &ParamSet, ap: &AttitudeParams<f32>) -> Result<PlusLaw, ParamError> {
+    let ctrl_type = ps.i32(p::CTRL_TYPE);
+    if ctrl_type == controller::SCHEDULED {
+        return Err(ParamError::Locked("4 (scheduled LQR) is quad-tilt's"));
+    }
+    if ctrl_type == controller::PID {
+        return Ok(PlusLaw::Pid(pid_config(ps, ap)));
+    }
+    let w = LqrWeights {
+        q_angle: ps.f32(p::LQR_Q_ANG),
+        q_rate: ps.f32(p::LQR_Q_RATE),
+        r: ps.f32(p::LQR_R),
+        r_yaw: ps.f32(p::LQR_R_YAW),
+    };
+    let poles = SecondOrder { omega_n_rad_s: ps.f32(p::PP_OMEGA_N) as f64, zeta: ps.f32(p::PP_ZETA) as f64 };
+    let gains = match ctrl_type {
+        controller::LQR => lqr_gains(ap, w),
+        controller::TVLQR => tvlqr_gains(ap, w),
+        _ => pole_placement_gains(ap, poles),
+    }
+    .map_err(|_| ParamError::DesignFailed)?;
+    let integral = IntegralAction {
+        enabled: ps.i32(p::CTRL_INT_EN) != 0,
+        rate_per_s: ps.f32(p::CTRL_INT_RATE),
+        max: ps.f32(p::CTRL_INT_MAX),
+    };
+    Ok(PlusLaw::StateFeedback(gains, integral))
+}
+
+/// The thrust-vectoring quad's switching rule (its gains are the table's).
+pub fn switching(ps: &ParamSet) -> Result<Switching, ParamError> {
+    if ps.i32(p::CTRL_TYPE) != controller::SCHEDULED {
+        return Err(ParamError::Locked("quad-tilt flies only 4, scheduled LQR"));
+    }
+    Ok(Switching {
+        rho2: ps.f32(p::SCHED_RHO2),
+        margin: ps.f32(p::SCHED_MARGIN),
+        dwell_samples: ps.i32(p::SCHED_DWELL).max(1) as u32,
+    })
+}
+
+/// The cascaded PID's gains and limits.
+pub fn pid_config(ps: &ParamSet, ap: &AttitudeParams<f32>) -> PidConfig {
+    let axis =
+        |a, rp, ri, rd| AxisPid { angle_p: ps.f32(a), rate_p: ps.f32(rp), rate_i: ps.f32(ri), rate_d: ps.f32(rd) };
+    let [ixx, iyy, izz] = ap.inertia_kg_m2;
+    PidConfig {
+        axes: [
+            axis(p::ATT_ROLL_P, p::RATE_ROLL_P, p::RATE_ROLL_I, p::RATE_ROLL_D),
+            axis(p::ATT_PITCH_P, p::RATE_PITCH_P, p::RATE_PITCH_I, p::RATE_PITCH_D),
+            axis(p::ATT_YAW_P, p::RATE_YAW_P, p::RATE_YAW_I, p::RATE_YAW_D),
+        ],
+        i_max: ps.f32(p::RATE_I_MAX),
+        rate_max: [ps.f32(p::ATT_RATE_MAX) * DEG, ps.f32(p::ATT_RATE_MAX) * DEG, ps.f32(p::ATT_YRATE_MAX) * DEG],
+        input_per_accel: [ixx / ap.arm_length_m, iyy / ap.arm_length_m, izz],
+    }
+}
