@@ -23,7 +23,7 @@ pub mod qp;
 pub mod riccati;
 pub mod scheduled;
 pub mod sylvester;
-#[cfg(feature = "std")]
+#[cfg(feature = "design")]
 pub mod trim;
 pub mod zoh;
 
