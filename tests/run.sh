@@ -15,6 +15,12 @@ step "format"
 cargo fmt --all -- --check
 step "clippy (warnings are errors)"
 cargo clippy --workspace --all-targets -- -D warnings
+step "crate boundaries: gcs links neither the simulator nor its plotting, solver or optimiser crates"
+gcs_tree=$(cargo tree -p gcs -e normal --prefix none)
+if grep -E '^(sim|plotters|osqp|cobyla) v' <<<"$gcs_tree"; then
+    echo "gcs depends on the crates above; it must use fc's frame decoder and common only" >&2
+    exit 1
+fi
 step "no_std builds for the Arduino Due target (thumbv7m-none-eabi)"
 cargo build -p common --target thumbv7m-none-eabi
 cargo build -p fc --target thumbv7m-none-eabi

@@ -105,7 +105,8 @@ impl Sitl {
 
 impl Drop for Sitl {
     fn drop(&mut self) {
-        // SIGTERM first, so the vehicle stores what it holds; then SIGKILL.
+        // SIGTERM first (it stores parameters as they change, so nothing is
+        // lost); SIGKILL if it has not gone within STOP_TIMEOUT.
         let pid = self.child.id() as libc::pid_t;
         // SAFETY: kill with a pid this process spawned and has not reaped.
         unsafe {

@@ -25,7 +25,6 @@ use fc::vehicle::{Channel, IMAGE_LEN, Vehicle, VehicleConfig};
 use std::io::{Read, Write};
 use std::net::{SocketAddr, UdpSocket};
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// The simulated vehicle and its world (`fc-sitl run` and `hil-plant`).
@@ -386,11 +385,11 @@ pub fn run(args: &RunArgs) -> Result<String, String> {
         let mut out = std::io::stdout();
         writeln!(out, "udp {addr}").and_then(|_| out.flush()).map_err(|e| format!("standard output: {e}"))?;
     }
-    run_on(args, socket, &AtomicBool::new(false))
+    run_on(args, socket)
 }
 
-/// Run on a bound socket until `stop` is set (or `--duration-s` passes).
-pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<String, String> {
+/// Run on a bound socket until `--duration-s` passes (or the process is stopped).
+fn run_on(args: &RunArgs, socket: UdpSocket) -> Result<String, String> {
     let tilt = args.plant.airframe.parse() == Ok(AirframeKind::QuadTilt);
     if tilt && args.hil {
         return Err("--hil flies quad-plus (the firmware's airframe)".into());
@@ -481,7 +480,7 @@ pub fn run_on(args: &RunArgs, socket: UdpSocket, stop: &AtomicBool) -> Result<St
     let start = Instant::now();
     let mut sim_time_us: u64 = 0;
     let mut buf = vec![0u8; 65_536];
-    while !stop.load(Ordering::Relaxed) {
+    loop {
         // Bytes in: the datagrams waiting, up to a budget per sample so that
         // a flood cannot stall the control loop (the rest wait in the
         // socket's buffer, which drops what overflows), and the serial port.
