@@ -14,6 +14,7 @@
 
 pub mod api;
 pub mod auth;
+pub mod clock;
 pub mod config;
 pub mod frame;
 pub mod records;
@@ -23,6 +24,7 @@ pub mod router;
 pub mod sequence;
 pub mod signing;
 pub mod sitl;
+pub mod station;
 pub mod tlog;
 pub mod transport;
 pub mod vehicle;

@@ -2,14 +2,12 @@
 
 use clap::Parser;
 use gcs::api::{self, AppState};
+use gcs::clock::Clock;
 use gcs::config::{Config, LinkSpec};
 use gcs::records::{Records, utc_stamp};
-use gcs::router::{self, EndpointStats};
-use gcs::transport::{self, Wiring};
-use gcs::vehicle::{Hub, params, store::Store};
+use gcs::station::{Builder, Routing, Station};
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::broadcast;
 
 // One thread for the API and the station's own work; routing has a thread
 // of its own (gcs::router::plane), so neither waits for the other.
@@ -77,57 +75,33 @@ async fn run(cfg: Config) -> Result<(), String> {
     }
     specs.extend(cfg.endpoints.iter().cloned());
 
-    let (to_router, inlet_rx) = router::Inlet::new(16384).map_err(|e| format!("router: {e}"))?;
-    let (events, _) = broadcast::channel(8192);
-    let mut endpoints = Vec::new();
-    for (i, spec) in specs.iter().enumerate() {
-        let wiring = Wiring {
-            id: i + 1,
-            to_router: to_router.clone(),
-            stats: Arc::new(EndpointStats::default()),
-            peer_timeout: Duration::from_secs_f64(cfg.peer_timeout_s.max(0.5)),
-            signer: signer.clone(),
-            name: spec.to_string(),
-        };
-        let io = transport::open(spec, &wiring).map_err(|e| format!("endpoint {spec}: {e}"))?;
-        endpoints.push(router::plane::Endpoint { wiring, io });
+    let peer_timeout = Duration::from_secs_f64(cfg.peer_timeout_s.max(0.5));
+    let mut station =
+        Builder::new(Routing::Thread, signer.clone(), peer_timeout).map_err(|e| format!("router: {e}"))?;
+    for spec in &specs {
+        station.open(spec).map_err(|e| format!("endpoint {spec}: {e}"))?;
     }
-    let (store_tap, store_rx) = router::Tap::new("store", router::TAP_CAPACITY);
-    let (tlog_tap, tlog_rx) = router::Tap::new("tlog", router::TAP_CAPACITY);
-    #[cfg_attr(not(feature = "rerun"), allow(unused_mut))]
-    let mut taps = vec![store_tap, tlog_tap];
+    let tlog_rx = station.tap("tlog");
     #[cfg(feature = "rerun")]
     let mut live = None;
     if let Some(url) = &cfg.rerun {
         #[cfg(feature = "rerun")]
         {
-            let (tap, rx) = router::Tap::new("rerun", router::TAP_CAPACITY);
-            live = Some(gcs::rerun_sink::spawn_live(url, rx)?);
-            taps.push(tap);
+            live = Some(gcs::rerun_sink::spawn_live(url, station.tap("rerun"))?);
         }
         #[cfg(not(feature = "rerun"))]
         return Err(format!("--rerun {url}: this gcs was built without the rerun feature"));
     }
-    let started =
-        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
+    let clock = Clock::system();
     let tlog = gcs::tlog::spawn(
         cfg.data_dir.join("tlogs"),
-        format!("session-{}", utc_stamp(started)),
+        format!("session-{}", utc_stamp(clock.unix_s())),
         cfg.tlog_rotate_mib << 20,
         tlog_rx,
     )
     .map_err(|e| format!("telemetry log: {e}"))?;
-    let stats: Vec<(String, Arc<EndpointStats>)> =
-        endpoints.iter().map(|e| (e.wiring.name.clone(), e.wiring.stats.clone())).collect();
-    let (outlet, outlet_rx) = router::Outlet::new(router::DISPATCH_CAPACITY);
-    let mut channels: Vec<(&'static str, Arc<router::ChannelStats>)> = vec![("dispatch", outlet.stats.clone())];
-    channels.extend(taps.iter().map(|t| (t.name, t.stats.clone())));
-    router::plane::spawn(endpoints, inlet_rx, outlet).map_err(|e| format!("router thread: {e}"))?;
-    tokio::spawn(router::dispatch(outlet_rx, events.clone(), taps));
-    let hub = Hub::new(to_router, events, Store::spawn(store_rx), cfg.system_id).with_signer(signer.clone());
-    hub.spawn_heartbeat();
-    gcs::vehicle::setpoint::spawn(hub.clone());
-    params::spawn_fetcher(hub.clone());
+    let Station { hub, endpoints, channels } =
+        station.start(cfg.system_id, clock).map_err(|e| format!("router thread: {e}"))?;
     let records = Records::new(cfg.data_dir.join("records"), vehicle_link.to_string(), airframe)
         .map_err(|e| format!("records: {e}"))?;
     #[cfg(feature = "rerun")]
@@ -139,7 +113,7 @@ async fn run(cfg: Config) -> Result<(), String> {
             reads_need_token: !cfg.http.ip().is_loopback(),
             hosts: cfg.allow_hosts.clone(),
         }),
-        endpoints: Arc::new(stats),
+        endpoints: Arc::new(endpoints),
         records,
         link: Arc::new(vehicle_link.to_string()),
         signing: signer.is_some(),

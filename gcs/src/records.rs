@@ -19,7 +19,7 @@ use serde_json::{Value, json};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 use tokio::sync::{broadcast, oneshot, watch};
 
 use crate::sequence::SequenceLoss;
@@ -165,10 +165,6 @@ impl From<String> for Ended {
     }
 }
 
-fn now_unix() -> f64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
-}
-
 /// `YYYYMMDD-HHMMSS` in UTC.
 pub fn utc_stamp(unix: f64) -> String {
     let secs = unix as i64;
@@ -282,14 +278,13 @@ impl Records {
     }
 
     /// Start a record; it runs in the background.
-    pub fn start(&self, hub: Hub, req: RecordRequest) -> Result<Value, (u16, String)> {
+    pub async fn start(&self, hub: Hub, req: RecordRequest) -> Result<Value, (u16, String)> {
         let step_axis = req.validate().map_err(|e| (422, e))?;
-        let Some((sys, comp)) = hub.vehicle_id() else { return Err((503, "no vehicle connected".into())) };
-        let armed = hub.state.lock().expect("vehicle state").armed();
-        if step_axis.is_some() && !armed {
+        let Some((sys, comp)) = hub.vehicle_id().await else { return Err((503, "no vehicle connected".into())) };
+        if step_axis.is_some() && !hub.store.armed().await {
             return Err((409, "a step test needs the vehicle armed and flying".into()));
         }
-        let created = now_unix();
+        let created = hub.clock.unix_s();
         let id = format!("rec-{}-{:03}", utc_stamp(created), ((created.fract()) * 1000.0) as u32);
         let info = json!({"id": id, "status": "recording", "samples": req.samples, "period_s": req.period_s,
             "expected_duration_s": req.samples as f64 * req.period_s, "step": req.step.as_ref().map(|s| json!({"axis": s.axis, "deg": s.deg, "at_s": s.at_s}))});
@@ -369,8 +364,11 @@ impl Records {
         id: &str,
         created: f64,
     ) -> Result<(), Ended> {
-        let hover =
-            hub.state.lock().expect("vehicle state").param("THR_HOVER").map(|p| p.value as f64).unwrap_or(0.2749);
+        // Until the cache has it, the table's default (the vehicle's own until changed).
+        let hover = match hub.store.param("THR_HOVER").await {
+            Some(p) => p.value,
+            None => common::param::ParamSet::default().f32(common::param::THR_HOVER),
+        } as f64;
         let period_ms = (req.period_s * 1000.0).round() as i64;
         let mut samples: Vec<Option<RecordSample>> = vec![None; req.samples];
         let mut latest = Latest::default();
@@ -478,7 +476,7 @@ impl Records {
             _ => None,
         };
         let (controller, gains) = {
-            let st = hub.state.lock().expect("vehicle state");
+            let st = hub.store.vehicle().await;
             let ctrl = st
                 .param("CTRL_TYPE")
                 .map(|p| p.value as usize)

@@ -11,7 +11,7 @@
 //! rotation and at shutdown, whether or not frames keep coming.
 
 use crate::frame::Frame;
-use serde_json::{Value, json};
+
 use std::collections::VecDeque;
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
@@ -68,19 +68,28 @@ impl TlogStatus {
         self.last_error.lock().expect("tlog status").clone()
     }
 
-    /// `file` (the part being written, null while none can be),
-    /// `write_errors`, `last_error`, and records written, waiting, and lost.
-    pub fn json(&self) -> Value {
-        let g = |a: &AtomicU64| a.load(Ordering::Relaxed);
-        json!({
-            "file": *self.file.lock().expect("tlog status"),
-            "write_errors": g(&self.write_errors),
-            "last_error": self.last_error(),
-            "records_written": g(&self.records_written),
-            "records_pending": g(&self.records_pending),
-            "records_lost": g(&self.records_lost),
-        })
+    /// The part being written (none while none can be).
+    pub fn file(&self) -> Option<String> {
+        self.file.lock().expect("tlog status").clone()
     }
+
+    /// Records written, waiting to be, and lost.
+    pub fn records(&self) -> TlogRecords {
+        let g = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        TlogRecords {
+            written: g(&self.records_written),
+            pending: g(&self.records_pending),
+            lost: g(&self.records_lost),
+        }
+    }
+}
+
+/// Counts of the session log's records.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TlogRecords {
+    pub written: u64,
+    pub pending: u64,
+    pub lost: u64,
 }
 
 /// A part file as the writer uses it (a trait, so that tests can fill the disk).
@@ -493,7 +502,7 @@ mod tests {
         assert_eq!(first_len, 1000 / REC, "records in the first part");
         assert_eq!(status.write_errors(), 1);
         assert!(status.last_error().unwrap().contains("s-1.tlog"), "{:?}", status.last_error());
-        assert_eq!(status.json()["file"], Value::Null);
+        assert_eq!(status.file(), None);
         // Still full a second later: a new part is tried, nothing is written, and it goes again.
         w.tick(t + RETRY_EVERY);
         assert!(!dir.join("s-2.tlog").exists());
@@ -506,9 +515,9 @@ mod tests {
         w.tick(t + RETRY_EVERY * 2);
         let second = values(&dir.join("s-2.tlog"));
         assert_eq!([first, second].concat(), (0..=100).collect::<Vec<_>>(), "a record lost or repeated");
-        assert_eq!(status.json()["file"], "s-2.tlog");
-        assert_eq!(status.json()["records_written"], 101);
-        assert_eq!(status.json()["records_lost"], 0);
+        assert_eq!(status.file().as_deref(), Some("s-2.tlog"));
+        assert_eq!(status.records().written, 101);
+        assert_eq!(status.records().lost, 0);
         assert_eq!(std::fs::read(dir.join("s-1.tlog")).unwrap().len(), first_len * REC);
         std::fs::remove_dir_all(&dir).ok();
     }
@@ -524,8 +533,8 @@ mod tests {
             w.push(&frame(k), t);
         }
         w.write_out(t);
-        assert_eq!(status.json()["records_lost"], 5);
-        assert_eq!(status.json()["records_pending"], 10);
+        assert_eq!(status.records().lost, 5);
+        assert_eq!(status.records().pending, 10);
         assert!(std::fs::read_dir(&dir).unwrap().next().is_none(), "an empty part was left behind");
         disk.0.store(1 << 20, Ordering::Relaxed);
         w.close(t);

@@ -18,7 +18,12 @@ fn app() -> (axum::Router, mpsc::Receiver<gcs::router::Inbound>) {
     let (to_router, rx) = mpsc::channel(16);
     let (events, _) = broadcast::channel(16);
     let (_store_tx, store_rx) = mpsc::channel(16);
-    let hub = Hub::new(gcs::router::Inlet::queue_only(to_router), events, Store::spawn(store_rx), 254);
+    let hub = Hub::new(
+        gcs::router::Inlet::queue_only(to_router),
+        events,
+        Store::spawn(store_rx, gcs::clock::Clock::system()),
+        254,
+    );
     let dir = std::env::temp_dir().join(format!("vetor-api-{}-{:?}", std::process::id(), std::thread::current().id()));
     let records = Records::new(dir, "test".into(), "quad-plus".into()).unwrap();
     let state = AppState {

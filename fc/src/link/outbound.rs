@@ -93,13 +93,34 @@ pub mod severity {
     pub const INFO: u8 = 6;
 }
 
+/// STATUSTEXT's text field, filled by `core::fmt` and cut at 50 bytes.
+struct Text {
+    buf: [u8; 50],
+    len: usize,
+}
+
+impl core::fmt::Write for Text {
+    fn write_str(&mut self, s: &str) -> core::fmt::Result {
+        let n = s.len().min(self.buf.len() - self.len);
+        self.buf[self.len..self.len + n].copy_from_slice(&s.as_bytes()[..n]);
+        self.len += n;
+        Ok(())
+    }
+}
+
 impl Outbound {
     /// A STATUSTEXT, truncated to 50 bytes.
     pub fn status_text(severity: u8, text: &str) -> Self {
-        let mut t = [0u8; 50];
-        let n = text.len().min(50);
-        t[..n].copy_from_slice(&text.as_bytes()[..n]);
-        Outbound::StatusText { severity, text: t }
+        let mut t = Text { buf: [0; 50], len: 0 };
+        let _ = core::fmt::Write::write_str(&mut t, text);
+        Outbound::StatusText { severity, text: t.buf }
+    }
+
+    /// A formatted STATUSTEXT, truncated to 50 bytes.
+    pub fn status_fmt(severity: u8, args: core::fmt::Arguments<'_>) -> Self {
+        let mut t = Text { buf: [0; 50], len: 0 };
+        let _ = core::fmt::Write::write_fmt(&mut t, args);
+        Outbound::StatusText { severity, text: t.buf }
     }
 }
 

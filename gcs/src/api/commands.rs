@@ -84,8 +84,11 @@ impl SetpointRequest {
 pub async fn setpoint(State(st): State<AppState>, raw: Bytes) -> ApiResult<Json<Value>> {
     let req: SetpointRequest = body(&raw)?;
     let sp = req.validate().map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e))?;
-    let (sys, comp) =
-        st.hub.vehicle_id().ok_or_else(|| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "no vehicle connected"))?;
+    let (sys, comp) = st
+        .hub
+        .vehicle_id()
+        .await
+        .ok_or_else(|| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "no vehicle connected"))?;
     let mut rx = st.hub.subscribe();
     // Setpoints are a stream in MAVLink: held and streamed from now on
     // (vehicle::setpoint), and sent at once until the vehicle shows it.

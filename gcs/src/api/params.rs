@@ -2,20 +2,40 @@
 //! the vehicle), and QGroundControl `.params` export and import.
 
 use super::{ApiError, ApiResult, AppState, body};
+use crate::vehicle::VehicleState;
 use crate::vehicle::params::{self as vp, SetError};
 use axum::Json;
 use axum::body::Bytes;
 use axum::extract::{Path, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use common::param::PARAMS;
 use serde_json::{Value, json};
 
+/// Every parameter of the table, joined to the vehicle's values.
+fn table(st: &VehicleState) -> Value {
+    let rows: Vec<Value> = PARAMS
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let live = st.param(p.name);
+            json!({
+                "name": p.name, "index": i, "type": p.ty.name(),
+                "value": live.map(|e| e.value), "default": p.default, "min": p.min, "max": p.max,
+                "unit": p.unit, "group": p.group, "doc": p.doc,
+                "synced": live.is_some(),
+            })
+        })
+        .collect();
+    json!({ "count": PARAMS.len(), "received": st.params.len(), "vehicle_count": st.param_count, "params": rows })
+}
+
 pub async fn list(State(st): State<AppState>) -> Json<Value> {
-    Json(vp::list(&st.hub))
+    Json(table(&st.hub.store.vehicle().await))
 }
 
 pub async fn get(State(st): State<AppState>, Path(name): Path<String>) -> ApiResult<Json<Value>> {
-    let all = vp::list(&st.hub);
+    let all = table(&st.hub.store.vehicle().await);
     all["params"]
         .as_array()
         .and_then(|v| v.iter().find(|p| p["name"].as_str().is_some_and(|n| n.eq_ignore_ascii_case(&name))).cloned())
@@ -63,7 +83,7 @@ pub async fn export(State(st): State<AppState>) -> impl IntoResponse {
             (header::CONTENT_TYPE, "text/plain; charset=utf-8"),
             (header::CONTENT_DISPOSITION, "attachment; filename=\"vetor.params\""),
         ],
-        vp::export(&st.hub),
+        vp::export(&st.hub.store.vehicle().await),
     )
 }
 

@@ -12,7 +12,7 @@ use serde_json::{Value, json};
 
 pub async fn start(State(st): State<AppState>, raw: Bytes) -> ApiResult<(StatusCode, Json<Value>)> {
     let req: RecordRequest = if raw.is_empty() { body(b"{}")? } else { body(&raw)? };
-    match st.records.start(st.hub.clone(), req) {
+    match st.records.start(st.hub.clone(), req).await {
         Ok(info) => Ok((StatusCode::ACCEPTED, Json(info))),
         Err(e) => Err(refused(e)),
     }

@@ -1,6 +1,9 @@
 //! Reads: vehicle state, latest messages, attitude and link statistics.
 
 use super::{ApiError, ApiResult, AppState};
+use crate::router::EndpointStats;
+use crate::tlog::TlogStatus;
+use crate::vehicle::store::MessageSummary;
 use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
@@ -10,7 +13,7 @@ use serde_json::{Value, json};
 use std::sync::atomic::Ordering;
 
 pub async fn vehicle(State(st): State<AppState>) -> Json<Value> {
-    let s = st.hub.state.lock().expect("vehicle state");
+    let s = st.hub.store.vehicle().await;
     let hb = s.heartbeat.as_ref().map(|h| {
         json!({
             "system_id": h.system_id, "component_id": h.component_id,
@@ -27,7 +30,7 @@ pub async fn vehicle(State(st): State<AppState>) -> Json<Value> {
         .iter()
         .rev()
         .take(10)
-        .map(|(t, sev, text)| json!({"time": t.duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0), "severity": sev, "text": text}))
+        .map(|(t, sev, text)| json!({"time": crate::clock::unix_s(*t), "severity": sev, "text": text}))
         .collect();
     Json(json!({
         // Connected while heartbeats keep coming (MAVLink's link-loss rule of thumb: 3 s).
@@ -48,12 +51,25 @@ pub async fn vehicle(State(st): State<AppState>) -> Json<Value> {
     }))
 }
 
+fn summary(e: &MessageSummary) -> Value {
+    json!({
+        "name": e.latest.name(),
+        "id": e.latest.message_id,
+        "system_id": e.latest.system_id,
+        "component_id": e.latest.component_id,
+        "count": e.count,
+        "rate_hz": (e.rate_hz * 100.0).round() / 100.0,
+        "age_s": e.age.as_secs_f64(),
+        "latest": e.latest.message_json(),
+    })
+}
+
 pub async fn messages(State(st): State<AppState>) -> Json<Value> {
-    Json(json!({ "messages": st.hub.store.all().await }))
+    Json(json!({ "messages": st.hub.store.all().await.iter().map(summary).collect::<Vec<_>>() }))
 }
 
 pub async fn message(State(st): State<AppState>, Path(name): Path<String>) -> ApiResult<Json<Value>> {
-    let v = st.hub.store.by_name(&name).await;
+    let v: Vec<Value> = st.hub.store.by_name(&name).await.iter().map(summary).collect();
     if v.is_empty() {
         return Err(ApiError::new(StatusCode::NOT_FOUND, format!("no {name} message received")));
     }
@@ -83,14 +99,19 @@ pub async fn link(State(st): State<AppState>) -> Json<Value> {
         .endpoints
         .iter()
         .map(|(name, s)| {
-            let mut v = s.json();
+            let mut v = endpoint(s);
             v["name"] = json!(name);
             v
         })
         .collect();
     let vehicle = &st.endpoints[0].1;
-    let mut channels: serde_json::Map<String, Value> =
-        st.channels.iter().map(|(name, c)| (name.to_string(), c.json())).collect();
+    let mut channels: serde_json::Map<String, Value> = st
+        .channels
+        .iter()
+        .map(|(name, c)| {
+            (name.to_string(), json!({ "capacity": c.capacity, "dropped": c.dropped.load(Ordering::Relaxed) }))
+        })
+        .collect();
     channels.insert("streams".into(), st.streams.json());
     Json(json!({
         "vehicle_link": st.link.as_str(),
@@ -99,8 +120,35 @@ pub async fn link(State(st): State<AppState>) -> Json<Value> {
         "crc_errors": vehicle.crc_errors.load(Ordering::Relaxed),
         "sequence_gaps": vehicle.seq_gaps.load(Ordering::Relaxed),
         "signing": st.signing,
-        "tlog": st.tlog.json(),
+        "tlog": tlog(&st.tlog),
         "channels": channels,
         "endpoints": eps,
     }))
+}
+
+/// `file` (the part being written, null while none can be),
+/// `write_errors`, `last_error`, and records written, waiting, and lost.
+fn tlog(t: &TlogStatus) -> Value {
+    let r = t.records();
+    json!({
+        "file": t.file(), "write_errors": t.write_errors(), "last_error": t.last_error(),
+        "records_written": r.written, "records_pending": r.pending, "records_lost": r.lost,
+    })
+}
+
+fn endpoint(s: &EndpointStats) -> Value {
+    let g = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed);
+    let (rx_rate, tx_rate) = s.rates();
+    json!({
+        "rx_rate_hz": (rx_rate * 10.0).round() / 10.0, "tx_rate_hz": (tx_rate * 10.0).round() / 10.0,
+        "connected": s.connected.load(Ordering::Relaxed),
+        "rx_frames": g(&s.rx_frames), "rx_bytes": g(&s.rx_bytes),
+        "tx_frames": g(&s.tx_frames), "tx_bytes": g(&s.tx_bytes), "tx_dropped": g(&s.tx_dropped),
+        "crc_errors": g(&s.crc_errors), "unknown_messages": g(&s.unknown_messages),
+        "sequence_gaps": g(&s.seq_gaps),
+        "unsigned": g(&s.unsigned), "bad_signature": g(&s.bad_signature), "replayed": g(&s.replayed),
+        "setup_signing_dropped": g(&s.setup_signing_dropped),
+        "ignored_datagrams": g(&s.ignored_datagrams), "peers_evicted": g(&s.peers_evicted),
+        "peers_refused": g(&s.peers_refused), "peers": g(&s.peers),
+    })
 }

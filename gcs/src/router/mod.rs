@@ -94,14 +94,14 @@ pub struct EndpointStats {
 }
 
 /// (when, rx frames, tx frames, rx rate, tx rate) at the last rate reading.
-type RateMark = (std::time::Instant, u64, u64, f64, f64);
+type RateMark = (tokio::time::Instant, u64, u64, f64, f64);
 
 impl EndpointStats {
     /// Frames per second in and out since the previous reading (readings
     /// closer than 0.5 s apart return the previous rates).
     pub fn rates(&self) -> (f64, f64) {
         let (rx, tx) = (self.rx_frames.load(Ordering::Relaxed), self.tx_frames.load(Ordering::Relaxed));
-        let now = std::time::Instant::now();
+        let now = tokio::time::Instant::now();
         let mut mark = self.rate_mark.lock().expect("rate mark");
         match *mark {
             Some((t, _, _, rr, tr)) if now.duration_since(t).as_secs_f64() < 0.5 => (rr, tr),
@@ -116,23 +116,6 @@ impl EndpointStats {
                 (0.0, 0.0)
             }
         }
-    }
-
-    pub fn json(&self) -> serde_json::Value {
-        let g = |a: &AtomicU64| a.load(Ordering::Relaxed);
-        let (rx_rate, tx_rate) = self.rates();
-        serde_json::json!({
-            "rx_rate_hz": (rx_rate * 10.0).round() / 10.0, "tx_rate_hz": (tx_rate * 10.0).round() / 10.0,
-            "connected": self.connected.load(Ordering::Relaxed),
-            "rx_frames": g(&self.rx_frames), "rx_bytes": g(&self.rx_bytes),
-            "tx_frames": g(&self.tx_frames), "tx_bytes": g(&self.tx_bytes), "tx_dropped": g(&self.tx_dropped),
-            "crc_errors": g(&self.crc_errors), "unknown_messages": g(&self.unknown_messages),
-            "sequence_gaps": g(&self.seq_gaps),
-            "unsigned": g(&self.unsigned), "bad_signature": g(&self.bad_signature), "replayed": g(&self.replayed),
-            "setup_signing_dropped": g(&self.setup_signing_dropped),
-            "ignored_datagrams": g(&self.ignored_datagrams), "peers_evicted": g(&self.peers_evicted),
-            "peers_refused": g(&self.peers_refused), "peers": g(&self.peers),
-        })
     }
 }
 
@@ -150,10 +133,6 @@ pub struct ChannelStats {
 impl ChannelStats {
     pub fn new(capacity: usize) -> Arc<Self> {
         Arc::new(Self { capacity, dropped: AtomicU64::new(0) })
-    }
-
-    pub fn json(&self) -> serde_json::Value {
-        serde_json::json!({ "capacity": self.capacity, "dropped": self.dropped.load(Ordering::Relaxed) })
     }
 }
 
@@ -455,6 +434,13 @@ impl Inlet {
         Ok((Self { tx, wake: Some(wake.clone()) }, InletRx { rx, wake: Some((wake, wrx)) }))
     }
 
+    /// An inlet without the wake-up, for a routing task of the runtime
+    /// ([`plane::run_task`]), which waits on the queue itself.
+    pub fn queue(capacity: usize) -> (Self, InletRx) {
+        let (tx, rx) = mpsc::channel(capacity);
+        (Self { tx, wake: None }, InletRx { rx, wake: None })
+    }
+
     /// An inlet that only queues (what a test reads back).
     pub fn queue_only(tx: mpsc::Sender<Inbound>) -> Self {
         Self { tx, wake: None }
@@ -601,7 +587,7 @@ mod tests {
         }
         assert_eq!(tap.stats.dropped.load(Ordering::Relaxed), 3);
         assert!(rx.try_recv().is_ok() && rx.try_recv().is_ok() && rx.try_recv().is_err());
-        assert_eq!(tap.stats.json()["capacity"], 2);
+        assert_eq!(tap.stats.capacity, 2);
     }
 
     #[test]

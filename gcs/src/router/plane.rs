@@ -56,6 +56,25 @@ pub fn spawn(endpoints: Vec<Endpoint>, inlet: InletRx, outlet: Outlet) -> std::i
     Ok(())
 }
 
+/// The routing loop as a task of the runtime, for endpoints that are all
+/// queues (no sockets): the in-process station of the tests, whose paused
+/// clock must see every step (a thread of its own would let it run ahead).
+pub async fn run_task(endpoints: Vec<Endpoint>, inlet: InletRx, outlet: Outlet) {
+    assert!(endpoints.iter().all(|e| matches!(e.io, Io::Queue(_))), "a socket needs the routing thread");
+    let mut plane = Plane::new(endpoints, inlet, outlet);
+    let mut inbound = Vec::with_capacity(256);
+    loop {
+        let Some(first) = plane.inlet.rx.recv().await else { return };
+        inbound.push(first);
+        plane.inlet.drain(&mut inbound, INLET_BATCH);
+        for Inbound { route, frame } in inbound.drain(..) {
+            plane.batch.push_frame(frame);
+            plane.route(plane.batch.len() - 1, route);
+        }
+        plane.outlet.publish(std::mem::take(&mut plane.batch));
+    }
+}
+
 struct Plane {
     endpoints: Vec<Endpoint>,
     ids: Vec<EndpointId>,

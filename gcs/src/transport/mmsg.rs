@@ -251,6 +251,11 @@ mod linux {
         iovs: Vec<libc::iovec>,
     }
 
+    // SAFETY: the headers' pointers are rewritten before every call and
+    // used only within it, to memory the call borrows; between calls they
+    // are never read, so the headers may move to another thread.
+    unsafe impl Send for SendHeaders {}
+
     impl SendHeaders {
         pub fn send(
             &mut self,

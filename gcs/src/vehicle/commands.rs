@@ -20,7 +20,7 @@ pub async fn command(
     command: m::MavCmd,
     params: [f32; 7],
 ) -> Result<(m::MavResult, Option<String>), CommandError> {
-    let (sys, comp) = hub.vehicle_id().ok_or(CommandError::NoVehicle)?;
+    let (sys, comp) = hub.vehicle_id().await.ok_or(CommandError::NoVehicle)?;
     let mut rx = hub.subscribe();
     for confirmation in 0..3u8 {
         hub.send(m::MavMessage::COMMAND_LONG(m::COMMAND_LONG_DATA {

@@ -2,7 +2,7 @@
 //! PARAM_SET and confirmed only by the vehicle's matching PARAM_VALUE.
 //! Values are checked against the table before anything is sent.
 
-use super::{Hub, ParamEntry};
+use super::{Hub, ParamEntry, VehicleState};
 use common::param::{PARAMS, ParamError, ParamMeta, ParamType, Refusal, find};
 use mavlink::dialects::common as m;
 use serde_json::{Value, json};
@@ -91,7 +91,7 @@ fn mav_type(meta: &ParamMeta) -> m::MavParamType {
 /// Set a parameter and wait for the vehicle to confirm it.
 pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, SetError> {
     let (meta, v) = validate(name, value)?;
-    let (sys, comp) = hub.vehicle_id().ok_or(SetError::NoVehicle)?;
+    let (sys, comp) = hub.vehicle_id().await.ok_or(SetError::NoVehicle)?;
     let ty = mav_type(meta);
     let mut rx = hub.subscribe();
     // A refusal comes as PARAM_ERROR (its kind) and STATUSTEXT (its words)
@@ -149,7 +149,7 @@ pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, Set
             value: p.param_value,
             param_type: p.param_type,
             index: p.param_index,
-            updated: std::time::SystemTime::now(),
+            updated: hub.clock.wall(),
         };
         if matches(&p) {
             return Ok(entry);
@@ -164,28 +164,8 @@ pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, Set
     }
 }
 
-/// Every parameter of the table, joined to the vehicle's values.
-pub fn list(hub: &Hub) -> Value {
-    let st = hub.state.lock().expect("vehicle state");
-    let rows: Vec<Value> = PARAMS
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let live = st.param(p.name);
-            json!({
-                "name": p.name, "index": i, "type": p.ty.name(),
-                "value": live.map(|e| e.value), "default": p.default, "min": p.min, "max": p.max,
-                "unit": p.unit, "group": p.group, "doc": p.doc,
-                "synced": live.is_some(),
-            })
-        })
-        .collect();
-    json!({ "count": PARAMS.len(), "received": st.params.len(), "vehicle_count": st.param_count, "params": rows })
-}
-
 /// QGroundControl's `.params` text of the cached values.
-pub fn export(hub: &Hub) -> String {
-    let st = hub.state.lock().expect("vehicle state");
+pub fn export(st: &VehicleState) -> String {
     let (sys, comp) = st.heartbeat.as_ref().map(|h| (h.system_id, h.component_id)).unwrap_or((1, 1));
     let mut s = format!(
         "# Onboard parameters for Vehicle {sys}\n#\n# Stack: Vetor\n# Vehicle: Multi-Rotor\n#\n# Vehicle-Id Component-Id Name Value Type\n"
@@ -234,29 +214,33 @@ pub fn parse_params_file(text: &str) -> Result<Vec<(String, f32)>, Vec<String>> 
 pub fn spawn_fetcher(hub: Hub) {
     tokio::spawn(async move {
         let mut tick = tokio::time::interval(Duration::from_millis(1000));
-        let mut last_list: Option<std::time::Instant> = None;
+        let mut last_list: Option<tokio::time::Instant> = None;
         loop {
             tick.tick().await;
-            let Some((sys, comp)) = hub.vehicle_id() else { continue };
-            let (count, missing, quiet) = {
-                let st = hub.state.lock().expect("vehicle state");
+            let Some((sys, comp)) = hub.vehicle_id().await else { continue };
+            let wall = hub.clock.wall();
+            let cache = hub.store.ask(move |st| {
                 let have: std::collections::HashSet<u16> = st.params.values().map(|e| e.index).collect();
                 let missing: Vec<u16> = match st.param_count {
                     Some(n) => (0..n).filter(|i| !have.contains(i)).take(10).collect(),
                     None => Vec::new(),
                 };
                 let newest = st.params.values().map(|e| e.updated).max();
-                let quiet = newest.is_none_or(|t| t.elapsed().unwrap_or_default() > Duration::from_secs(1));
+                let quiet = newest.is_none_or(|t| wall.duration_since(t).unwrap_or_default() > Duration::from_secs(1));
                 (st.param_count, missing, quiet)
-            };
-            if count.is_none() {
+            });
+            let Some((count, missing, quiet)) = cache.await else { return };
+            // The whole list once at first (a value seen before, say a
+            // PARAM_SET's echo, gives the count but not the rest), and again
+            // while no count has come.
+            if count.is_none() || last_list.is_none() {
                 if last_list.is_none_or(|t| t.elapsed() > Duration::from_secs(3)) {
                     hub.send(m::MavMessage::PARAM_REQUEST_LIST(m::PARAM_REQUEST_LIST_DATA {
                         target_system: sys,
                         target_component: comp,
                     }))
                     .await;
-                    last_list = Some(std::time::Instant::now());
+                    last_list = Some(hub.clock.now());
                 }
             } else if quiet {
                 for i in missing {

@@ -108,7 +108,7 @@ pub fn spawn(hub: Hub) {
         let mut was_armed = false;
         loop {
             tick.tick().await;
-            let armed = hub.state.lock().expect("vehicle state").armed();
+            let armed = hub.store.armed().await;
             if was_armed && !armed {
                 hub.held.release();
             }
