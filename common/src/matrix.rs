@@ -14,12 +14,12 @@
 
 use crate::real::Real;
 use core::ops::{Add, Index, IndexMut, Mul, Neg, Sub};
+use nalgebra::{ArrayStorage, SMatrix};
 
-/// A dense `R x C` matrix.
+/// A dense `R x C` matrix: a newtype over nalgebra's statically sized
+/// (column-major) `SMatrix`.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Mat<T, const R: usize, const C: usize> {
-    pub m: [[T; C]; R],
-}
+pub struct Mat<T, const R: usize, const C: usize>(pub SMatrix<T, R, C>);
 
 /// A column vector.
 pub type Vector<T, const N: usize> = Mat<T, N, 1>;
@@ -36,68 +36,81 @@ impl<T: Real, const R: usize, const C: usize> Default for Mat<T, R, C> {
 
 impl<T: Real, const R: usize, const C: usize> Mat<T, R, C> {
     pub fn zeros() -> Self {
-        Self { m: [[T::ZERO; C]; R] }
+        Self(SMatrix::from_element(T::ZERO))
     }
 
+    /// From row-major entries (transposed into nalgebra's column-major storage).
     pub const fn from_rows(m: [[T; C]; R]) -> Self {
-        Self { m }
+        let mut cols = [[T::ZERO; R]; C];
+        let mut i = 0;
+        while i < R {
+            let mut j = 0;
+            while j < C {
+                cols[j][i] = m[i][j];
+                j += 1;
+            }
+            i += 1;
+        }
+        Self(SMatrix::from_array_storage(ArrayStorage(cols)))
     }
 
-    pub fn from_fn(mut f: impl FnMut(usize, usize) -> T) -> Self {
-        let mut out = Self::zeros();
+    /// The entries, row-major.
+    pub fn to_rows(&self) -> [[T; C]; R] {
+        let mut out = [[T::ZERO; C]; R];
         for i in 0..R {
             for j in 0..C {
-                out.m[i][j] = f(i, j);
+                out[i][j] = self.0[(i, j)];
             }
         }
         out
     }
 
-    /// Row `i` as a slice.
-    pub fn row(&self, i: usize) -> &[T; C] {
-        &self.m[i]
+    pub fn from_fn(f: impl FnMut(usize, usize) -> T) -> Self {
+        Self(SMatrix::from_fn(f))
+    }
+
+    /// Row `i`, copied out (the storage is column-major).
+    pub fn row(&self, i: usize) -> [T; C] {
+        let mut out = [T::ZERO; C];
+        for j in 0..C {
+            out[j] = self.0[(i, j)];
+        }
+        out
+    }
+
+    /// Column `j` as a slice (contiguous in the column-major storage).
+    pub fn col_slice(&self, j: usize) -> &[T] {
+        &self.0.as_slice()[j * R..(j + 1) * R]
     }
 
     pub fn transpose(&self) -> Mat<T, C, R> {
-        Mat::from_fn(|i, j| self.m[j][i])
+        Mat(self.0.transpose())
     }
 
     pub fn scale(&self, k: T) -> Self {
-        Self::from_fn(|i, j| self.m[i][j] * k)
+        Self(self.0 * k)
     }
 
-    pub fn map(&self, mut f: impl FnMut(T) -> T) -> Self {
-        Self::from_fn(|i, j| f(self.m[i][j]))
+    pub fn map(&self, f: impl FnMut(T) -> T) -> Self {
+        Self(self.0.map(f))
     }
 
     /// Largest absolute entry.
     pub fn max_abs(&self) -> T {
-        let mut best = T::ZERO;
-        for row in &self.m {
-            for &v in row {
-                best = best.max(v.abs());
-            }
-        }
-        best
+        self.0.iter().fold(T::ZERO, |best, &v| best.max(v.abs()))
     }
 
     pub fn norm_fro(&self) -> T {
-        let mut s = T::ZERO;
-        for row in &self.m {
-            for &v in row {
-                s += v * v;
-            }
-        }
-        s.sqrt()
+        self.0.iter().fold(T::ZERO, |s, &v| s + v * v).sqrt()
     }
 
     /// Maximum absolute row sum (the induced infinity norm).
     pub fn norm_inf(&self) -> T {
         let mut best = T::ZERO;
-        for row in &self.m {
+        for i in 0..R {
             let mut s = T::ZERO;
-            for &v in row {
-                s += v.abs();
+            for j in 0..C {
+                s += self.0[(i, j)].abs();
             }
             best = best.max(s);
         }
@@ -105,32 +118,28 @@ impl<T: Real, const R: usize, const C: usize> Mat<T, R, C> {
     }
 
     pub fn is_finite(&self) -> bool {
-        self.m.iter().all(|row| row.iter().all(|v| v.is_finite()))
+        self.0.iter().all(|v| v.is_finite())
     }
 
     /// Copy a block of size `BR x BC` starting at (`r0`, `c0`).
     pub fn block<const BR: usize, const BC: usize>(&self, r0: usize, c0: usize) -> Mat<T, BR, BC> {
-        Mat::from_fn(|i, j| self.m[r0 + i][c0 + j])
+        Mat(self.0.fixed_view::<BR, BC>(r0, c0).into_owned())
     }
 
     /// Write `b` into this matrix with its top-left corner at (`r0`, `c0`).
     pub fn set_block<const BR: usize, const BC: usize>(&mut self, r0: usize, c0: usize, b: &Mat<T, BR, BC>) {
-        for i in 0..BR {
-            for j in 0..BC {
-                self.m[r0 + i][c0 + j] = b.m[i][j];
-            }
-        }
+        self.0.fixed_view_mut::<BR, BC>(r0, c0).copy_from(&b.0);
     }
 
     pub fn column(&self, j: usize) -> Vector<T, R> {
-        Mat::from_fn(|i, _| self.m[i][j])
+        Mat(self.0.column(j).into_owned())
     }
 
     /// Rank by Gaussian elimination with full pivoting; entries below
     /// `tol * max_abs` count as zero.
     pub fn rank(&self, tol: T) -> usize {
-        let mut a = *self;
-        let scale = a.max_abs();
+        let mut a = self.0;
+        let scale = self.max_abs();
         if scale == T::ZERO {
             return 0;
         }
@@ -145,8 +154,8 @@ impl<T: Real, const R: usize, const C: usize> Mat<T, R, C> {
                     continue;
                 }
                 for j in 0..C {
-                    if !used_col[j] && a.m[i][j].abs() > pv {
-                        (pi, pj, pv) = (i, j, a.m[i][j].abs());
+                    if !used_col[j] && a[(i, j)].abs() > pv {
+                        (pi, pj, pv) = (i, j, a[(i, j)].abs());
                     }
                 }
             }
@@ -158,10 +167,10 @@ impl<T: Real, const R: usize, const C: usize> Mat<T, R, C> {
             rank += 1;
             for i in 0..R {
                 if !used_row[i] {
-                    let f = a.m[i][pj] / a.m[pi][pj];
+                    let f = a[(i, pj)] / a[(pi, pj)];
                     for j in 0..C {
-                        let v = a.m[pi][j];
-                        a.m[i][j] -= f * v;
+                        let v = a[(pi, j)];
+                        a[(i, j)] -= f * v;
                     }
                 }
             }
@@ -182,25 +191,24 @@ impl<T: Real, const N: usize> Mat<T, N, N> {
     pub fn trace(&self) -> T {
         let mut s = T::ZERO;
         for i in 0..N {
-            s += self.m[i][i];
+            s += self.0[(i, i)];
         }
         s
     }
 
     /// Symmetric part, `(A + A^T) / 2`.
     pub fn symmetrize(&self) -> Self {
-        let half = T::from_f64(0.5);
-        Self::from_fn(|i, j| (self.m[i][j] + self.m[j][i]) * half)
+        Self((self.0 + self.0.transpose()) * T::from_f64(0.5))
     }
 
     /// LU factorisation with partial pivoting.
     pub fn lu(&self) -> Result<Lu<T, N>, Singular> {
-        let mut a = *self;
+        let mut a = self.0;
         let mut perm = [0usize; N];
         for (i, p) in perm.iter_mut().enumerate() {
             *p = i;
         }
-        let scale = a.max_abs();
+        let scale = self.max_abs();
         if scale == T::ZERO || !scale.is_finite() {
             return Err(Singular);
         }
@@ -208,26 +216,26 @@ impl<T: Real, const N: usize> Mat<T, N, N> {
         for k in 0..N {
             let mut p = k;
             for i in k + 1..N {
-                if a.m[i][k].abs() > a.m[p][k].abs() {
+                if a[(i, k)].abs() > a[(p, k)].abs() {
                     p = i;
                 }
             }
-            if a.m[p][k].abs() <= tiny {
+            if a[(p, k)].abs() <= tiny {
                 return Err(Singular);
             }
-            a.m.swap(k, p);
+            a.swap_rows(k, p);
             perm.swap(k, p);
-            let pivot = a.m[k][k];
+            let pivot = a[(k, k)];
             for i in k + 1..N {
-                let f = a.m[i][k] / pivot;
-                a.m[i][k] = f;
+                let f = a[(i, k)] / pivot;
+                a[(i, k)] = f;
                 for j in k + 1..N {
-                    let v = a.m[k][j];
-                    a.m[i][j] -= f * v;
+                    let v = a[(k, j)];
+                    a[(i, j)] -= f * v;
                 }
             }
         }
-        Ok(Lu { lu: a, perm })
+        Ok(Lu { lu: Mat(a), perm })
     }
 
     /// Solve `self * X = b`.
@@ -245,7 +253,7 @@ impl<T: Real, const N: usize> Mat<T, N, N> {
             Ok(lu) => {
                 let mut d = T::ONE;
                 for i in 0..N {
-                    d *= lu.lu.m[i][i];
+                    d *= lu.lu[(i, i)];
                 }
                 // Sign of the permutation from its cycle count.
                 let mut seen = [false; N];
@@ -316,60 +324,61 @@ pub struct Lu<T, const N: usize> {
 
 impl<T: Real, const N: usize> Lu<T, N> {
     pub fn solve<const M: usize>(&self, b: &Mat<T, N, M>) -> Mat<T, N, M> {
-        let mut x = Mat::from_fn(|i, j| b.m[self.perm[i]][j]);
+        let lu = &self.lu.0;
+        let mut x = Mat::from_fn(|i, j| b.0[(self.perm[i], j)]);
         for c in 0..M {
             for i in 0..N {
-                let mut s = x.m[i][c];
+                let mut s = x[(i, c)];
                 for k in 0..i {
-                    s -= self.lu.m[i][k] * x.m[k][c];
+                    s -= lu[(i, k)] * x[(k, c)];
                 }
-                x.m[i][c] = s;
+                x[(i, c)] = s;
             }
             for i in (0..N).rev() {
-                let mut s = x.m[i][c];
+                let mut s = x[(i, c)];
                 for k in i + 1..N {
-                    s -= self.lu.m[i][k] * x.m[k][c];
+                    s -= lu[(i, k)] * x[(k, c)];
                 }
-                x.m[i][c] = s / self.lu.m[i][i];
+                x[(i, c)] = s / lu[(i, i)];
             }
         }
         x
     }
 }
 
-impl<T, const R: usize, const C: usize> Index<(usize, usize)> for Mat<T, R, C> {
+impl<T: Real, const R: usize, const C: usize> Index<(usize, usize)> for Mat<T, R, C> {
     type Output = T;
     #[inline]
-    fn index(&self, (i, j): (usize, usize)) -> &T {
-        &self.m[i][j]
+    fn index(&self, ij: (usize, usize)) -> &T {
+        &self.0[ij]
     }
 }
 
-impl<T, const R: usize, const C: usize> IndexMut<(usize, usize)> for Mat<T, R, C> {
+impl<T: Real, const R: usize, const C: usize> IndexMut<(usize, usize)> for Mat<T, R, C> {
     #[inline]
-    fn index_mut(&mut self, (i, j): (usize, usize)) -> &mut T {
-        &mut self.m[i][j]
+    fn index_mut(&mut self, ij: (usize, usize)) -> &mut T {
+        &mut self.0[ij]
     }
 }
 
 impl<T: Real, const R: usize, const C: usize> Add for Mat<T, R, C> {
     type Output = Self;
     fn add(self, o: Self) -> Self {
-        Self::from_fn(|i, j| self.m[i][j] + o.m[i][j])
+        Self(self.0 + o.0)
     }
 }
 
 impl<T: Real, const R: usize, const C: usize> Sub for Mat<T, R, C> {
     type Output = Self;
     fn sub(self, o: Self) -> Self {
-        Self::from_fn(|i, j| self.m[i][j] - o.m[i][j])
+        Self(self.0 - o.0)
     }
 }
 
 impl<T: Real, const R: usize, const C: usize> Neg for Mat<T, R, C> {
     type Output = Self;
     fn neg(self) -> Self {
-        self.map(|v| -v)
+        Self(-self.0)
     }
 }
 
@@ -377,17 +386,20 @@ impl<T: Real, const R: usize, const K: usize, const C: usize> Mul<Mat<T, K, C>> 
     type Output = Mat<T, R, C>;
     /// Each entry is one [`Real::dot`]: for f32 a fused dot product that
     /// skips zeros for a few integer instructions (the models here are
-    /// sparse: a 6x6 attitude model has 9 entries) and rounds once.
+    /// sparse: a 6x6 attitude model has 9 entries) and rounds once. The
+    /// columns of `o` are contiguous in nalgebra's column-major storage;
+    /// each row of `self` is gathered once.
     #[inline]
     fn mul(self, o: Mat<T, K, C>) -> Mat<T, R, C> {
         let mut out = Mat::<T, R, C>::zeros();
-        for j in 0..C {
-            let mut col = [T::ZERO; K];
+        let cols = o.0.as_slice();
+        let mut row = [T::ZERO; K];
+        for i in 0..R {
             for k in 0..K {
-                col[k] = o.m[k][j];
+                row[k] = self.0[(i, k)];
             }
-            for i in 0..R {
-                out.m[i][j] = T::dot(&self.m[i], &col);
+            for j in 0..C {
+                out.0[(i, j)] = T::dot(&row, &cols[j * K..(j + 1) * K]);
             }
         }
         out

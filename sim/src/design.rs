@@ -56,7 +56,7 @@ pub struct DesignArgs {
 }
 
 fn mat_json<const R: usize, const C: usize>(m: &Mat<f64, R, C>) -> Value {
-    json!(m.m.iter().map(|row| row.to_vec()).collect::<Vec<_>>())
+    json!(m.to_rows().iter().map(|row| row.to_vec()).collect::<Vec<_>>())
 }
 
 fn poles_json(p: &[Complex<f64>; 2]) -> Value {
@@ -241,11 +241,11 @@ pub fn run(args: &DesignArgs) -> Result<String, String> {
             }
             out_json["axes"] = json!(axes);
             text += "K (3x6):\n";
-            for row in &k.m {
+            for row in &k.to_rows() {
                 text += &format!("  [{}]\n", row.iter().map(|v| format!("{v:>10.4}")).collect::<Vec<_>>().join(" "));
             }
             text += "P (6x6):\n";
-            for row in &p.m {
+            for row in &p.to_rows() {
                 text += &format!("  [{}]\n", row.iter().map(|v| format!("{v:>11.4e}")).collect::<Vec<_>>().join(" "));
             }
             if let Some(r) = &args.rates {
@@ -257,7 +257,7 @@ pub fn run(args: &DesignArgs) -> Result<String, String> {
                 let k1 = *tv.update(rates, 0.0).map_err(|e| e.to_string())?;
                 out_json["k_after_one_step"] = json!({"rates_rad_s": rates, "k": mat_json(&k1)});
                 text += &format!("K after one step at rates {rates:?} rad/s:\n");
-                for row in &k1.m {
+                for row in &k1.to_rows() {
                     text +=
                         &format!("  [{}]\n", row.iter().map(|v| format!("{v:>10.4}")).collect::<Vec<_>>().join(" "));
                 }

@@ -11,7 +11,7 @@ use common::plant::tiltrotor::{TILT_FIELDS, TiltAirframe};
 use serde_json::{Value, json};
 
 fn mat_json<const R: usize, const C: usize>(m: &Mat<f64, R, C>) -> Value {
-    json!(m.m.iter().map(|row| row.to_vec()).collect::<Vec<_>>())
+    json!(m.to_rows().iter().map(|row| row.to_vec()).collect::<Vec<_>>())
 }
 
 fn source_json(s: &common::airframe::Source) -> Value {
@@ -58,11 +58,19 @@ pub fn run(json_out: bool, five_state: bool) -> Result<String, String> {
         let (g, k_text, steps) = if five_state {
             let g: ScheduledGain<5> =
                 design5(&af, DesignPoint::from(t), Q_DIAG, R_DIAG).map_err(|e| format!("LQR {}: {e}", j + 1))?;
-            (gain(mat_json(&g.k), mat_json(&g.ad), mat_json(&g.bd)), format!("{:.3?}", g.k.m), predicted_steps(&g, ts))
+            (
+                gain(mat_json(&g.k), mat_json(&g.ad), mat_json(&g.bd)),
+                format!("{:.3?}", g.k.to_rows()),
+                predicted_steps(&g, ts),
+            )
         } else {
             let g: ScheduledGain<4> =
                 design4(&af, DesignPoint::from(t), Q_DIAG, R_DIAG).map_err(|e| format!("LQR {}: {e}", j + 1))?;
-            (gain(mat_json(&g.k), mat_json(&g.ad), mat_json(&g.bd)), format!("{:.3?}", g.k.m), predicted_steps(&g, ts))
+            (
+                gain(mat_json(&g.k), mat_json(&g.ad), mat_json(&g.bd)),
+                format!("{:.3?}", g.k.to_rows()),
+                predicted_steps(&g, ts),
+            )
         };
         rows.push(json!({
             "index": j + 1,

@@ -113,19 +113,12 @@ pub fn riccati_step<T: Real, const N: usize, const M: usize>(
     let bt_pa = bt * pa;
     let s = *r + bt * (*p * *b);
     let k = s.solve(&bt_pa).map_err(|_| DesignError::Singular("R + B^T P B"))?;
-    let (at, bt_pa_t) = (a.transpose(), bt_pa.transpose());
     let mut next = *q;
-    let mut col = [T::ZERO; N];
-    let mut k_col = [T::ZERO; M];
+    // Columns are contiguous in nalgebra's column-major storage.
     for j in 0..N {
-        for l in 0..N {
-            col[l] = pa[(l, j)];
-        }
-        for l in 0..M {
-            k_col[l] = k[(l, j)];
-        }
+        let (col, k_col) = (pa.col_slice(j), k.col_slice(j));
         for i in 0..=j {
-            let v = q[(i, j)] + T::dot(at.row(i), &col) - T::dot(bt_pa_t.row(i), &k_col);
+            let v = q[(i, j)] + T::dot(a.col_slice(i), col) - T::dot(bt_pa.col_slice(i), k_col);
             next[(i, j)] = v;
             next[(j, i)] = v;
         }
