@@ -2,7 +2,8 @@
 //! controller (`fc`), the simulator (`sim`) and the ground station (`gcs`),
 //! and the schemas they exchange (parameters, flight records, metrics,
 //! signing). It depends on no other crate of the workspace and on nothing
-//! that needs an operating system outside the `std` feature.
+//! that needs an operating system outside the `std` feature; its matrices
+//! are nalgebra's fixed-size ones ([`matrix`]), `no_std` as the rest.
 //!
 //! Data flows through it as it does on the vehicle:
 //! [`plant`] (rigid body, rotors, ESCs, IMU, disturbances) produces sensor

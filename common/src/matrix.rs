@@ -1,9 +1,13 @@
 //! Fixed-size dense matrices for the design library and the plant.
 //!
-//! `Mat<T, R, C>` is row-major, lives on the stack and never allocates, so the
-//! same code runs on the host and on the flight controller. Only what the
-//! control design needs is here: products, an LU solve with partial pivoting,
-//! rank, and the matrix exponential.
+//! `Mat<T, R, C>` wraps nalgebra's fixed-size `SMatrix` (column-major, on
+//! the stack, no allocation, `no_std` with `libm`), so the same code runs on
+//! the host and on the flight controller, and `.0` hands a matrix to any
+//! nalgebra code. What the designs need is here with the project's own
+//! numerics: the product through [`Real::dot`] (on the Cortex-M3 a fused,
+//! zero-skipping dot product: nalgebra's would cost the TV-LQR more), an LU
+//! solve with partial pivoting and its own singularity test, rank, and the
+//! matrix exponential. (nalgebra's decompositions need `ComplexField`.)
 //!
 //! ```
 //! use common::matrix::Mat;

@@ -17,7 +17,7 @@ fn main() {
         let mut ps = ParamSet::default();
         ps.set(param::CTRL_TYPE, i as f32).unwrap();
         let mut core = FlightCore::new(&af, &ps).unwrap();
-        core.start_in_flight(0, Euler::default(), [0.0; 3], 0.2749);
+        core.start_in_flight(0, Euler::default(), [0.0; 3], ps.f32(param::THR_HOVER));
         let sp = AttitudeSetpoint { euler_rad: [0.17, 0.0, 0.0], rate_frd_rad_s: [0.0; 3], thrust: 0.28 };
         let mut t = 0u64;
         let (_, ns, _) = common::bench::per_call_ns(20_000, || {

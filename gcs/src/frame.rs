@@ -46,9 +46,9 @@ pub struct Frame {
     /// The endpoint it came in on ([`crate::router::INTERNAL`] for the
     /// station's own): only the vehicle link speaks for the vehicle.
     pub source: crate::router::EndpointId,
-    /// The stream's JSON form, made by the first subscriber that needs it
-    /// and shared by the others.
-    json: OnceLock<Box<str>>,
+    /// The API stream's text of it, made by the first subscriber that needs
+    /// it and shared by the others.
+    text: OnceLock<Box<str>>,
 }
 
 /// The name of a message id without decoding ("UNKNOWN" outside the dialect).
@@ -124,7 +124,7 @@ impl Frame {
             },
             received,
             source,
-            json: OnceLock::new(),
+            text: OnceLock::new(),
         }
     }
 
@@ -158,7 +158,7 @@ impl Frame {
             message: OnceLock::from(Some(msg)),
             received: SystemTime::now(),
             source: crate::router::INTERNAL,
-            json: OnceLock::new(),
+            text: OnceLock::new(),
         }
     }
 
@@ -188,60 +188,10 @@ impl Frame {
         target_of(self.message())
     }
 
-    /// The decoded message as JSON (`None` outside the dialect). A message
-    /// the JSON form cannot hold (a text field that is not UTF-8) comes as
-    /// `{"error", "payload_hex"}`: said, and nothing of it lost.
-    pub fn message_json(&self) -> Option<serde_json::Value> {
-        let m = self.message()?;
-        Some(serde_json::to_value(m).unwrap_or_else(|e| {
-            let hex: String = self.payload().iter().map(|b| format!("{b:02x}")).collect();
-            serde_json::json!({ "error": format!("{} not shown as JSON: {e}", self.name()), "payload_hex": hex })
-        }))
-    }
-
-    /// The frame as the API's message stream sends it, serialised once
-    /// however many streams send it: straight to text, no JSON tree built
-    /// (the tree only for a message the text cannot hold).
-    pub fn json(&self) -> &str {
-        self.json.get_or_init(|| {
-            self.stream_text(self.message())
-                .or_else(|_| self.stream_text(self.message_json()))
-                .unwrap_or_default()
-                .into()
-        })
-    }
-
-    fn stream_text<M: serde::Serialize>(&self, message: M) -> serde_json::Result<String> {
-        #[derive(serde::Serialize)]
-        struct Stream<M> {
-            time: f64,
-            system_id: u8,
-            component_id: u8,
-            sequence: u8,
-            name: &'static str,
-            id: u32,
-            message: M,
-            /// ATTITUDE_TARGET's attitude in degrees: the dashboard's angles
-            /// come from here, not from its own quaternion arithmetic.
-            #[serde(skip_serializing_if = "Option::is_none")]
-            attitude_target: Option<serde_json::Value>,
-        }
-        let time = self.received.duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
-        serde_json::to_string(&Stream {
-            time,
-            system_id: self.system_id,
-            component_id: self.component_id,
-            sequence: self.sequence,
-            name: self.name(),
-            id: self.message_id,
-            message,
-            attitude_target: match self.message() {
-                Some(mavlink::dialects::common::MavMessage::ATTITUDE_TARGET(t)) => {
-                    Some(crate::vehicle::setpoint::AttitudeTarget::of(t).json())
-                }
-                _ => None,
-            },
-        })
+    /// The text an API stream makes of this frame ([`crate::api::shapes::stream_text`]),
+    /// made once by the first stream that needs it and shared by the others.
+    pub fn shared_text(&self, make: impl FnOnce(&Frame) -> String) -> &str {
+        self.text.get_or_init(|| make(self).into())
     }
 
     /// The message's name from its id, without decoding ("UNKNOWN" outside the dialect).

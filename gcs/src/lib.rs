@@ -4,10 +4,12 @@
 //! endpoints (QGroundControl, MAVProxy, pymavlink, MAVSDK), and from the
 //! router to the ground station's own consumers: the vehicle store and
 //! state ([`vehicle`]), the HTTP API ([`api`]), flight records
-//! ([`records`]) and the telemetry log ([`tlog`]); [`web`] is the dashboard. With no link given, it
-//! starts the simulator's `fc-sitl` as its vehicle ([`sitl`], a child
-//! process). With a key, [`signing`] signs the station's frames and checks
-//! every frame received.
+//! ([`records`]) and the telemetry log ([`tlog`]); [`web`] is the dashboard.
+//! [`station`] assembles these parts (for `main`, and for the in-process
+//! tests), and every part reads time from the injected [`clock`]. With no
+//! link given, it starts the simulator's `fc-sitl` as its vehicle ([`sitl`],
+//! a child process). With a key, [`signing`] signs the station's frames and
+//! checks every frame received.
 //!
 //! It depends on `common` and on `fc` for the frame decoder only: never on
 //! the simulator, so no plotting, solver or simulation code is linked in.

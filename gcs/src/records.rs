@@ -15,7 +15,7 @@ use common::files::write_atomic;
 use common::metrics::{Step, axis_metrics};
 use common::record::{RecordSample, to_csv};
 use mavlink::dialects::common as m;
-use serde_json::{Value, json};
+
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
@@ -37,7 +37,7 @@ pub struct RecordRequest {
 }
 
 /// A step test: the ground station streams the setpoints.
-#[derive(Clone, Debug, serde::Deserialize)]
+#[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct StepRequest {
     pub axis: String,
@@ -55,6 +55,90 @@ fn default_period() -> f64 {
 }
 fn default_step_at() -> f64 {
     0.5
+}
+
+/// The record being taken, as the API lists it.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RecordStatus {
+    pub id: String,
+    pub status: Progress,
+    pub samples: usize,
+    pub period_s: f64,
+    pub expected_duration_s: f64,
+    pub step: Option<StepRequest>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Progress {
+    Recording,
+    Cancelling,
+}
+
+/// A stored record's metadata (its `.json` file).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RecordMeta {
+    pub id: String,
+    pub created_unix: f64,
+    pub created_utc: String,
+    pub airframe: String,
+    /// The controller's name, from the vehicle's CTRL_TYPE.
+    pub controller: Option<String>,
+    /// The vehicle's control parameters while it was taken.
+    pub gains: std::collections::BTreeMap<String, f32>,
+    pub link: String,
+    pub vehicle: VehicleIds,
+    pub samples_requested: usize,
+    pub sample_count: usize,
+    pub period_s: f64,
+    pub start_time_boot_ms: Option<i64>,
+    pub gaps: Vec<Gap>,
+    /// Frames of the vehicle lost on the link (sequence numbers).
+    pub sequence_gaps: u64,
+    /// Frames the station itself fell behind on.
+    pub frames_missed_by_station: u64,
+    pub step: Option<StepRequest>,
+    pub metrics: Option<StepMetrics>,
+    pub columns: Vec<String>,
+    pub files: RecordFiles,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct VehicleIds {
+    pub system_id: u8,
+    pub component_id: u8,
+}
+
+/// Grid points with no ATTITUDE, never filled in.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Gap {
+    pub from_index: usize,
+    pub to_index: usize,
+    pub missing: usize,
+    pub from_s: f64,
+    pub to_s: f64,
+}
+
+/// A step test's response, in degrees at the interface.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StepMetrics {
+    pub axis: String,
+    pub rise_time_s: Option<f64>,
+    pub overshoot_pct: Option<f64>,
+    pub settling_time_s: Option<f64>,
+    pub steady_state_error_deg: f64,
+    pub rms_error_deg: f64,
+    /// Not measured on the station (the vehicle's control inputs are not streamed).
+    pub peak_effort: Option<f64>,
+}
+
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RecordFiles {
+    pub csv: String,
+    pub json: String,
+    pub tlog: String,
+    /// With the rerun feature.
+    pub rrd: Option<String>,
 }
 
 /// The vehicle's ATTITUDE period: records sample on its multiples.
@@ -116,7 +200,7 @@ impl RecordRequest {
 /// The record being taken.
 #[derive(Debug)]
 struct Active {
-    info: Value,
+    info: RecordStatus,
     cancel: Option<oneshot::Sender<()>>,
     /// Closed when the record's task has freed the slot.
     done: watch::Receiver<()>,
@@ -216,7 +300,7 @@ impl Records {
     }
 
     /// The record in progress, if any.
-    pub fn active(&self) -> Option<Value> {
+    pub fn active(&self) -> Option<RecordStatus> {
         self.active.lock().expect("records").as_ref().map(|a| a.info.clone())
     }
 
@@ -238,8 +322,8 @@ impl Records {
     }
 
     /// Metadata of every stored record, newest first.
-    pub fn list(&self) -> Vec<Value> {
-        let mut v: Vec<Value> = std::fs::read_dir(&self.dir)
+    pub fn list(&self) -> Vec<RecordMeta> {
+        let mut v: Vec<RecordMeta> = std::fs::read_dir(&self.dir)
             .into_iter()
             .flatten()
             .flatten()
@@ -247,9 +331,7 @@ impl Records {
             .filter_map(|e| std::fs::read(e.path()).ok())
             .filter_map(|b| serde_json::from_slice(&b).ok())
             .collect();
-        v.sort_by(|a: &Value, b: &Value| {
-            b["created_unix"].as_f64().partial_cmp(&a["created_unix"].as_f64()).unwrap_or(std::cmp::Ordering::Equal)
-        });
+        v.sort_by(|a, b| b.created_unix.total_cmp(&a.created_unix));
         v
     }
 
@@ -278,7 +360,7 @@ impl Records {
     }
 
     /// Start a record; it runs in the background.
-    pub async fn start(&self, hub: Hub, req: RecordRequest) -> Result<Value, (u16, String)> {
+    pub async fn start(&self, hub: Hub, req: RecordRequest) -> Result<RecordStatus, (u16, String)> {
         let step_axis = req.validate().map_err(|e| (422, e))?;
         let Some((sys, comp)) = hub.vehicle_id().await else { return Err((503, "no vehicle connected".into())) };
         if step_axis.is_some() && !hub.store.armed().await {
@@ -286,14 +368,20 @@ impl Records {
         }
         let created = hub.clock.unix_s();
         let id = format!("rec-{}-{:03}", utc_stamp(created), ((created.fract()) * 1000.0) as u32);
-        let info = json!({"id": id, "status": "recording", "samples": req.samples, "period_s": req.period_s,
-            "expected_duration_s": req.samples as f64 * req.period_s, "step": req.step.as_ref().map(|s| json!({"axis": s.axis, "deg": s.deg, "at_s": s.at_s}))});
+        let info = RecordStatus {
+            id: id.clone(),
+            status: Progress::Recording,
+            samples: req.samples,
+            period_s: req.period_s,
+            expected_duration_s: req.samples as f64 * req.period_s,
+            step: req.step.clone(),
+        };
         let (cancel_tx, cancel_rx) = oneshot::channel();
         let (done_tx, done_rx) = watch::channel(());
         {
             let mut a = self.active.lock().expect("records");
             if let Some(a) = a.as_ref() {
-                let busy = a.info["id"].as_str().unwrap_or("");
+                let busy = &a.info.id;
                 return Err((
                     409,
                     format!("record {busy} is being taken (POST /api/v1/records/{busy}/cancel ends it)"),
@@ -327,15 +415,15 @@ impl Records {
     /// Cancel record `id` if it is the one being taken: nothing of it is
     /// stored, a step test's setpoint goes back to level. Answers once the
     /// slot is free.
-    pub async fn cancel(&self, id: &str) -> Result<Value, (u16, String)> {
+    pub async fn cancel(&self, id: &str) -> Result<(), (u16, String)> {
         let mut done = {
             let mut a = self.active.lock().expect("records");
             match a.as_mut() {
-                Some(a) if a.info["id"] == id => {
+                Some(a) if a.info.id == id => {
                     if let Some(c) = a.cancel.take() {
                         let _ = c.send(());
                     }
-                    a.info["status"] = json!("cancelling");
+                    a.info.status = Progress::Cancelling;
                     a.done.clone()
                 }
                 _ if self.path(id, "json").is_some() => {
@@ -347,7 +435,7 @@ impl Records {
         // The task stops at its next wake-up (a frame, a 20 ms tick): the
         // sender side closes when the slot is free.
         match tokio::time::timeout(Duration::from_secs(5), done.changed()).await {
-            Ok(_) => Ok(json!({ "cancelled": id })),
+            Ok(_) => Ok(()),
             Err(_) => Err((504, format!("record '{id}' was asked to stop and has not yet"))),
         }
     }
@@ -447,20 +535,7 @@ impl Records {
         if cancelled {
             return Err(Ended::Cancelled);
         }
-        let mut gaps = Vec::new();
-        let mut k = 0;
-        while k < samples.len() {
-            if samples[k].is_none() {
-                let from = k;
-                while k < samples.len() && samples[k].is_none() {
-                    k += 1;
-                }
-                gaps.push(json!({"from_index": from, "to_index": k - 1, "missing": k - from,
-                    "from_s": from as f64 * req.period_s, "to_s": (k - 1) as f64 * req.period_s}));
-            } else {
-                k += 1;
-            }
-        }
+        let gaps = gaps_of(&samples, req.period_s);
         let rows: Vec<RecordSample> = samples.into_iter().flatten().collect();
         if rows.is_empty() {
             return Err(Ended::Failed("no ATTITUDE arrived from the vehicle".into()));
@@ -469,9 +544,15 @@ impl Records {
             (Some(axis), Some(st)) => {
                 let m =
                     axis_metrics(&rows, axis, Some(Step { at_s: st.at_s, from_rad: 0.0, to_rad: st.deg.to_radians() }));
-                Some(json!({"axis": st.axis, "rise_time_s": m.rise_time_s, "overshoot_pct": m.overshoot_pct,
-                    "settling_time_s": m.settling_time_s, "steady_state_error_deg": m.steady_state_error_rad.to_degrees(),
-                    "rms_error_deg": m.rms_error_rad.to_degrees(), "peak_effort": null}))
+                Some(StepMetrics {
+                    axis: st.axis.clone(),
+                    rise_time_s: m.rise_time_s,
+                    overshoot_pct: m.overshoot_pct,
+                    settling_time_s: m.settling_time_s,
+                    steady_state_error_deg: m.steady_state_error_rad.to_degrees(),
+                    rms_error_deg: m.rms_error_rad.to_degrees(),
+                    peak_effort: None,
+                })
             }
             _ => None,
         };
@@ -480,28 +561,49 @@ impl Records {
             let ctrl = st
                 .param("CTRL_TYPE")
                 .map(|p| p.value as usize)
-                .and_then(|i| common::param::controller::NAMES.get(i).copied());
-            let gains: serde_json::Map<String, Value> = common::param::PARAMS
+                .and_then(|i| common::param::controller::NAMES.get(i).map(|n| n.to_string()));
+            let gains = common::param::PARAMS
                 .iter()
                 .filter(|p| ["control", "pole placement", "lqr", "pid", "estimator"].contains(&p.group))
-                .filter_map(|p| st.param(p.name).map(|e| (p.name.to_string(), json!(e.value))))
+                .filter_map(|p| st.param(p.name).map(|e| (p.name.to_string(), e.value)))
                 .collect();
             (ctrl, gains)
         };
-        let meta = json!({
-            "id": id, "created_unix": created, "created_utc": utc_stamp(created),
-            "airframe": self.airframe, "controller": controller, "gains": gains, "link": self.link,
-            "vehicle": {"system_id": sys, "component_id": comp},
-            "samples_requested": req.samples, "sample_count": rows.len(), "period_s": req.period_s,
-            "start_time_boot_ms": t0, "gaps": gaps, "sequence_gaps": link_loss.lost(), "frames_missed_by_station": missed_here,
-            "step": req.step.as_ref().map(|s| json!({"axis": s.axis, "deg": s.deg, "at_s": s.at_s})),
-            "metrics": metrics,
-            "columns": common::record::CSV_HEADER.split(',').collect::<Vec<_>>(),
-            "files": {"csv": format!("{id}.csv"), "json": format!("{id}.json"), "tlog": format!("{id}.tlog"),
-                "rrd": cfg!(feature = "rerun").then(|| format!("{id}.rrd"))},
-        });
+        let meta = RecordMeta {
+            id: id.to_string(),
+            created_unix: created,
+            created_utc: utc_stamp(created),
+            airframe: self.airframe.clone(),
+            controller,
+            gains,
+            link: self.link.clone(),
+            vehicle: VehicleIds { system_id: sys, component_id: comp },
+            samples_requested: req.samples,
+            sample_count: rows.len(),
+            period_s: req.period_s,
+            start_time_boot_ms: t0,
+            gaps,
+            sequence_gaps: link_loss.lost(),
+            frames_missed_by_station: missed_here,
+            step: req.step.clone(),
+            metrics,
+            columns: common::record::CSV_HEADER.split(',').map(str::to_string).collect(),
+            files: RecordFiles {
+                csv: format!("{id}.csv"),
+                json: format!("{id}.json"),
+                tlog: format!("{id}.tlog"),
+                rrd: cfg!(feature = "rerun").then(|| format!("{id}.rrd")),
+            },
+        };
+        Ok(self.store(&meta, rows, &tlog).await?)
+    }
+
+    /// Write the record's files (CSV, tlog, rrd, then the metadata last,
+    /// each atomically): a failure leaves none of them.
+    async fn store(&self, meta: &RecordMeta, rows: Vec<RecordSample>, tlog: &[u8]) -> Result<(), String> {
+        let id = &meta.id;
         #[cfg(feature = "rerun")]
-        let t0_s = t0.unwrap_or(0) as f64 / 1000.0;
+        let t0_s = meta.start_time_boot_ms.unwrap_or(0) as f64 / 1000.0;
         // Made again if it went away while the daemon ran.
         std::fs::create_dir_all(&self.dir)
             .map_err(|e| format!("cannot make the records directory {}: {e}", self.dir.display()))?;
@@ -509,9 +611,9 @@ impl Records {
         write_atomic(&csv_path, to_csv(&rows).as_bytes())
             .map_err(|e| format!("cannot write {}: {e}", csv_path.display()))?;
         let tlog_path = self.dir.join(format!("{id}.tlog"));
-        if let Err(e) = write_atomic(&tlog_path, &tlog) {
+        if let Err(e) = write_atomic(&tlog_path, tlog) {
             let _ = std::fs::remove_file(&csv_path);
-            return Err(format!("cannot write {}: {e}", tlog_path.display()).into());
+            return Err(format!("cannot write {}: {e}", tlog_path.display()));
         }
         #[cfg(feature = "rerun")]
         {
@@ -526,11 +628,11 @@ impl Records {
                 })?;
         }
         let json_path = self.dir.join(format!("{id}.json"));
-        if let Err(e) = write_atomic(&json_path, serde_json::to_string_pretty(&meta).expect("json").as_bytes()) {
+        if let Err(e) = write_atomic(&json_path, serde_json::to_string_pretty(meta).expect("json").as_bytes()) {
             for ext in ["csv", "tlog", "rrd"] {
                 let _ = std::fs::remove_file(self.dir.join(format!("{id}.{ext}")));
             }
-            return Err(format!("cannot write {}: {e}", json_path.display()).into());
+            return Err(format!("cannot write {}: {e}", json_path.display()));
         }
         // Stored: the viewer gets it as well, off the runtime (the SDK
         // blocks when its queue is full), and its trouble is no failure of
@@ -546,6 +648,30 @@ impl Records {
         }
         Ok(())
     }
+}
+
+/// The runs of grid points with no sample.
+fn gaps_of(samples: &[Option<RecordSample>], period_s: f64) -> Vec<Gap> {
+    let mut gaps = Vec::new();
+    let mut k = 0;
+    while k < samples.len() {
+        if samples[k].is_none() {
+            let from = k;
+            while k < samples.len() && samples[k].is_none() {
+                k += 1;
+            }
+            gaps.push(Gap {
+                from_index: from,
+                to_index: k - 1,
+                missing: k - from,
+                from_s: from as f64 * period_s,
+                to_s: (k - 1) as f64 * period_s,
+            });
+        } else {
+            k += 1;
+        }
+    }
+    gaps
 }
 
 fn sample(t: f64, a: &m::ATTITUDE_DATA, latest: &Latest) -> RecordSample {

@@ -185,16 +185,16 @@ async fn the_router_joins_the_vehicle_and_another_station_both_ways() {
 async fn parameters_change_on_the_vehicle_or_stay_with_the_reason() {
     let s = InProcess::start("params").await;
     let hub = &s.station.hub;
-    let e = vp::set(hub, "PP_OMEGA_N", &serde_json::json!(12.5)).await.unwrap();
+    let e = vp::set(hub, "PP_OMEGA_N", 12.5).await.unwrap();
     assert_eq!(e.value, 12.5);
     assert_eq!(s.param("PP_OMEGA_N"), 12.5, "the vehicle holds the new value");
     // Checked in the station: nothing is sent.
-    let bad = vp::set(hub, "PP_OMEGA_N", &serde_json::json!(1e9)).await;
+    let bad = vp::set(hub, "PP_OMEGA_N", 1e9).await;
     assert!(matches!(bad, Err(SetError::Invalid(_))), "{bad:?}");
     assert_eq!(s.param("PP_OMEGA_N"), 12.5);
     // Refused by the vehicle: the controller changes only while disarmed.
     s.arm().await;
-    match vp::set(hub, "CTRL_TYPE", &serde_json::json!(1)).await {
+    match vp::set(hub, "CTRL_TYPE", 1.0).await {
         Err(SetError::Rejected { current, refusal, reason }) => {
             assert_eq!(current, 0.0);
             assert_eq!(refusal, Some(Refusal::PermissionDenied));
@@ -254,7 +254,7 @@ async fn a_record_takes_1000_samples_at_10_ms_of_the_vehicle_clock() {
     let records = Records::new(s.dir.clone(), "in-process".into(), "quad-plus".into()).unwrap();
     let req: RecordRequest = serde_json::from_str("{}").unwrap();
     let info = records.start(s.station.hub.clone(), req).await.unwrap();
-    let id = info["id"].as_str().unwrap().to_string();
+    let id = info.id;
     let csv = s.dir.join(format!("{id}.csv"));
     for _ in 0..150 {
         if csv.exists() {

@@ -522,7 +522,9 @@ function wire() {
   $('arm').addEventListener('click', () => { if (confirm('Arm the vehicle?')) act('Arm', () => api('POST', '/arm')); });
   $('disarm').addEventListener('click', () => { if (confirm('Disarm the vehicle?')) act('Disarm', () => api('POST', '/disarm')); });
   $('takeoff').addEventListener('click', () => act('Climb & hover', async () => {
-    const hover = (ui.params.get('THR_HOVER') || {}).value || 0.2749;
+    // The vehicle's value, else the table's default (both from /api/v1/params).
+    const p = ui.params.get('THR_HOVER') || {};
+    const hover = p.value ?? p.default;
     ui.climbing = true;
     updateStepGate();
     try {

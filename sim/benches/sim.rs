@@ -19,12 +19,13 @@ fn main() {
     let af = Airframe::quad_plus();
     let mut ps = ParamSet::default();
     ps.set(param::CTRL_TYPE, param::controller::TVLQR as f32).unwrap();
+    let hover = ps.f32(param::THR_HOVER);
     let mut sim = Sim::new(af, PlantConfig::hovering(50.0), ps, VehicleConfig::default()).unwrap();
     sim.vehicle.core_mut().start_in_flight(
         0,
         Euler::default(),
         sim.plant.imu().gyro_bias_rad_s().map(|b| b as f32),
-        0.2749,
+        hover,
     );
     let mut enc = Encoder::default();
     let mut frame = [0u8; MAX_FRAME_LEN];

@@ -16,7 +16,7 @@ use mavlink::dialects::common as m;
 use mavlink::{MavlinkVersion, Message};
 use support::*;
 
-const HOVER: f32 = 0.2749;
+const HOVER: f32 = common::param::PARAMS[common::param::THR_HOVER.0].default;
 const SAMPLE_US: u64 = 10_000;
 
 fn heartbeats(b: &mut Bench) {

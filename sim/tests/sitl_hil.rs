@@ -115,7 +115,7 @@ fn hil_mode_steps_on_each_sensor_sample_and_answers_with_actuator_controls() {
     step(&mut got, Some(&arm));
     let hover = m::MavMessage::SET_ATTITUDE_TARGET(m::SET_ATTITUDE_TARGET_DATA {
         q: [1.0, 0.0, 0.0, 0.0],
-        thrust: 0.2749,
+        thrust: common::param::PARAMS[common::param::THR_HOVER.0].default,
         target_system: 1,
         target_component: 1,
         type_mask: m::AttitudeTargetTypemask::from_bits_truncate(7),

@@ -43,7 +43,7 @@ fn a_positive_roll_setpoint_rolls_the_vehicle_right_side_down() {
             param_type: m::MavParamType::MAV_PARAM_TYPE_INT32,
         }));
         b.take_off();
-        let thrust = 0.2749 / 10f32.to_radians().cos();
+        let thrust = PARAMS[param::THR_HOVER.0].default / 10f32.to_radians().cos();
         b.run(100, |b| b.send(&attitude_target(10.0, 0.0, thrust)));
         let roll = b.roll_true_deg();
         assert!((roll - 10.0).abs() < 1.0, "controller {ctrl}: roll {roll} deg after 1 s");
@@ -78,7 +78,7 @@ fn ground_station_loss_levels_descends_and_disarms() {
     let t = b.sim.vehicle.core().telemetry();
     assert!(t.failsafe.is_some());
     assert_eq!(t.setpoint.euler_rad[0], 0.0, "levelled");
-    assert!(t.setpoint.thrust < 0.2749, "descending");
+    assert!(t.setpoint.thrust < PARAMS[param::THR_HOVER.0].default, "descending");
     assert!(b.roll_true_deg().abs() < 1.0);
     b.run(1100, |_| {});
     assert!(!b.sim.vehicle.core().armed(), "disarmed after the descent time");

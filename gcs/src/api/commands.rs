@@ -110,7 +110,9 @@ pub async fn setpoint(State(st): State<AppState>, raw: Bytes) -> ApiResult<Json<
         }
     }
     match taken {
-        Some(t) => Ok(Json(json!({ "accepted": true, "attitude_target": AttitudeTarget::of(&t).json() }))),
+        Some(t) => Ok(Json(
+            json!({ "accepted": true, "attitude_target": super::shapes::attitude_target(&AttitudeTarget::of(&t)) }),
+        )),
         None => {
             Err(ApiError::new(StatusCode::GATEWAY_TIMEOUT, "the vehicle's ATTITUDE_TARGET did not show the setpoint"))
         }

@@ -10,6 +10,7 @@ pub mod commands;
 pub mod openapi;
 pub mod params;
 pub mod records;
+pub mod shapes;
 pub mod stream;
 pub mod telemetry;
 

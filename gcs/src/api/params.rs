@@ -43,6 +43,33 @@ pub async fn get(State(st): State<AppState>, Path(name): Path<String>) -> ApiRes
         .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("unknown parameter '{name}'")))
 }
 
+fn json_type(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}
+
+/// A JSON value as parameter `name`'s number (the name is looked up first:
+/// an unknown one is told as such whatever the value).
+fn number(name: &str, value: &Value) -> Result<f64, SetError> {
+    vp::lookup(name)?;
+    match value {
+        Value::Number(n) => n.as_f64().ok_or_else(|| SetError::WrongType("a number out of range".into())),
+        // JSON has no NaN or infinity; accept them spelled out so that they are refused by name.
+        Value::String(s)
+            if ["nan", "inf", "-inf", "infinity", "-infinity"].contains(&s.to_ascii_lowercase().as_str()) =>
+        {
+            Ok(s.parse::<f64>().unwrap_or(f64::NAN))
+        }
+        other => Err(SetError::WrongType(json_type(other).into())),
+    }
+}
+
 fn status_of(e: &SetError) -> StatusCode {
     match e {
         SetError::UnknownName(_) => StatusCode::NOT_FOUND,
@@ -65,7 +92,11 @@ pub async fn set(State(st): State<AppState>, Path(name): Path<String>, raw: Byte
         Err(e) => return e.into_response(),
     };
     let name = name.to_ascii_uppercase();
-    match vp::set(&st.hub, &name, &b.value).await {
+    let outcome = match number(&name, &b.value) {
+        Ok(v) => vp::set(&st.hub, &name, v).await,
+        Err(e) => Err(e),
+    };
+    match outcome {
         Ok(e) => Json(json!({ "name": name, "value": e.value, "confirmed": true })).into_response(),
         // The vehicle's refusal: its words, its kind and the value it kept.
         Err(e @ SetError::Rejected { current, refusal, .. }) => (
@@ -98,11 +129,27 @@ pub async fn import(State(st): State<AppState>, raw: Bytes) -> ApiResult<Json<Va
     let mut applied = Vec::new();
     let mut failed = Vec::new();
     for (name, value) in pairs {
-        match vp::set(&st.hub, &name, &json!(value)).await {
+        match vp::set(&st.hub, &name, value as f64).await {
             Ok(e) => applied.push(json!({"name": name, "value": e.value})),
             Err(e) => failed.push(json!({"name": name, "error": e.to_string()})),
         }
     }
     let status = if failed.is_empty() { "ok" } else { "partial" };
     Ok(Json(json!({ "status": status, "applied": applied, "failed": failed })))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use common::param::ParamError;
+
+    #[test]
+    fn json_values_are_numbers_or_refused_by_kind() {
+        assert_eq!(number("PP_OMEGA_N", &json!(12.0)), Ok(12.0));
+        assert_eq!(number("NOPE", &json!("x")).unwrap_err(), SetError::UnknownName("NOPE".into()));
+        assert_eq!(number("PP_OMEGA_N", &json!("12")).unwrap_err(), SetError::WrongType("a string".into()));
+        assert_eq!(number("PP_OMEGA_N", &json!(true)).unwrap_err(), SetError::WrongType("a boolean".into()));
+        let nan = number("PP_OMEGA_N", &json!("NaN")).unwrap();
+        assert_eq!(vp::validate("PP_OMEGA_N", nan).unwrap_err(), SetError::Invalid(ParamError::NotFinite));
+    }
 }

@@ -13,7 +13,7 @@ use serde_json::{Value, json};
 pub async fn start(State(st): State<AppState>, raw: Bytes) -> ApiResult<(StatusCode, Json<Value>)> {
     let req: RecordRequest = if raw.is_empty() { body(b"{}")? } else { body(&raw)? };
     match st.records.start(st.hub.clone(), req).await {
-        Ok(info) => Ok((StatusCode::ACCEPTED, Json(info))),
+        Ok(info) => Ok((StatusCode::ACCEPTED, Json(json!(info)))),
         Err(e) => Err(refused(e)),
     }
 }
@@ -25,7 +25,8 @@ fn refused((code, msg): (u16, String)) -> ApiError {
 /// `POST /records/{id}/cancel`: the record in progress, by its id (a stale
 /// page cannot cancel the next one).
 pub async fn cancel(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Json<Value>> {
-    st.records.cancel(&id).await.map(Json).map_err(refused)
+    st.records.cancel(&id).await.map_err(refused)?;
+    Ok(Json(json!({ "cancelled": id })))
 }
 
 pub async fn list(State(st): State<AppState>) -> Json<Value> {

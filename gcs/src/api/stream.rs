@@ -139,7 +139,7 @@ async fn ws_loop(
                 let mut queued = 0;
                 while let Some(got) = next.take() {
                     let message = match got {
-                        Ok(f) if wanted(&f, &filter) => Some(Message::Text(f.json().into())),
+                        Ok(f) if wanted(&f, &filter) => Some(Message::Text(super::shapes::stream_text(&f).into())),
                         Ok(_) => None,
                         Err(RecvError::Lagged(n)) => {
                             slot.lagged(n);
@@ -186,7 +186,7 @@ fn sse(
             loop {
                 match rx.recv().await {
                     Ok(f) if wanted(&f, &filter) => {
-                        let event = Event::default().event(f.name()).data(f.json());
+                        let event = Event::default().event(f.name()).data(super::shapes::stream_text(&f));
                         return Some((Ok(event), (rx, slot)));
                     }
                     Ok(_) => {}

@@ -60,7 +60,7 @@ fn summary(e: &MessageSummary) -> Value {
         "count": e.count,
         "rate_hz": (e.rate_hz * 100.0).round() / 100.0,
         "age_s": e.age.as_secs_f64(),
-        "latest": e.latest.message_json(),
+        "latest": super::shapes::message(&e.latest),
     })
 }
 
@@ -83,7 +83,9 @@ pub async fn attitude(State(st): State<AppState>) -> ApiResult<Json<Value>> {
         return Err(ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "no ATTITUDE received from the vehicle yet"));
     };
     let sp = target.as_ref().and_then(|f| match f.message() {
-        Some(m::MavMessage::ATTITUDE_TARGET(t)) => Some(crate::vehicle::setpoint::AttitudeTarget::of(t).json()),
+        Some(m::MavMessage::ATTITUDE_TARGET(t)) => {
+            Some(super::shapes::attitude_target(&crate::vehicle::setpoint::AttitudeTarget::of(t)))
+        }
         _ => None,
     });
     Ok(Json(json!({

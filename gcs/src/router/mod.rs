@@ -594,8 +594,9 @@ mod tests {
     fn a_frame_is_serialised_once_for_every_stream() {
         let hb = Arc::new(frame(1, m::MavMessage::HEARTBEAT(m::HEARTBEAT_DATA::default())));
         let (a, b) = (hb.clone(), hb.clone());
-        assert!(std::ptr::eq(a.json(), b.json()), "each stream made its own copy");
-        let v: serde_json::Value = serde_json::from_str(a.json()).unwrap();
+        let text = crate::api::shapes::stream_text;
+        assert!(std::ptr::eq(text(&a), text(&b)), "each stream made its own copy");
+        let v: serde_json::Value = serde_json::from_str(text(&a)).unwrap();
         assert_eq!((v["name"].as_str(), v["system_id"].as_u64()), (Some("HEARTBEAT"), Some(1)));
     }
 

@@ -5,7 +5,6 @@
 use super::{Hub, ParamEntry, VehicleState};
 use common::param::{PARAMS, ParamError, ParamMeta, ParamType, Refusal, find};
 use mavlink::dialects::common as m;
-use serde_json::{Value, json};
 use std::time::Duration;
 
 /// Why a change was not made.
@@ -46,34 +45,14 @@ impl std::fmt::Display for SetError {
 pub const ATTEMPTS: u32 = 3;
 pub const ATTEMPT_TIMEOUT: Duration = Duration::from_millis(1000);
 
-fn meta(name: &str) -> Result<&'static ParamMeta, SetError> {
+/// The table's entry for `name` (any case).
+pub fn lookup(name: &str) -> Result<&'static ParamMeta, SetError> {
     find(name).map(|id| &PARAMS[id.0]).ok_or_else(|| SetError::UnknownName(name.into()))
 }
 
-fn json_type(v: &Value) -> &'static str {
-    match v {
-        Value::Null => "null",
-        Value::Bool(_) => "a boolean",
-        Value::Number(_) => "a number",
-        Value::String(_) => "a string",
-        Value::Array(_) => "an array",
-        Value::Object(_) => "an object",
-    }
-}
-
 /// Check a value against the table without sending anything.
-pub fn validate(name: &str, value: &Value) -> Result<(&'static ParamMeta, f32), SetError> {
-    let meta = meta(name)?;
-    let v = match value {
-        Value::Number(n) => n.as_f64().ok_or_else(|| SetError::WrongType("a number out of range".into()))?,
-        // JSON has no NaN or infinity; accept them spelled out so that they are refused by name.
-        Value::String(s)
-            if ["nan", "inf", "-inf", "infinity", "-infinity"].contains(&s.to_ascii_lowercase().as_str()) =>
-        {
-            s.parse::<f64>().unwrap_or(f64::NAN)
-        }
-        other => return Err(SetError::WrongType(json_type(other).into())),
-    };
+pub fn validate(name: &str, v: f64) -> Result<(&'static ParamMeta, f32), SetError> {
+    let meta = lookup(name)?;
     if v.is_finite() && v.abs() > f32::MAX as f64 {
         return Err(SetError::Invalid(ParamError::OutOfRange { min: meta.min, max: meta.max }));
     }
@@ -89,7 +68,7 @@ fn mav_type(meta: &ParamMeta) -> m::MavParamType {
 }
 
 /// Set a parameter and wait for the vehicle to confirm it.
-pub async fn set(hub: &Hub, name: &str, value: &Value) -> Result<ParamEntry, SetError> {
+pub async fn set(hub: &Hub, name: &str, value: f64) -> Result<ParamEntry, SetError> {
     let (meta, v) = validate(name, value)?;
     let (sys, comp) = hub.vehicle_id().await.ok_or(SetError::NoVehicle)?;
     let ty = mav_type(meta);
@@ -201,7 +180,7 @@ pub fn parse_params_file(text: &str) -> Result<Vec<(String, f32)>, Vec<String>> 
         let (name, value) = (cols[2], cols[3]);
         match value.parse::<f64>() {
             Err(_) => errors.push(format!("line {}: {name}: '{value}' is not a number", n + 1)),
-            Ok(v) => match validate(name, &json!(v)) {
+            Ok(v) => match validate(name, v) {
                 Ok((meta, v)) => out.push((meta.name.to_string(), v)),
                 Err(e) => errors.push(format!("line {}: {name}: {e}", n + 1)),
             },
@@ -263,14 +242,12 @@ mod tests {
 
     #[test]
     fn values_are_checked_before_anything_is_sent() {
-        assert!(validate("PP_OMEGA_N", &json!(12.0)).is_ok());
-        assert_eq!(validate("NOPE", &json!(1)).unwrap_err(), SetError::UnknownName("NOPE".into()));
-        assert_eq!(validate("PP_OMEGA_N", &json!("12")).unwrap_err(), SetError::WrongType("a string".into()));
-        assert_eq!(validate("PP_OMEGA_N", &json!(true)).unwrap_err(), SetError::WrongType("a boolean".into()));
-        assert_eq!(validate("PP_OMEGA_N", &json!("NaN")).unwrap_err(), SetError::Invalid(ParamError::NotFinite));
-        assert!(matches!(validate("PP_OMEGA_N", &json!(1e300)), Err(SetError::Invalid(ParamError::OutOfRange { .. }))));
-        assert_eq!(validate("CTRL_TYPE", &json!(1.5)).unwrap_err(), SetError::Invalid(ParamError::NotAnInteger));
-        assert_eq!(validate("pp_zeta", &json!(0.7)).unwrap().0.name, "PP_ZETA");
+        assert!(validate("PP_OMEGA_N", 12.0).is_ok());
+        assert_eq!(validate("NOPE", 1.0).unwrap_err(), SetError::UnknownName("NOPE".into()));
+        assert_eq!(validate("PP_OMEGA_N", f64::NAN).unwrap_err(), SetError::Invalid(ParamError::NotFinite));
+        assert!(matches!(validate("PP_OMEGA_N", 1e300), Err(SetError::Invalid(ParamError::OutOfRange { .. }))));
+        assert_eq!(validate("CTRL_TYPE", 1.5).unwrap_err(), SetError::Invalid(ParamError::NotAnInteger));
+        assert_eq!(validate("pp_zeta", 0.7).unwrap().0.name, "PP_ZETA");
     }
 
     #[test]

@@ -69,14 +69,6 @@ impl AttitudeTarget {
             thrust: t.thrust as f64,
         }
     }
-
-    /// Degrees, as the API shows it.
-    pub fn json(&self) -> serde_json::Value {
-        let [r, p, y] = self.euler_rad.map(f64::to_degrees);
-        let [pr, qr, rr] = self.rate_frd_rad_s.map(f64::to_degrees);
-        serde_json::json!({"roll_deg": r, "pitch_deg": p, "yaw_deg": y, "thrust": self.thrust,
-            "roll_rate_deg_s": pr, "pitch_rate_deg_s": qr, "yaw_rate_deg_s": rr})
-    }
 }
 
 /// How often the held setpoint is sent (PX4 wants offboard setpoints at

@@ -12,7 +12,7 @@ use fc::hal::{ImuReading, RcFrame, SensorFault};
 use sim::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
 
 pub const DT_US: u64 = 10_000;
-pub const HOVER: f32 = 0.2749;
+pub const HOVER: f32 = common::param::PARAMS[common::param::THR_HOVER.0].default;
 /// What the IMU reads at rest, level, and in steady level flight.
 pub const LEVEL: ImuReading = ImuReading { gyro_frd_rad_s: [0.0; 3], accel_frd_m_s2: [0.0, 0.0, -9.80665] };
 
