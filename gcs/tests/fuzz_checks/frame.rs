@@ -14,7 +14,8 @@ pub fn check(data: &[u8]) {
         let frame = Frame::from_checked(&f);
         assert_eq!(frame.raw, f.raw, "the frame's bytes were changed");
         assert_eq!((frame.system_id, frame.message_id), (f.system_id, f.message_id));
-        let v: serde_json::Value = serde_json::from_str(gcs::api::shapes::stream_text(&frame)).expect("the stream JSON parses");
+        let v: serde_json::Value =
+            serde_json::from_str(gcs::api::shapes::stream_text(&frame)).expect("the stream JSON parses");
         assert_eq!(v["name"], frame.name());
         assert_eq!(v["id"], frame.message_id);
         let (sys, comp) = frame.target();
