@@ -254,14 +254,16 @@ params! {
     COM_OF_LOSS_T: Real32 = 1.0, [0.1, 60.0], "s", "failsafe", "Offboard setpoint loss failsafe delay: SET_ATTITUDE_TARGET and MANUAL_CONTROL time out after this even while heartbeats continue (PX4's COM_OF_LOSS_T).";
     COM_DISARM_PRFLT: Real32 = 10.0, [1.0, 60.0], "s", "commander", "Disarm when armed on the ground this long without taking off (PX4's COM_DISARM_PRFLT, ArduPilot's DISARM_DELAY).";
     COM_DISARM_LAND: Real32 = 2.0, [0.1, 20.0], "s", "commander", "Disarm when landed this long after a flight: thrust setpoint low and the IMU at rest under gravity (PX4's COM_DISARM_LAND).";
+    TVLQR_INIT: Int32 = 0.0, [0.0, 1.0], "", "lqr", "Where the time-varying LQR's Riccati recursion starts at each arming: 0 the steady-state (DARE) solution at hover; 1 the thesis's forward recursion from P0 = 0.1 I (the gain grows from small towards the DLQR's). Changes only while disarmed.";
 }
 
 /// Whether a parameter is locked while armed: what decides how the vehicle
 /// reacts to a fault or to the sticks (RC mapping and calibration, failsafe
-/// enables and timeouts, arming limits) and the controller type. Gains and
+/// enables and timeouts, arming limits), the controller type and where the
+/// TV-LQR starts. Gains and
 /// setpoint limits stay tunable in flight.
 pub fn locked_while_armed(id: ParamId) -> bool {
-    id == CTRL_TYPE || matches!(PARAMS[id.0].group, "rc" | "failsafe" | "commander")
+    id == CTRL_TYPE || id == TVLQR_INIT || matches!(PARAMS[id.0].group, "rc" | "failsafe" | "commander")
 }
 
 /// Usable RC stick travel each side of centre beyond the dead band [us].
@@ -501,6 +503,7 @@ mod tests {
         "COM_OF_LOSS_T",
         "COM_DISARM_PRFLT",
         "COM_DISARM_LAND",
+        "TVLQR_INIT",
     ];
 
     #[test]

@@ -52,6 +52,17 @@ pub struct FlyArgs {
     /// The sensor-noise and gust draw (default: the scenario's seed).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// tvlqr: where its Riccati recursion starts: dare (the steady-state
+    /// solution) or forward (the thesis's, from P0 = 0.1 I at the first sample).
+    #[arg(long, value_enum, default_value_t = TvlqrInit::Dare)]
+    pub tvlqr_init: TvlqrInit,
+}
+
+/// `--tvlqr-init`: the vehicle's TVLQR_INIT.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum TvlqrInit {
+    Dare,
+    Forward,
 }
 
 /// Result of one flight.
@@ -316,6 +327,12 @@ pub fn run(args: &FlyArgs) -> Result<String, String> {
     if args.integral {
         base.set(param::CTRL_INT_EN, 1.0).map_err(|e| e.to_string())?;
     }
+    if args.tvlqr_init == TvlqrInit::Forward {
+        if controller != "tvlqr" {
+            return Err(format!("--tvlqr-init forward is the tvlqr's; the controller is {controller}"));
+        }
+        base.set(param::TVLQR_INIT, 1.0).map_err(|e| e.to_string())?;
+    }
     let params = params_with(&args.params, base)?;
     let flight = fly(af, &scenario, params)?;
     if let Some(path) = &args.out {
@@ -331,6 +348,7 @@ pub fn run(args: &FlyArgs) -> Result<String, String> {
         let v = json!({
             "scenario": scenario.name,
             "controller": controller,
+            "tvlqr_init": (controller == "tvlqr").then_some(if args.tvlqr_init == TvlqrInit::Forward { "forward" } else { "dare" }),
             "integral": args.integral,
             "samples": flight.samples.len(),
             "sample_time_s": af.sample_time_s,

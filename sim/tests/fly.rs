@@ -116,3 +116,24 @@ fn quad_tilt_flies_document_001s_second_scenario_and_records_the_controller_inde
     assert_eq!(text.lines().count(), 1001);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_thesis_forward_tvlqr_rises_slower_and_pushes_less_than_the_dlqr() {
+    // The step at the first sample, as the thesis flies it: the forward
+    // recursion's gain starts small (P0 = 0.1 I) and grows to the DLQR's.
+    let mut s = Scenario::built_in("step-roll").unwrap();
+    s.step.as_mut().unwrap().at_s = 0.0;
+    let dlqr = fly(Airframe::quad_plus(), &s, params("lqr", false)).unwrap();
+    let mut ps = params("tvlqr", false);
+    let steady = fly(Airframe::quad_plus(), &s, ps.clone()).unwrap();
+    ps.set(param::TVLQR_INIT, 1.0).unwrap();
+    let forward = fly(Airframe::quad_plus(), &s, ps).unwrap();
+    let (d, st, f) = (dlqr.metrics[0], steady.metrics[0], forward.metrics[0]);
+    // From the DARE solution it is the DLQR (at hover the recursion stays there).
+    assert!((st.rise_time_s.unwrap() - d.rise_time_s.unwrap()).abs() < 0.02, "{st:?} vs {d:?}");
+    assert!(f.rise_time_s.unwrap() > d.rise_time_s.unwrap() + 0.05, "forward {f:?} vs DLQR {d:?}");
+    assert!(f.peak_effort < 0.8 * d.peak_effort, "forward {f:?} vs DLQR {d:?}");
+    // And it still gets there: the vehicle really rolled 10 degrees.
+    let last = forward.samples.last().unwrap();
+    assert!((last.true_attitude_rad[0].to_degrees() - 10.0).abs() < 1.0, "{last:?}");
+}

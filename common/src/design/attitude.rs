@@ -206,6 +206,20 @@ pub fn lqr_design<T: Real>(params: &AttitudeParams<T>, w: LqrWeights<T>) -> Resu
     Ok([design(Axis::Roll)?, design(Axis::Pitch)?, design(Axis::Yaw)?])
 }
 
+/// Where the time-varying LQR's Riccati recursion starts, at each arming.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TvStart {
+    /// The steady-state (DARE) solution at hover: the DLQR's gain from the
+    /// first sample, the recursion then following the rates.
+    Dare,
+    /// The thesis's recursion, forward from `P0 = 0.1 I` at the first
+    /// sample: the gain grows from small towards the DLQR's.
+    Forward,
+}
+
+/// The thesis's `P0` of the forward recursion, times the identity.
+pub const FORWARD_P0: f64 = 0.1;
+
 /// The time-varying LQR of document 000 done right (model.md correction 12):
 /// every sample, build `A(x_k)` from the measured rates, discretise it by
 /// ZOH, and take one Riccati step from the previous `P`. At hover it
@@ -217,6 +231,7 @@ pub struct TvLqr<T> {
     r: Mat<T, 3, 3>,
     p: Mat<T, 6, 6>,
     k: Mat<T, 3, 6>,
+    start: TvStart,
     /// Most Taylor terms of the per-sample ZOH (`|A Ts|` is ~0.01, so few suffice).
     series_terms: u32,
     /// 1/k for the series, computed once (a division costs ~130 instructions without an FPU).
@@ -228,11 +243,32 @@ const SERIES_MAX: usize = 8;
 impl<T: Real> TvLqr<T> {
     /// Start from the steady-state solution at hover.
     pub fn new(params: AttitudeParams<T>, w: LqrWeights<T>) -> Result<Self, DesignError> {
+        Self::starting(params, w, TvStart::Dare)
+    }
+
+    /// Start as `start` says (and so again at each [`TvLqr::restart`]).
+    pub fn starting(params: AttitudeParams<T>, w: LqrWeights<T>, start: TvStart) -> Result<Self, DesignError> {
         let (a, b) = params.coupled_model([T::ZERO; 3], T::ZERO);
         let (ad, bd) = zoh(&a, &b, params.sample_time_s)?;
         let sol = dlqr(&ad, &bd, &w.q6(), &w.r3())?;
         let recip = core::array::from_fn(|k| if k == 0 { T::ZERO } else { T::ONE / T::from_f64(k as f64) });
-        Ok(Self { params, q: w.q6(), r: w.r3(), p: sol.p, k: sol.k, series_terms: SERIES_MAX as u32, recip })
+        let (q, r, series_terms) = (w.q6(), w.r3(), SERIES_MAX as u32);
+        let mut s = Self { params, q, r, p: sol.p, k: sol.k, start, series_terms, recip };
+        s.restart();
+        Ok(s)
+    }
+
+    pub fn start(&self) -> TvStart {
+        self.start
+    }
+
+    /// A new flight (arming): the forward recursion starts again from
+    /// `P0`; from the DARE solution the recursion simply goes on (at rest
+    /// it is that solution).
+    pub fn restart(&mut self) {
+        if self.start == TvStart::Forward {
+            self.p = Mat::identity().scale(T::from_f64(FORWARD_P0));
+        }
     }
 
     /// Start from `P = Q` (the first step of the recursion), to watch it converge.
@@ -415,6 +451,28 @@ mod tests {
         assert!((steady.k()[(0, 0)] - per_axis[0].k_discrete[(0, 0)]).abs() < 1e-9);
         assert!((steady.k()[(0, 1)] - per_axis[0].k_discrete[(0, 1)]).abs() < 1e-9);
         assert!(steady.k()[(0, 2)].abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_forward_recursion_starts_small_and_grows_to_the_dlqr() {
+        let p = params();
+        let w = LqrWeights::thesis();
+        let steady = TvLqr::new(p, w).unwrap();
+        let mut tv = TvLqr::starting(p, w, TvStart::Forward).unwrap();
+        let first = *tv.update([0.0; 3], 0.0).unwrap();
+        // The thesis's first gain on roll, [angle, rate]: about [0.016, 3.16].
+        let (k_angle, k_rate) = (first[(0, 0)], first[(0, 1)]);
+        assert!((k_angle - 0.016).abs() < 0.004 && (k_rate - 3.16).abs() < 0.3, "{k_angle} {k_rate}");
+        let mut last = k_angle;
+        for _ in 0..3000 {
+            let k = tv.update([0.0; 3], 0.0).unwrap()[(0, 0)];
+            assert!(k >= last - 1e-12, "the angle gain grows monotonically");
+            last = k;
+        }
+        assert!((*tv.k() - *steady.k()).max_abs() < 1e-6 * steady.k().max_abs());
+        // Arming again starts from P0 again.
+        tv.restart();
+        assert!((tv.update([0.0; 3], 0.0).unwrap()[(0, 0)] - k_angle).abs() < 1e-12);
     }
 
     #[test]

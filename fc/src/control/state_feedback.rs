@@ -10,7 +10,7 @@
 
 use super::{AttitudeSetpoint, AttitudeState, ControlInputs, angle_error, axis_saturated};
 use common::design::DesignError;
-use common::design::attitude::{AttitudeParams, LqrWeights, TvLqr, lqr_design, pole_placement};
+use common::design::attitude::{AttitudeParams, LqrWeights, TvLqr, TvStart, lqr_design, pole_placement};
 use common::design::sylvester::SecondOrder;
 use common::matrix::Mat;
 use common::mixer::Saturation;
@@ -61,9 +61,9 @@ pub fn lqr_gains(params: &AttitudeParams<f32>, w: LqrWeights<f32>) -> Result<Gai
     Ok(Gains::PerAxis(d.map(|a| [a.k_discrete[(0, 0)], a.k_discrete[(0, 1)]])))
 }
 
-/// The time-varying LQR, started at its hover solution.
-pub fn tvlqr_gains(params: &AttitudeParams<f32>, w: LqrWeights<f32>) -> Result<Gains, DesignError> {
-    Ok(Gains::TimeVarying(TvLqr::new(*params, w)?))
+/// The time-varying LQR, its recursion started as `start` says at each arming.
+pub fn tvlqr_gains(params: &AttitudeParams<f32>, w: LqrWeights<f32>, start: TvStart) -> Result<Gains, DesignError> {
+    Ok(Gains::TimeVarying(TvLqr::starting(*params, w, start)?))
 }
 
 impl StateFeedback {
@@ -82,8 +82,12 @@ impl StateFeedback {
         }
     }
 
+    /// A new flight: the integrator empty, the TV-LQR's recursion at its start.
     pub fn reset(&mut self) {
         self.integrator = [0.0; 3];
+        if let Gains::TimeVarying(tv) = &mut self.gains {
+            tv.restart();
+        }
     }
 
     /// Keep another instance's integrator (new gains without a bump).
@@ -201,9 +205,30 @@ mod tests {
 
     #[test]
     fn time_varying_gain_starts_at_the_steady_state_dlqr() {
-        let tv = tvlqr_gains(&params(), LqrWeights::thesis()).unwrap();
+        let tv = tvlqr_gains(&params(), LqrWeights::thesis(), TvStart::Dare).unwrap();
         let Gains::PerAxis(k) = lqr_gains(&params(), LqrWeights::thesis()).unwrap() else { panic!() };
         let Gains::TimeVarying(t) = tv else { panic!() };
         assert!((t.k()[(0, 0)] - k[0][0]).abs() < 1e-3 * k[0][0]);
+    }
+
+    #[test]
+    fn the_forward_tvlqr_answers_a_roll_error_softly_at_each_arming() {
+        let sp = AttitudeSetpoint { euler_rad: [0.17, 0.0, 0.0], ..AttitudeSetpoint::default() };
+        let x = AttitudeState::default();
+        let (w, sat) = (LqrWeights::thesis(), Saturation::default());
+        let mut dlqr = StateFeedback::new(lqr_gains(&params(), w).unwrap(), IntegralAction::OFF);
+        let mut fwd = StateFeedback::new(tvlqr_gains(&params(), w, TvStart::Forward).unwrap(), IntegralAction::OFF);
+        let full = dlqr.step(&sp, &x, &sat, 0.01)[0];
+        let first = fwd.step(&sp, &x, &sat, 0.01)[0];
+        // The same direction (roll right), a small fraction of the push.
+        assert!(first > 0.0 && first < 0.1 * full, "forward {first} vs DLQR {full}");
+        for _ in 0..500 {
+            fwd.step(&sp, &x, &sat, 0.01);
+        }
+        let grown = fwd.step(&sp, &x, &sat, 0.01)[0];
+        assert!((grown - full).abs() < 0.02 * full, "grown to the DLQR's: {grown} vs {full}");
+        // Arming again starts the recursion again.
+        fwd.reset();
+        assert!((fwd.step(&sp, &x, &sat, 0.01)[0] - first).abs() < 1e-6);
     }
 }
