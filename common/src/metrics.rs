@@ -2,6 +2,11 @@
 //! overshoot, 2 % settling time, steady-state error and peak control effort,
 //! of the attitude the vehicle measured (its estimate, as in a real flight
 //! log); in simulation the estimation error is reported beside them.
+//!
+//! Crossings are read as a reader reads a plotted curve: a threshold is
+//! crossed where the line between two samples meets it, and the peak is the
+//! vertex of the parabola through the highest sample and its neighbours, so
+//! that a 10 ms record gives figures finer than its grid.
 
 use crate::record::RecordSample;
 
@@ -59,23 +64,20 @@ pub fn axis_metrics(samples: &[RecordSample], axis: usize, step: Option<Step>) -
     let steady = tail.iter().map(|s| err(s)).sum::<f64>() / tail.len().max(1) as f64;
     let rms = (after.iter().map(|s| err(s).powi(2)).sum::<f64>() / n as f64).sqrt();
     let max_abs = after.iter().map(|s| err(s).abs()).fold(0.0, f64::max);
-    let peak = samples.iter().map(|s| s.control[axis].abs()).filter(|v| v.is_finite()).fold(0.0, f64::max);
+    let peak_effort = samples.iter().map(|s| s.control[axis].abs()).filter(|v| v.is_finite()).fold(0.0, f64::max);
     let (mut rise, mut overshoot) = (None, None);
     let settling = match step {
         Some(st) if (st.to_rad - st.from_rad).abs() > 1e-9 => {
             let span = st.to_rad - st.from_rad;
             let frac = |s: &RecordSample| (s.attitude_rad[axis] - st.from_rad) / span;
-            let t10 = after.iter().find(|s| frac(s) >= 0.1).map(|s| s.time_s);
-            let t90 = after.iter().find(|s| frac(s) >= 0.9).map(|s| s.time_s);
-            if let (Some(a), Some(b)) = (t10, t90) {
+            if let (Some(a), Some(b)) = (crossing(&after, frac, 0.1), crossing(&after, frac, 0.9)) {
                 rise = Some(b - a);
             }
-            let peak_frac = after.iter().map(|s| frac(s)).fold(f64::NEG_INFINITY, f64::max);
-            overshoot = Some(((peak_frac - 1.0) * 100.0).max(0.0));
+            overshoot = peak(&after, frac).map(|p| ((p - 1.0) * 100.0).max(0.0));
             let band = 0.02 * span.abs();
-            settle_time(&after, |s| (s.attitude_rad[axis] - st.to_rad).abs() > band, t0)
+            settle_time(&after, |s| (s.attitude_rad[axis] - st.to_rad).abs() - band, t0)
         }
-        _ => settle_time(&after, |s| err(s).abs() > NO_STEP_BAND_RAD, t0),
+        _ => settle_time(&after, |s| err(s).abs() - NO_STEP_BAND_RAD, t0),
     };
     AxisMetrics {
         rise_time_s: rise,
@@ -84,16 +86,52 @@ pub fn axis_metrics(samples: &[RecordSample], axis: usize, step: Option<Step>) -
         steady_state_error_rad: steady,
         rms_error_rad: rms,
         max_abs_error_rad: max_abs,
-        peak_effort: peak,
+        peak_effort,
     }
 }
 
-/// Time from `t0` until the last sample outside the band; `None` if the
-/// record ends outside it.
-fn settle_time(after: &[&RecordSample], outside: impl Fn(&RecordSample) -> bool, t0: f64) -> Option<f64> {
-    match after.iter().rposition(|s| outside(s)) {
+/// When `f` first reaches `level`, on the line between the two samples
+/// around it; `None` if it never does.
+fn crossing(after: &[&RecordSample], f: impl Fn(&RecordSample) -> f64, level: f64) -> Option<f64> {
+    let i = after.iter().position(|s| f(s) >= level)?;
+    if i == 0 {
+        return Some(after[0].time_s);
+    }
+    let (a, b) = (after[i - 1], after[i]);
+    let (fa, fb) = (f(a), f(b));
+    Some(a.time_s + (level - fa) / (fb - fa) * (b.time_s - a.time_s))
+}
+
+/// The largest value of `f`: at the highest sample, moved to the vertex of
+/// the parabola through it and its neighbours when it is a strict maximum
+/// between two (equally spaced) samples.
+fn peak(after: &[&RecordSample], f: impl Fn(&RecordSample) -> f64) -> Option<f64> {
+    let v: Vec<f64> = after.iter().map(|s| f(s)).collect();
+    let (j, &y1) = v.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
+    if j == 0 || j + 1 == v.len() {
+        return Some(y1);
+    }
+    let (y0, y2) = (v[j - 1], v[j + 1]);
+    let curvature = y0 - 2.0 * y1 + y2;
+    if curvature >= 0.0 {
+        return Some(y1);
+    }
+    let offset = 0.5 * (y0 - y2) / curvature;
+    Some(y1 - 0.25 * (y0 - y2) * offset)
+}
+
+/// Time from `t0` until the response last enters its band for good, where
+/// `outside` (how far outside the band, > 0 outside) meets zero between the
+/// last sample outside and the next; `None` if the record ends outside it.
+fn settle_time(after: &[&RecordSample], outside: impl Fn(&RecordSample) -> f64, t0: f64) -> Option<f64> {
+    match after.iter().rposition(|s| outside(s) > 0.0) {
         None => Some(0.0),
-        Some(i) if i + 1 < after.len() => Some(after[i + 1].time_s - t0),
+        Some(i) if i + 1 < after.len() => {
+            let (a, b) = (after[i], after[i + 1]);
+            let (da, db) = (outside(a), outside(b));
+            let t = a.time_s + da / (da - db) * (b.time_s - a.time_s);
+            Some(t - t0)
+        }
         Some(_) => None,
     }
 }
@@ -140,5 +178,47 @@ mod tests {
         let m = axis_metrics(&r, 0, Some(Step { at_s: 0.0, from_rad: 0.0, to_rad: 1.0 }));
         assert_eq!((m.rise_time_s, m.settling_time_s), (None, None));
         assert!((m.steady_state_error_rad + 0.5).abs() < 1e-3);
+    }
+
+    #[test]
+    fn crossings_are_read_between_samples_as_on_a_plotted_curve() {
+        // A ramp to 1 over 1 s, sampled every 0.1 s, then held: 10 % at
+        // 0.1 s, 90 % at 0.9 s whatever the grid; a grid shifted by 0.05 s
+        // must give the same rise.
+        let ramp = |shift: f64| -> Vec<RecordSample> {
+            (0..40)
+                .map(|k| {
+                    let t = k as f64 * 0.1 + shift;
+                    let mut s = RecordSample { time_s: t, ..RecordSample::default() };
+                    s.setpoint_rad[0] = 1.0;
+                    s.attitude_rad[0] = t.min(1.0);
+                    s
+                })
+                .collect()
+        };
+        let step = Some(Step { at_s: 0.0, from_rad: 0.0, to_rad: 1.0 });
+        for shift in [0.0, 0.05] {
+            let m = axis_metrics(&ramp(shift), 0, step);
+            assert!((m.rise_time_s.unwrap() - 0.8).abs() < 1e-9, "shift {shift}: {m:?}");
+            // From above, down a line into the 2 % band at 1.3 s, then held at the reference.
+            let mut down = ramp(shift);
+            for s in &mut down {
+                s.attitude_rad[0] = 1.0 + 0.1 * (1.5 - s.time_s).max(0.0);
+            }
+            let m = axis_metrics(&down, 0, step);
+            assert!((m.settling_time_s.unwrap() - 1.3).abs() < 1e-9, "shift {shift}: {m:?}");
+        }
+        // The peak of a sampled parabola is its vertex, between samples.
+        let hump: Vec<RecordSample> = (0..21)
+            .map(|k| {
+                let t = k as f64 * 0.1;
+                let mut s = RecordSample { time_s: t, ..RecordSample::default() };
+                s.setpoint_rad[0] = 1.0;
+                s.attitude_rad[0] = 1.1 - (t - 1.03) * (t - 1.03);
+                s
+            })
+            .collect();
+        let m = axis_metrics(&hump, 0, step);
+        assert!((m.overshoot_pct.unwrap() - 10.0).abs() < 1e-6, "{m:?}");
     }
 }

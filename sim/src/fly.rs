@@ -56,6 +56,18 @@ pub struct FlyArgs {
     /// solution) or forward (the thesis's, from P0 = 0.1 I at the first sample).
     #[arg(long, value_enum, default_value_t = TvlqrInit::Dare)]
     pub tvlqr_init: TvlqrInit,
+    /// full: motor lag, rotor limits, the MPU-6050 and the estimator; ideal:
+    /// the documents' own simulation (the true state fed back, torques as
+    /// commanded, RK4 at 1 ms: `sim::ideal`).
+    #[arg(long, value_enum, default_value_t = PlantKind::Full)]
+    pub plant: PlantKind,
+}
+
+/// `--plant`: which plant the flight is flown on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlantKind {
+    Full,
+    Ideal,
 }
 
 /// `--tvlqr-init`: the vehicle's TVLQR_INIT.
@@ -236,6 +248,9 @@ fn run_tilt(args: &FlyArgs) -> Result<String, String> {
     use super::fly_tilt::{SCENARIOS, fly as fly_tilt, from_built_in, gain_table_for, to_csv};
     use super::scenario::BUILT_IN;
     use fc::control::scheduled::Switching;
+    if args.plant != PlantKind::Full {
+        return Err("--plant ideal is the thesis's simulation of the \"+\" quad; quad-tilt flies its full plant".into());
+    }
     if let Some(text) = run_mpc(args)? {
         return Ok(text);
     }
@@ -334,7 +349,11 @@ pub fn run(args: &FlyArgs) -> Result<String, String> {
         base.set(param::TVLQR_INIT, 1.0).map_err(|e| e.to_string())?;
     }
     let params = params_with(&args.params, base)?;
-    let flight = fly(af, &scenario, params)?;
+    let flight = match args.plant {
+        PlantKind::Full => fly(af, &scenario, params)?,
+        PlantKind::Ideal => super::ideal::fly(&af, &scenario, &params)?,
+    };
+    let plant = if args.plant == PlantKind::Ideal { "ideal" } else { "full" };
     if let Some(path) = &args.out {
         write_atomic(path, common::record::to_csv(&flight.samples))?;
     }
@@ -347,6 +366,7 @@ pub fn run(args: &FlyArgs) -> Result<String, String> {
             .collect();
         let v = json!({
             "scenario": scenario.name,
+            "plant": plant,
             "controller": controller,
             "tvlqr_init": (controller == "tvlqr").then_some(if args.tvlqr_init == TvlqrInit::Forward { "forward" } else { "dare" }),
             "integral": args.integral,
@@ -359,7 +379,7 @@ pub fn run(args: &FlyArgs) -> Result<String, String> {
     let opt =
         |v: Option<f64>, k: f64, w: usize| v.map(|x| format!("{:>w$.3}", x * k)).unwrap_or(format!("{:>w$}", "-"));
     let mut s = format!(
-        "scenario {}, controller {}{}, {} samples at {} s\naxis    rise_s  overshoot_%  settling_s  ss_error_deg  rms_deg  max_deg  peak_effort  est_err_rms_deg\n",
+        "scenario {}, controller {}{}, {plant} plant, {} samples at {} s\naxis    rise_s  overshoot_%  settling_s  ss_error_deg  rms_deg  max_deg  peak_effort  est_err_rms_deg\n",
         scenario.name,
         controller,
         if args.integral { " + integral" } else { "" },

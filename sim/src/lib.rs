@@ -18,6 +18,7 @@ pub mod design_tilt;
 pub mod fly;
 pub mod fly_tilt;
 pub mod hil_plant;
+pub mod ideal;
 pub mod mpc;
 pub mod run;
 pub mod scenario;

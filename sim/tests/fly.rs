@@ -137,3 +137,21 @@ fn the_thesis_forward_tvlqr_rises_slower_and_pushes_less_than_the_dlqr() {
     let last = forward.samples.last().unwrap();
     assert!((last.true_attitude_rad[0].to_degrees() - 10.0).abs() < 1.0, "{last:?}");
 }
+
+#[test]
+fn on_the_ideal_plant_pole_placement_overshoots_as_its_damping_says() {
+    // The thesis's own simulation: true state, torques as commanded, the step at 0 s.
+    let mut s = Scenario::built_in("step-roll").unwrap();
+    s.step.as_mut().unwrap().at_s = 0.0;
+    let ideal = sim::ideal::fly(&Airframe::quad_plus(), &s, &params("pole-placement", false)).unwrap();
+    let m = ideal.metrics[0];
+    let zeta: f64 = 0.8;
+    let textbook = 100.0 * (-zeta * core::f64::consts::PI / (1.0 - zeta * zeta).sqrt()).exp();
+    assert!((m.overshoot_pct.unwrap() - textbook).abs() < 0.1, "{m:?} vs {textbook:.3} %");
+    // omega_n = 10: rise 10-90 % about 0.24 s, 2 % settling under 4 / (zeta omega_n) = 0.5 s.
+    assert!((m.rise_time_s.unwrap() - 0.24).abs() < 0.02 && m.settling_time_s.unwrap() < 0.5, "{m:?}");
+    // The roll went right to 10 degrees and the other axes never moved.
+    let last = ideal.samples.last().unwrap();
+    assert!((last.attitude_rad[0].to_degrees() - 10.0).abs() < 1e-3);
+    assert!(ideal.metrics[1].max_abs_error_rad < 1e-9 && ideal.metrics[2].max_abs_error_rad < 1e-9);
+}

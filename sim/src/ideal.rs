@@ -1,0 +1,165 @@
+//! The documents' own simulation (`fc-sitl fly --plant ideal`): the
+//! vehicle's law fed the true state (the thesis's state: the Euler angles
+//! and their exact rates), its torques applied as commanded (no motor lag,
+//! no rotor limits), no sensor and no estimator; the rigid body integrated
+//! by RK4 at 1 ms with the input held over each 10 ms sample. Laid beside the
+//! documents' figures, it shows what the design alone does; the full plant
+//! (`--plant full`) shows what a vehicle adds to it.
+
+use super::fly::Flight;
+use super::scenario::Scenario;
+use common::airframe::Airframe;
+use common::design::attitude::AttitudeParams;
+use common::metrics::{Step, axis_metrics};
+use common::mixer::Saturation;
+use common::param::{self, ParamSet};
+use common::record::RecordSample;
+use fc::control::pid::CascadedPid;
+use fc::control::state_feedback::StateFeedback;
+use fc::control::{AttitudeSetpoint, AttitudeState, ControlInputs};
+use fc::params::{PlusLaw, plus_law};
+
+/// Integration steps per control sample (1 ms at the thesis's 10 ms).
+pub const SUBSTEPS: usize = 10;
+
+const DEG: f64 = core::f64::consts::PI / 180.0;
+
+/// The thesis's state: roll, pitch, yaw and the body rates p, q, r (FRD/NED).
+type State = [f64; 6];
+
+/// Euler-angle rates from body rates (Z-Y-X).
+pub fn euler_rates(s: &State) -> [f64; 3] {
+    let ([phi, theta], [p, q, r]) = ([s[0], s[1]], [s[3], s[4], s[5]]);
+    let (sf, cf, ct, tt) = (phi.sin(), phi.cos(), theta.cos(), theta.tan());
+    [p + (sf * q + cf * r) * tt, cf * q - sf * r, (sf * q + cf * r) / ct]
+}
+
+/// The rigid body's state derivative under body torque `tau_frd_n_m`
+/// (Euler's equations, the Euler-angle kinematics).
+fn derivative(s: &State, inertia: [f64; 3], tau_frd_n_m: [f64; 3]) -> State {
+    let [ix, iy, iz] = inertia;
+    let [p, q, r] = [s[3], s[4], s[5]];
+    let [dphi, dtheta, dpsi] = euler_rates(s);
+    [
+        dphi,
+        dtheta,
+        dpsi,
+        (tau_frd_n_m[0] + (iy - iz) * q * r) / ix,
+        (tau_frd_n_m[1] + (iz - ix) * p * r) / iy,
+        (tau_frd_n_m[2] + (ix - iy) * p * q) / iz,
+    ]
+}
+
+/// One RK4 step of `h` seconds.
+fn rk4(s: &State, h: f64, inertia: [f64; 3], tau: [f64; 3]) -> State {
+    let add = |a: &State, b: &State, k: f64| -> State { core::array::from_fn(|i| a[i] + k * b[i]) };
+    let k1 = derivative(s, inertia, tau);
+    let k2 = derivative(&add(s, &k1, h / 2.0), inertia, tau);
+    let k3 = derivative(&add(s, &k2, h / 2.0), inertia, tau);
+    let k4 = derivative(&add(s, &k3, h), inertia, tau);
+    core::array::from_fn(|i| s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]))
+}
+
+/// The law `params` selects, as the vehicle designs it.
+enum Law {
+    StateFeedback(Box<StateFeedback>),
+    Pid(CascadedPid),
+}
+
+impl Law {
+    fn step(&mut self, sp: &AttitudeSetpoint, x: &AttitudeState, dt: f32) -> ControlInputs {
+        let free = Saturation::default();
+        match self {
+            Law::StateFeedback(c) => c.step(sp, x, &free, dt),
+            Law::Pid(c) => c.step(sp, x, &free, dt),
+        }
+    }
+}
+
+/// Fly `scenario` on the ideal plant of airframe `af` with its law designed
+/// from `params` (the scenario's disturbances, gusts and sensor noise do
+/// not apply: there is no sensor, and the documents' simulations have none).
+pub fn fly(af: &Airframe, scenario: &Scenario, params: &ParamSet) -> Result<Flight, String> {
+    scenario.validate()?;
+    let ap = AttitudeParams::<f32>::from_airframe(af);
+    let mut law = match plus_law(params, &ap).map_err(|e| format!("the law does not design: {e}"))? {
+        PlusLaw::StateFeedback(gains, integral) => Law::StateFeedback(Box::new(StateFeedback::new(gains, integral))),
+        PlusLaw::Pid(config) => Law::Pid(CascadedPid::new(config)),
+    };
+    let init = scenario.initial_attitude_deg.map(|d| d * DEG);
+    let mut s: State = [init[0], init[1], init[2], 0.0, 0.0, 0.0];
+    let step_axis = scenario.step_axis()?;
+    let (dt, hover) = (af.sample_time_s, params.f32(param::THR_HOVER) as f64);
+    let torque_arm = [af.arm_length_m, af.arm_length_m, 1.0];
+    let mut samples = Vec::with_capacity(scenario.samples);
+    for k in 0..scenario.samples {
+        let t = k as f64 * dt;
+        let mut euler = [0.0f32; 3];
+        if let (Some(axis), Some(st)) = (step_axis, &scenario.step)
+            && t >= st.at_s
+        {
+            euler[axis] = (st.deg * DEG) as f32;
+        }
+        let sp = AttitudeSetpoint { euler_rad: euler, rate_frd_rad_s: [0.0; 3], thrust: hover as f32 };
+        let rates = euler_rates(&s);
+        let x = AttitudeState {
+            euler_rad: [s[0], s[1], s[2]].map(|v| v as f32),
+            rate_frd_rad_s: rates.map(|v| v as f32),
+            rotor_momentum_z: 0.0,
+        };
+        let u = law.step(&sp, &x, dt as f32);
+        samples.push(RecordSample {
+            time_s: t,
+            setpoint_rad: euler.map(|v| v as f64),
+            attitude_rad: [s[0], s[1], s[2]],
+            rate_setpoint_frd_rad_s: [0.0; 3],
+            rate_frd_rad_s: rates,
+            control: u.map(|v| v as f64),
+            thrust: hover,
+            esc_pulse_us: [f64::NAN; 4],
+            true_attitude_rad: [s[0], s[1], s[2]],
+        });
+        let tau: [f64; 3] = core::array::from_fn(|i| torque_arm[i] * u[i] as f64);
+        for _ in 0..SUBSTEPS {
+            s = rk4(&s, dt / SUBSTEPS as f64, af.inertia_kg_m2, tau);
+        }
+        if !s.iter().all(|v| v.is_finite()) {
+            return Err(format!("the ideal flight diverged at {t:.2} s"));
+        }
+    }
+    let metrics = core::array::from_fn(|axis| {
+        let step = match (step_axis, &scenario.step) {
+            (Some(a), Some(st)) if a == axis => Some(Step { at_s: st.at_s, from_rad: 0.0, to_rad: st.deg * DEG }),
+            _ if init[axis] != 0.0 => Some(Step { at_s: 0.0, from_rad: init[axis], to_rad: 0.0 }),
+            _ => None,
+        };
+        axis_metrics(&samples, axis, step)
+    });
+    // The state is the truth: no estimation error.
+    Ok(Flight { samples, metrics, estimation_error: [(0.0, 0.0); 3] })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_free_body_keeps_its_momentum_and_rk4_its_energy() {
+        let inertia = [0.02, 0.03, 0.05];
+        let mut s: State = [0.0, 0.0, 0.0, 0.3, 2.0, 0.1];
+        let energy = |s: &State| (0..3).map(|i| inertia[i] * s[3 + i] * s[3 + i]).sum::<f64>();
+        let e0 = energy(&s);
+        for _ in 0..5000 {
+            s = rk4(&s, 0.001, inertia, [0.0; 3]);
+        }
+        assert!((energy(&s) - e0).abs() < 1e-9 * e0, "{} vs {e0}", energy(&s));
+    }
+
+    #[test]
+    fn euler_rates_are_body_rates_when_level_and_pitch_rate_tilts_into_yaw_when_rolled() {
+        assert_eq!(euler_rates(&[0.0, 0.0, 0.0, 0.1, 0.2, 0.3]), [0.1, 0.2, 0.3]);
+        // Rolled 90 deg right, a body pitch rate turns the heading.
+        let r = euler_rates(&[core::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0, 1.0, 0.0]);
+        assert!(r[1].abs() < 1e-12 && (r[2] - 1.0).abs() < 1e-12, "{r:?}");
+    }
+}
