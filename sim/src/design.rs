@@ -2,6 +2,7 @@
 
 use common::airframe::{Airframe, AirframeKind};
 use common::design::attitude::{AttitudeParams, Axis, AxisDesign, LqrWeights, TvLqr, lqr_design, pole_placement};
+use common::design::margins::{Margins, margins};
 use common::design::predict::{AxisPlant, Law, StepMetrics, step_metrics, step_response};
 use common::design::sylvester::SecondOrder;
 use common::design::{Complex, eig2};
@@ -77,15 +78,49 @@ pub const PREDICTED_STEP_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
 /// The predicted 10 deg step of one axis under gains `k`, on the design
 /// model with the airframe's motor lag (see [`common::design::predict`]).
 pub fn predicted_step(af: &Airframe, axis: usize, k: [f64; 2]) -> Result<StepMetrics, String> {
+    let y = step_response(
+        axis_plant(af, axis),
+        Law::StateFeedback { k },
+        PREDICTED_STEP_RAD,
+        (3.0 / af.sample_time_s) as usize,
+    )
+    .map_err(|e| format!("predicted step: {e}"))?;
+    Ok(step_metrics(&y, af.sample_time_s, PREDICTED_STEP_RAD))
+}
+
+/// One axis of `af` as the designs and their analyses see it.
+fn axis_plant(af: &Airframe, axis: usize) -> AxisPlant {
     let ap = AttitudeParams::<f64>::from_airframe(af);
-    let plant = AxisPlant {
+    AxisPlant {
         input_gain: ap.input_gain(Axis::ALL[axis]),
         sample_time_s: af.sample_time_s,
         motor_lag_s: af.motor_time_constant_s,
-    };
-    let y = step_response(plant, Law::StateFeedback { k }, PREDICTED_STEP_RAD, (3.0 / af.sample_time_s) as usize)
-        .map_err(|e| format!("predicted step: {e}"))?;
-    Ok(step_metrics(&y, af.sample_time_s, PREDICTED_STEP_RAD))
+    }
+}
+
+/// The margins of one axis's loop under gains `k`, with the airframe's
+/// motor lag and one sample of computation delay.
+pub fn axis_margins(af: &Airframe, axis: usize, k: [f64; 2]) -> Result<Margins, String> {
+    margins(axis_plant(af, axis), k).map_err(|e| format!("margins: {e}"))
+}
+
+fn margins_json(m: &Margins) -> Value {
+    json!({"gain_margin_db": m.gain_margin_db, "phase_crossover_rad_s": m.phase_crossover_rad_s,
+        "phase_margin_deg": m.phase_margin_deg, "gain_crossover_rad_s": m.gain_crossover_rad_s,
+        "delay_margin_s": m.delay_margin_s,
+        "includes": "motor lag and one sample of computation delay"})
+}
+
+fn margins_text(m: &Margins) -> String {
+    let f = |v: Option<f64>, unit: &str, k: f64| v.map_or("none".into(), |v| format!("{:.1}{unit}", v * k));
+    format!(
+        "       margins (motor lag, one sample of delay): gain {} at {}, phase {} at {}, delay {}\n",
+        f(m.gain_margin_db, " dB", 1.0),
+        f(m.phase_crossover_rad_s, " rad/s", 1.0),
+        f(m.phase_margin_deg, " deg", 1.0),
+        f(m.gain_crossover_rad_s, " rad/s", 1.0),
+        f(m.delay_margin_s, " ms", 1e3),
+    )
 }
 
 pub(crate) fn prediction_json(m: &StepMetrics) -> Value {
@@ -102,9 +137,10 @@ fn prediction_text(m: &StepMetrics) -> String {
     )
 }
 
-fn axis_json(d: &AxisDesign<f64>, predicted: &StepMetrics) -> Value {
+fn axis_json(d: &AxisDesign<f64>, (predicted, margins): &(StepMetrics, Margins)) -> Value {
     let mut v = json!({
         "predicted_step": prediction_json(predicted),
+        "margins": margins_json(margins),
         "axis": d.axis.name(),
         "k_continuous": mat_json(&d.k_continuous),
         "k_discrete": mat_json(&d.k_discrete),
@@ -118,7 +154,7 @@ fn axis_json(d: &AxisDesign<f64>, predicted: &StepMetrics) -> Value {
     v
 }
 
-fn axis_text(d: &AxisDesign<f64>, predicted: &StepMetrics) -> String {
+fn axis_text(d: &AxisDesign<f64>, (predicted, margins): &(StepMetrics, Margins)) -> String {
     let mut s = format!(
         "{:<5}  K continuous = [{:.4} {:.4}]   poles s: {}, {}\n       K discrete   = [{:.4} {:.4}]   poles z: {}, {} (|z| = {:.4})\n",
         d.axis.name(),
@@ -145,11 +181,17 @@ fn axis_text(d: &AxisDesign<f64>, predicted: &StepMetrics) -> String {
             pd[(1, 1)]
         );
     }
-    s + &prediction_text(predicted)
+    s + &prediction_text(predicted) + &margins_text(margins)
 }
 
-fn predictions(af: &Airframe, axes: &[AxisDesign<f64>; 3]) -> Result<Vec<StepMetrics>, String> {
-    (0..3).map(|i| predicted_step(af, i, [axes[i].k_discrete[(0, 0)], axes[i].k_discrete[(0, 1)]])).collect()
+/// Each axis's predicted step and margins.
+fn predictions(af: &Airframe, axes: &[AxisDesign<f64>; 3]) -> Result<Vec<(StepMetrics, Margins)>, String> {
+    (0..3)
+        .map(|i| {
+            let k = [axes[i].k_discrete[(0, 0)], axes[i].k_discrete[(0, 1)]];
+            Ok((predicted_step(af, i, k)?, axis_margins(af, i, k)?))
+        })
+        .collect()
 }
 
 /// Run the subcommand; returns the text to print or an error message.
@@ -235,9 +277,12 @@ pub fn run(args: &DesignArgs) -> Result<String, String> {
                     fmt_pole(&z[0]),
                     fmt_pole(&z[1])
                 );
-                let predicted = predicted_step(&af, i, [k[(i, 2 * i)], k[(i, 2 * i + 1)]])?;
+                let ki = [k[(i, 2 * i)], k[(i, 2 * i + 1)]];
+                let (predicted, margins) = (predicted_step(&af, i, ki)?, axis_margins(&af, i, ki)?);
                 text += &prediction_text(&predicted);
-                axes.push(json!({"axis": name, "k_discrete": [k[(i, 2 * i)], k[(i, 2 * i + 1)]], "poles_discrete": poles_json(&z), "predicted_step": prediction_json(&predicted)}));
+                text += &margins_text(&margins);
+                axes.push(json!({"axis": name, "k_discrete": ki, "poles_discrete": poles_json(&z),
+                    "predicted_step": prediction_json(&predicted), "margins": margins_json(&margins)}));
             }
             out_json["axes"] = json!(axes);
             text += "K (3x6):\n";

@@ -110,3 +110,26 @@ fn quad_tilt_prints_the_nine_equilibria_of_table_1_and_their_lqr_gains() {
     assert!(!design(&["--airframe", "quad-plus", "--controller", "scheduled-lqr"]).status.success());
     assert!(!design(&["--airframe", "quad-tilt", "--controller", "lqr"]).status.success());
 }
+
+#[test]
+fn every_design_prints_its_margins_and_a_faster_loop_has_less() {
+    for c in ["pole-placement", "lqr", "tvlqr"] {
+        let v = json(&["--controller", c, "--json"]);
+        for axis in v["axes"].as_array().unwrap() {
+            let m = &axis["margins"];
+            let (gm, pm, dm) =
+                (m["gain_margin_db"].as_f64(), m["phase_margin_deg"].as_f64(), m["delay_margin_s"].as_f64());
+            assert!(gm.unwrap() > 3.0 && pm.unwrap() > 10.0 && dm.unwrap() > 0.005, "{c} {}: {m}", axis["axis"]);
+            assert!(m["gain_crossover_rad_s"].as_f64() < m["phase_crossover_rad_s"].as_f64(), "{c}: {m}");
+        }
+    }
+    // Faster poles cross over higher and leave less phase and delay.
+    let slow = json(&["--controller", "pole-placement", "--omega-n", "8", "--json"]);
+    let fast = json(&["--controller", "pole-placement", "--omega-n", "14", "--json"]);
+    let (s, f) = (&slow["axes"][0]["margins"], &fast["axes"][0]["margins"]);
+    assert!(f["gain_crossover_rad_s"].as_f64() > s["gain_crossover_rad_s"].as_f64(), "{s} {f}");
+    assert!(f["phase_margin_deg"].as_f64() < s["phase_margin_deg"].as_f64(), "{s} {f}");
+    assert!(f["delay_margin_s"].as_f64() < s["delay_margin_s"].as_f64(), "{s} {f}");
+    let text = String::from_utf8(design(&["--controller", "pole-placement"]).stdout).unwrap();
+    assert!(text.contains("margins (motor lag, one sample of delay): gain 11.4 dB"), "{text}");
+}

@@ -8,6 +8,8 @@
 //! - [`riccati`]: discrete algebraic Riccati equation, steady-state DLQR, the
 //!   one-step Riccati update, and the continuous LQR;
 //! - [`attitude`]: the thesis's attitude models and their designs;
+//! - [`predict`]: predicted step responses of one axis (host);
+//! - [`margins`]: gain, phase and delay margins of one axis's sampled loop (host);
 //! - [`qp`]: the convex QP solver of the MPC (OSQP's method, band-factorised).
 //!
 //! Every solver has an iteration limit and reports failure as a
@@ -16,6 +18,8 @@
 pub mod attitude;
 pub mod bryson;
 pub mod ctrb;
+#[cfg(feature = "std")]
+pub mod margins;
 #[cfg(feature = "std")]
 pub mod predict;
 #[cfg(feature = "std")]

@@ -31,12 +31,13 @@ pub struct AxisPlant {
     pub motor_lag_s: f64,
 }
 
-/// The angle at each sample after a step of `step_rad` at sample 0, from rest.
-pub fn step_response(plant: AxisPlant, law: Law, step_rad: f64, samples: usize) -> Result<Vec<f64>, DesignError> {
+/// The axis held over each sample: state `[angle, rate, applied input]`,
+/// the applied input following the command through the motors' lag.
+pub fn axis_zoh(plant: AxisPlant) -> Result<(Mat<f64, 3, 3>, Mat<f64, 3, 1>), DesignError> {
     let g = plant.input_gain;
     let dt = plant.sample_time_s;
     // State [angle, rate, applied input]; the input follows the command with the lag.
-    let (ad, bd) = if plant.motor_lag_s > 0.0 {
+    Ok(if plant.motor_lag_s > 0.0 {
         let tau = plant.motor_lag_s;
         let a = Mat::from_rows([[0.0, 1.0, 0.0], [0.0, 0.0, g], [0.0, 0.0, -1.0 / tau]]);
         let b = Mat::from_rows([[0.0], [0.0], [1.0 / tau]]);
@@ -47,7 +48,13 @@ pub fn step_response(plant: AxisPlant, law: Law, step_rad: f64, samples: usize) 
         let a = Mat::from_rows([[a2[(0, 0)], a2[(0, 1)], 0.0], [a2[(1, 0)], a2[(1, 1)], 0.0], [0.0, 0.0, 0.0]]);
         let b = Mat::from_rows([[b2[(0, 0)]], [b2[(1, 0)]], [1.0]]);
         (a, b)
-    };
+    })
+}
+
+/// The angle at each sample after a step of `step_rad` at sample 0, from rest.
+pub fn step_response(plant: AxisPlant, law: Law, step_rad: f64, samples: usize) -> Result<Vec<f64>, DesignError> {
+    let dt = plant.sample_time_s;
+    let (ad, bd) = axis_zoh(plant)?;
     let mut x = Mat::<f64, 3, 1>::zeros();
     let (mut integrator, mut last_rate) = (0.0, None::<f64>);
     let mut out = Vec::with_capacity(samples);
