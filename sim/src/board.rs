@@ -46,6 +46,9 @@ pub struct Sim {
     pub vehicle: Vehicle,
     time_us: u64,
     sample_us: u64,
+    /// The IMU's readings reach the vehicle this late (at most one sample).
+    imu_delay_s: f64,
+    previous_imu: Option<ImuReading>,
 }
 
 /// The IMU register contents as the flight controller reads them.
@@ -81,7 +84,25 @@ impl Sim {
     ) -> Result<Self, String> {
         let vehicle = Vehicle::new(design, params, cfg).map_err(|e| format!("parameters: {e}"))?;
         let sample_us = (design.sample_time_s * 1e6) as u64;
-        Ok(Self { plant: Plant::new(truth, plant), vehicle, time_us: 0, sample_us })
+        Ok(Self {
+            plant: Plant::new(truth, plant),
+            vehicle,
+            time_us: 0,
+            sample_us,
+            imu_delay_s: 0.0,
+            previous_imu: None,
+        })
+    }
+
+    /// Deliver the IMU's readings `delay_s` late (0 to one sample: the
+    /// reading of that moment, between the last two samples' readings).
+    pub fn with_imu_delay(mut self, delay_s: f64) -> Result<Self, String> {
+        let ts = self.sample_us as f64 * 1e-6;
+        if !(0.0..=ts + 1e-12).contains(&delay_s) {
+            return Err(format!("the IMU delay must be within 0..={ts} s (one sample)"));
+        }
+        self.imu_delay_s = delay_s;
+        Ok(self)
     }
 
     /// The sample the last step produced, as a flight record row.
@@ -120,7 +141,19 @@ impl Board for Sim {
     }
 
     fn sense(&mut self) -> StepInput {
-        StepInput { time_us: self.time_us, imu: Ok(imu_reading(&self.plant)), rc: None }
+        let now = imu_reading(&self.plant);
+        let imu = match self.previous_imu.replace(now) {
+            Some(before) if self.imu_delay_s > 0.0 => {
+                let f = (self.imu_delay_s / (self.sample_us as f64 * 1e-6)) as f32;
+                let mix = |a: [f32; 3], b: [f32; 3]| core::array::from_fn(|i| (1.0 - f) * a[i] + f * b[i]);
+                ImuReading {
+                    gyro_frd_rad_s: mix(now.gyro_frd_rad_s, before.gyro_frd_rad_s),
+                    accel_frd_m_s2: mix(now.accel_frd_m_s2, before.accel_frd_m_s2),
+                }
+            }
+            _ => now,
+        };
+        StepInput { time_us: self.time_us, imu: Ok(imu), rc: None }
     }
 
     fn actuate(&mut self, out: &Outputs) {

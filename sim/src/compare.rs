@@ -296,13 +296,33 @@ pub struct Plot {
 
 static FONT: std::sync::Once = std::sync::Once::new();
 
+/// The plots' font, vendored: they need no system fonts.
+pub(crate) fn register_font() {
+    FONT.call_once(|| {
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            plotters::style::FontStyle::Normal,
+            include_bytes!("../assets/DejaVuSans.ttf"),
+        );
+    });
+}
+
+/// An RGB buffer of `w x h` as a PNG file, written whole.
+pub(crate) fn write_png(path: &Path, buf: &[u8], w: u32, h: u32) -> Result<(), String> {
+    let mut png_bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut png_bytes, w, h);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut wr = enc.write_header().map_err(|e| e.to_string())?;
+        wr.write_image_data(buf).map_err(|e| e.to_string())?;
+    }
+    write_atomic(path, &png_bytes)
+}
+
 fn draw(plot: &Plot, path: &Path) -> Result<(), String> {
     use plotters::prelude::*;
-    FONT.call_once(|| {
-        // A vendored font: the plots need no system fonts.
-        let _ =
-            plotters::style::register_font("sans-serif", FontStyle::Normal, include_bytes!("../assets/DejaVuSans.ttf"));
-    });
+    register_font();
     const W: u32 = 960;
     const H: u32 = 540;
     let colors = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189)];
@@ -352,15 +372,7 @@ fn draw(plot: &Plot, path: &Path) -> Result<(), String> {
             .map_err(|e| e.to_string())?;
         root.present().map_err(|e| e.to_string())?;
     }
-    let mut png_bytes = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut png_bytes, W, H);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut w = enc.write_header().map_err(|e| e.to_string())?;
-        w.write_image_data(&buf).map_err(|e| e.to_string())?;
-    }
-    write_atomic(path, &png_bytes)
+    write_png(path, &buf, W, H)
 }
 
 pub fn run(args: &CompareArgs) -> Result<String, String> {

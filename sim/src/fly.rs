@@ -61,6 +61,13 @@ pub struct FlyArgs {
     /// commanded, RK4 at 1 ms: `sim::ideal`).
     #[arg(long, value_enum, default_value_t = PlantKind::Full)]
     pub plant: PlantKind,
+    /// The plant's airframe (a TOML file or a built-in name), when it is not
+    /// the one the controller is designed on (`--airframe`): model error.
+    #[arg(long)]
+    pub plant_airframe: Option<String>,
+    /// The IMU's readings reach the vehicle this late [s] (0 to one sample).
+    #[arg(long, default_value_t = 0.0)]
+    pub imu_delay: f64,
 }
 
 /// `--plant`: which plant the flight is flown on.
@@ -105,6 +112,17 @@ pub fn fly(af: Airframe, scenario: &Scenario, params: ParamSet) -> Result<Flight
 
 /// [`fly`] with the vehicle designed for `af` on a plant of airframe `truth`.
 pub fn fly_on(af: Airframe, truth: Airframe, scenario: &Scenario, params: ParamSet) -> Result<Flight, String> {
+    fly_model_error(af, truth, scenario, params, 0.0)
+}
+
+/// [`fly_on`] with the IMU's readings `imu_delay_s` late (at most one sample).
+pub fn fly_model_error(
+    af: Airframe,
+    truth: Airframe,
+    scenario: &Scenario,
+    params: ParamSet,
+    imu_delay_s: f64,
+) -> Result<Flight, String> {
     scenario.validate()?;
     let init = scenario.initial_attitude_deg.map(|d| d * DEG);
     let plant_cfg = PlantConfig {
@@ -119,7 +137,8 @@ pub fn fly_on(af: Airframe, truth: Airframe, scenario: &Scenario, params: ParamS
         ..PlantConfig::hovering(scenario.altitude_m)
     };
     let hover = params.f32(param::THR_HOVER);
-    let mut sim = Sim::with_plant(&af, truth, plant_cfg, params, VehicleConfig::default())?;
+    let mut sim =
+        Sim::with_plant(&af, truth, plant_cfg, params, VehicleConfig::default())?.with_imu_delay(imu_delay_s)?;
     let bias = sim.plant.imu().gyro_bias_rad_s().map(|b| b as f32);
     let init32 = Euler { roll_rad: init[0] as f32, pitch_rad: init[1] as f32, yaw_rad: init[2] as f32 };
     sim.vehicle.core_mut().start_in_flight(0, init32, bias, hover);
@@ -349,9 +368,16 @@ pub fn run(args: &FlyArgs) -> Result<String, String> {
         base.set(param::TVLQR_INIT, 1.0).map_err(|e| e.to_string())?;
     }
     let params = params_with(&args.params, base)?;
+    let truth = match &args.plant_airframe {
+        Some(name) => Airframe::load(name).map_err(|e| format!("--plant-airframe {name}: {e}"))?,
+        None => af,
+    };
     let flight = match args.plant {
-        PlantKind::Full => fly(af, &scenario, params)?,
-        PlantKind::Ideal => super::ideal::fly(&af, &scenario, &params)?,
+        PlantKind::Full => fly_model_error(af, truth, &scenario, params, args.imu_delay)?,
+        PlantKind::Ideal if truth == af && args.imu_delay == 0.0 => super::ideal::fly(&af, &scenario, &params)?,
+        PlantKind::Ideal => {
+            return Err("--plant ideal flies the design's own model: no --plant-airframe or --imu-delay".into());
+        }
     };
     let plant = if args.plant == PlantKind::Ideal { "ideal" } else { "full" };
     if let Some(path) = &args.out {

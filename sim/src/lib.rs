@@ -22,6 +22,7 @@ pub mod ideal;
 pub mod mpc;
 pub mod run;
 pub mod scenario;
+pub mod sweep;
 
 /// `fc-sitl params --json`: the parameter table.
 pub fn params_json() -> String {

@@ -142,6 +142,33 @@ impl Scenario {
         Ok(())
     }
 
+    /// The scenario as a file [`Scenario::load`] reads back.
+    pub fn to_toml(&self) -> String {
+        // `{:?}` writes the shortest text that reads back to the same f64.
+        let v3 = |v: [f64; 3]| format!("[{:?}, {:?}, {:?}]", v[0], v[1], v[2]);
+        let mut s = format!(
+            "name = {:?}\nsamples = {}\ninitial_attitude_deg = {}\ndisturbance_torque_n_m = {}\n\
+             sensor_noise = {}\nseed = {}\naltitude_m = {:?}\n",
+            self.name,
+            self.samples,
+            v3(self.initial_attitude_deg),
+            v3(self.disturbance_torque_n_m),
+            self.sensor_noise,
+            self.seed,
+            self.altitude_m
+        );
+        if let Some(st) = &self.step {
+            s += &format!("step = {{ axis = {:?}, deg = {:?}, at_s = {:?} }}\n", st.axis, st.deg, st.at_s);
+        }
+        if let Some(g) = &self.gust {
+            s += &format!(
+                "gust = {{ torque_sigma_n_m = {:?}, force_sigma_n = {:?}, correlation_time_s = {:?} }}\n",
+                g.torque_sigma_n_m, g.force_sigma_n, g.correlation_time_s
+            );
+        }
+        s
+    }
+
     /// The axis index of the step, if any.
     pub fn step_axis(&self) -> Result<Option<usize>, String> {
         match &self.step {

@@ -7,6 +7,7 @@
 //! - `fc-sitl fly`: an offline lockstep flight of a scenario, with metrics;
 //! - `fc-sitl design`: gains of the thesis's controllers (and document 001's);
 //! - `fc-sitl compare`: every controller on every airframe, as a table and plots;
+//! - `fc-sitl sweep`: Monte-Carlo flights over model error;
 //! - `fc-sitl params`: the parameter table.
 
 use clap::{Parser, Subcommand};
@@ -15,6 +16,7 @@ use sim::design::{self, DesignArgs};
 use sim::fly::{self, FlyArgs};
 use sim::hil_plant::{self, HilPlantArgs};
 use sim::run::{self, RunArgs};
+use sim::sweep::{self, SweepArgs};
 
 #[derive(Parser, Debug)]
 #[command(name = "fc-sitl", version, about = "Vetor flight controller on the host: SITL vehicle, flights and design")]
@@ -35,6 +37,8 @@ enum Command {
     Design(DesignArgs),
     /// Every controller on every airframe over the scenario set: a table (CSV, Markdown) and plots.
     Compare(CompareArgs),
+    /// Monte-Carlo flights over model error, the controller designed on the nominal airframe.
+    Sweep(SweepArgs),
     /// Print the parameter table.
     Params {
         /// As JSON (the only format).
@@ -51,6 +55,7 @@ fn main() {
         Command::Fly(args) => fly::run(args),
         Command::Design(args) => design::run(args),
         Command::Compare(args) => compare::run(args),
+        Command::Sweep(args) => sweep::run(args),
         Command::Params { .. } => Ok(sim::params_json()),
     };
     match result {
