@@ -280,11 +280,11 @@ fn histogram(outcomes: &[Outcome], title: &str, path: &Path) -> Result<(), Strin
             .margin(12)
             .x_label_area_size(40)
             .y_label_area_size(60)
-            .build_cartesian_2d(0.0..hi, 0u32..top + 1)
+            .build_cartesian_2d(0.0..hi, 0u32..top + top / 10 + 1)
             .map_err(|e| e.to_string())?;
         chart
             .configure_mesh()
-            .x_desc("2 % settling time of the step [s]")
+            .x_desc("2 % settling time, roll [s] (successful flights)")
             .y_desc("flights")
             .draw()
             .map_err(|e| e.to_string())?;
