@@ -5,7 +5,7 @@ use super::scenario::Scenario;
 use crate::board::{Board, Sim};
 use common::airframe::{Airframe, AirframeKind};
 use common::frame::Euler;
-use common::metrics::{AxisMetrics, Step, axis_metrics, estimation_error};
+use common::metrics::{AxisMetrics, estimation_error};
 use common::param::{self, ParamSet, controller};
 use common::plant::{DisturbanceSpec, ImuSpec, PlantConfig};
 use common::record::RecordSample;
@@ -142,32 +142,18 @@ pub fn fly_model_error(
     let bias = sim.plant.imu().gyro_bias_rad_s().map(|b| b as f32);
     let init32 = Euler { roll_rad: init[0] as f32, pitch_rad: init[1] as f32, yaw_rad: init[2] as f32 };
     sim.vehicle.core_mut().start_in_flight(0, init32, bias, hover);
-    // The reference: level (heading 0) from the start, plus the step.
-    let step_axis = scenario.step_axis()?;
     let dt = af.sample_time_s;
     let mut samples = Vec::with_capacity(scenario.samples);
     for k in 0..scenario.samples {
         let t = k as f64 * dt;
-        let mut euler = [0.0f32; 3];
-        if let (Some(axis), Some(st)) = (step_axis, &scenario.step)
-            && t >= st.at_s
-        {
-            euler[axis] = (st.deg * DEG) as f32;
-        }
+        let euler = scenario.reference_rad(t).map(|v| v as f32);
         let sp = AttitudeSetpoint { euler_rad: euler, rate_frd_rad_s: [0.0; 3], thrust: hover };
         let now = sim.time_us();
         sim.vehicle.core_mut().set_setpoint(now, sp);
         sim.step();
         samples.push(sim.record_sample());
     }
-    let metrics = core::array::from_fn(|axis| {
-        let step = match (step_axis, &scenario.step) {
-            (Some(a), Some(st)) if a == axis => Some(Step { at_s: st.at_s, from_rad: 0.0, to_rad: st.deg * DEG }),
-            _ if init[axis] != 0.0 => Some(Step { at_s: 0.0, from_rad: init[axis], to_rad: 0.0 }),
-            _ => None,
-        };
-        axis_metrics(&samples, axis, step)
-    });
+    let metrics = scenario.metrics(&samples);
     let estimation_error =
         core::array::from_fn(|axis| estimation_error(&samples, axis).unwrap_or((f64::NAN, f64::NAN)));
     Ok(Flight { samples, metrics, estimation_error })

@@ -10,7 +10,6 @@ use super::fly::Flight;
 use super::scenario::Scenario;
 use common::airframe::Airframe;
 use common::design::attitude::AttitudeParams;
-use common::metrics::{Step, axis_metrics};
 use common::mixer::Saturation;
 use common::param::{self, ParamSet};
 use common::record::RecordSample;
@@ -88,18 +87,12 @@ pub fn fly(af: &Airframe, scenario: &Scenario, params: &ParamSet) -> Result<Flig
     };
     let init = scenario.initial_attitude_deg.map(|d| d * DEG);
     let mut s: State = [init[0], init[1], init[2], 0.0, 0.0, 0.0];
-    let step_axis = scenario.step_axis()?;
     let (dt, hover) = (af.sample_time_s, params.f32(param::THR_HOVER) as f64);
     let torque_arm = [af.arm_length_m, af.arm_length_m, 1.0];
     let mut samples = Vec::with_capacity(scenario.samples);
     for k in 0..scenario.samples {
         let t = k as f64 * dt;
-        let mut euler = [0.0f32; 3];
-        if let (Some(axis), Some(st)) = (step_axis, &scenario.step)
-            && t >= st.at_s
-        {
-            euler[axis] = (st.deg * DEG) as f32;
-        }
+        let euler = scenario.reference_rad(t).map(|v| v as f32);
         let sp = AttitudeSetpoint { euler_rad: euler, rate_frd_rad_s: [0.0; 3], thrust: hover as f32 };
         let rates = euler_rates(&s);
         let x = AttitudeState {
@@ -127,14 +120,7 @@ pub fn fly(af: &Airframe, scenario: &Scenario, params: &ParamSet) -> Result<Flig
             return Err(format!("the ideal flight diverged at {t:.2} s"));
         }
     }
-    let metrics = core::array::from_fn(|axis| {
-        let step = match (step_axis, &scenario.step) {
-            (Some(a), Some(st)) if a == axis => Some(Step { at_s: st.at_s, from_rad: 0.0, to_rad: st.deg * DEG }),
-            _ if init[axis] != 0.0 => Some(Step { at_s: 0.0, from_rad: init[axis], to_rad: 0.0 }),
-            _ => None,
-        };
-        axis_metrics(&samples, axis, step)
-    });
+    let metrics = scenario.metrics(&samples);
     // The state is the truth: no estimation error.
     Ok(Flight { samples, metrics, estimation_error: [(0.0, 0.0); 3] })
 }

@@ -142,6 +142,35 @@ impl Scenario {
         Ok(())
     }
 
+    /// The attitude reference at `t`: level (heading 0) from the start, plus the step.
+    pub fn reference_rad(&self, t: f64) -> [f64; 3] {
+        let mut euler = [0.0; 3];
+        if let (Ok(Some(axis)), Some(st)) = (self.step_axis(), &self.step)
+            && t >= st.at_s
+        {
+            euler[axis] = st.deg.to_radians();
+        }
+        euler
+    }
+
+    /// Each axis's metrics of a flight of this scenario: against its step,
+    /// or against its initial attitude where it starts off level.
+    pub fn metrics(&self, samples: &[common::record::RecordSample]) -> [common::metrics::AxisMetrics; 3] {
+        use common::metrics::{Step, axis_metrics};
+        let step_axis = self.step_axis().ok().flatten();
+        core::array::from_fn(|axis| {
+            let init = self.initial_attitude_deg[axis].to_radians();
+            let step = match (step_axis, &self.step) {
+                (Some(a), Some(st)) if a == axis => {
+                    Some(Step { at_s: st.at_s, from_rad: 0.0, to_rad: st.deg.to_radians() })
+                }
+                _ if init != 0.0 => Some(Step { at_s: 0.0, from_rad: init, to_rad: 0.0 }),
+                _ => None,
+            };
+            axis_metrics(samples, axis, step)
+        })
+    }
+
     /// The scenario as a file [`Scenario::load`] reads back.
     pub fn to_toml(&self) -> String {
         // `{:?}` writes the shortest text that reads back to the same f64.
