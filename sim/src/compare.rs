@@ -3,7 +3,8 @@
 //!
 //! - `quad-plus`: pole placement, LQR, TV-LQR and PID on the built-in
 //!   scenarios (steps on each axis, initial attitude, a disturbance torque,
-//!   gusts with sensor noise);
+//!   gusts with sensor noise, a 45 deg recovery, and a roll step while
+//!   yawing at 180 deg/s, where the thesis expects the laws to differ);
 //! - `quad-tilt`: the scheduled LQR with hysteresis and with eq 30 as
 //!   printed, on the same scenarios (but the yaw step: it holds yaw rate, not
 //!   heading), through its IMU and estimator, and on document 001's two
@@ -13,8 +14,9 @@
 //! Each row: rise time (10-90 %), overshoot, 2 % settling time, steady-state
 //! error, peak control effort (N or N m on quad-plus, rad/s of rotor speed
 //! change on quad-tilt) and RMS attitude error after the step, of the
-//! scenario's axis. Written as `compare.csv` and `compare.md`, and one PNG
-//! per scenario and axis with every controller's response.
+//! scenario's axis. Written as `compare.csv` and `compare.md` (with a line
+//! per scenario saying which law wins and by how much), and one PNG per
+//! scenario and axis with every controller's response.
 
 use super::fly::{controller_index, fly, write_atomic};
 use super::fly_tilt::{SCENARIOS as DOC001, TiltFlight, TiltScenario, fly as fly_tilt, from_built_in, gain_table_for};
@@ -277,6 +279,41 @@ pub fn to_csv(rows: &[Row]) -> String {
     t.finish()
 }
 
+/// Which law wins each scenario, and by how much: the lowest RMS attitude
+/// error after the step (of the scenario's axis), against the runner-up.
+pub fn verdicts(rows: &[Row]) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < rows.len() {
+        let key = |r: &Row| (r.airframe, r.scenario.clone(), r.axis);
+        let mut group: Vec<&Row> = rows[i..].iter().take_while(|r| key(r) == key(&rows[i])).collect();
+        i += group.len();
+        if group.len() < 2 {
+            continue;
+        }
+        group.sort_by(|a, b| a.metrics.rms_error_rad.total_cmp(&b.metrics.rms_error_rad));
+        let (w, r) = (group[0], group[1]);
+        let (we, re) = (w.metrics.rms_error_rad.to_degrees(), r.metrics.rms_error_rad.to_degrees());
+        if re - we < 5e-4 {
+            out.push(format!(
+                "{} {} ({}): {} and {} tie, RMS error {we:.3} deg.",
+                w.airframe, w.scenario, w.axis, w.controller, r.controller
+            ));
+            continue;
+        }
+        out.push(format!(
+            "{} {} ({}): {} wins, RMS error {we:.3} deg against {}'s {re:.3} ({:.0} % less).",
+            w.airframe,
+            w.scenario,
+            w.axis,
+            w.controller,
+            r.controller,
+            100.0 * (1.0 - we / re.max(1e-12))
+        ));
+    }
+    out
+}
+
 pub fn to_markdown(rows: &[Row]) -> String {
     let mut s = format!("| {} |\n|{}\n", COLUMNS.join(" | "), "---|".repeat(COLUMNS.len()));
     for r in rows {
@@ -388,7 +425,11 @@ pub fn run(args: &CompareArgs) -> Result<String, String> {
     })?;
     bar.finish_and_clear();
     write_atomic(&args.out.join("compare.csv"), to_csv(&rows))?;
-    let md = to_markdown(&rows);
+    let mut md = to_markdown(&rows);
+    md += "\nWho wins each (lowest RMS attitude error after the step, the runner-up beside it):\n\n";
+    for v in verdicts(&rows) {
+        md += &format!("- {v}\n");
+    }
     write_atomic(&args.out.join("compare.md"), &md)?;
     for p in &plots {
         draw(p, &args.out.join(&p.file))?;

@@ -32,7 +32,8 @@ pub struct FlyArgs {
     /// quad-plus: pole-placement (default), lqr, tvlqr or pid; quad-tilt: scheduled-lqr.
     #[arg(long)]
     pub controller: Option<String>,
-    /// step-roll, step-pitch, step-yaw, initial-attitude, disturbance, gusts, or a TOML file.
+    /// step-roll, step-pitch, step-yaw, initial-attitude, disturbance, gusts, recovery-45,
+    /// yawing-roll-step, or a TOML file.
     #[arg(long, default_value = "step-roll")]
     pub scenario: String,
     /// Turn on integral action of the state-feedback laws.
@@ -147,7 +148,8 @@ pub fn fly_model_error(
     for k in 0..scenario.samples {
         let t = k as f64 * dt;
         let euler = scenario.reference_rad(t).map(|v| v as f32);
-        let sp = AttitudeSetpoint { euler_rad: euler, rate_frd_rad_s: [0.0; 3], thrust: hover };
+        let rate = scenario.reference_rate_rad_s(t).map(|v| v as f32);
+        let sp = AttitudeSetpoint { euler_rad: euler, rate_frd_rad_s: rate, thrust: hover };
         let now = sim.time_us();
         sim.vehicle.core_mut().set_setpoint(now, sp);
         sim.step();
@@ -260,14 +262,15 @@ fn run_tilt(args: &FlyArgs) -> Result<String, String> {
         return Ok(text);
     }
     let mut names: Vec<&str> = SCENARIOS.iter().map(|s| s.name).collect();
-    names.extend(BUILT_IN.iter().filter(|n| **n != "step-yaw"));
+    names.extend(BUILT_IN.iter().filter(|n| from_built_in(n).ok().flatten().is_some()));
     names.extend(["mpc-hover-wind", "mpc-figure-eight"]);
     let unknown = || format!("quad-tilt flies the scenarios {}", names.join(", "));
     let mut scenario = match SCENARIOS.iter().find(|s| s.name == args.scenario) {
         Some(s) => *s,
         None => {
             let name = BUILT_IN.iter().find(|n| **n == args.scenario).ok_or_else(unknown)?;
-            from_built_in(name)?.ok_or("quad-tilt holds yaw rate, not heading: it has no step-yaw")?
+            from_built_in(name)?
+                .ok_or("quad-tilt holds yaw rate, not heading: it has no step-yaw or yawing-roll-step")?
         }
     };
     scenario.seed = args.seed.unwrap_or(scenario.seed);

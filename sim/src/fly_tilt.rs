@@ -65,7 +65,9 @@ pub const SCENARIOS: [TiltScenario; 2] = [
 pub fn from_built_in(name: &'static str) -> Result<Option<TiltScenario>, String> {
     let s = super::scenario::Scenario::load(name)?;
     let axis = s.step_axis()?;
-    if axis == Some(2) {
+    // quad-tilt holds yaw rate, not heading: no yaw step, and no scenario of
+    // a heading turning at a rate it would take for a setpoint.
+    if axis == Some(2) || s.yaw_rate_deg_s != 0.0 {
         return Ok(None);
     }
     let (mut reference, mut at) = ((0.0, 0.0), 0.0);

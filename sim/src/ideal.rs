@@ -93,7 +93,8 @@ pub fn fly(af: &Airframe, scenario: &Scenario, params: &ParamSet) -> Result<Flig
     for k in 0..scenario.samples {
         let t = k as f64 * dt;
         let euler = scenario.reference_rad(t).map(|v| v as f32);
-        let sp = AttitudeSetpoint { euler_rad: euler, rate_frd_rad_s: [0.0; 3], thrust: hover as f32 };
+        let rate = scenario.reference_rate_rad_s(t).map(|v| v as f32);
+        let sp = AttitudeSetpoint { euler_rad: euler, rate_frd_rad_s: rate, thrust: hover as f32 };
         let rates = euler_rates(&s);
         let x = AttitudeState {
             euler_rad: [s[0], s[1], s[2]].map(|v| v as f32),
@@ -105,7 +106,7 @@ pub fn fly(af: &Airframe, scenario: &Scenario, params: &ParamSet) -> Result<Flig
             time_s: t,
             setpoint_rad: euler.map(|v| v as f64),
             attitude_rad: [s[0], s[1], s[2]],
-            rate_setpoint_frd_rad_s: [0.0; 3],
+            rate_setpoint_frd_rad_s: scenario.reference_rate_rad_s(t),
             rate_frd_rad_s: rates,
             control: u.map(|v| v as f64),
             thrust: hover,

@@ -9,6 +9,7 @@
 //! gust = { torque_sigma_n_m = 0.02, force_sigma_n = 0.5, correlation_time_s = 0.5 }
 //! sensor_noise = true
 //! seed = 1
+//! yaw_rate_deg_s = 0                # a sustained yaw rate, the heading turning with it
 //! ```
 
 use common::plant::GustSpec;
@@ -64,9 +65,26 @@ pub struct Scenario {
     pub seed: u64,
     #[serde(default = "altitude")]
     pub altitude_m: f64,
+    /// A yaw rate held all through: the heading setpoint turns with it, and
+    /// the rate is fed forward.
+    #[serde(default)]
+    pub yaw_rate_deg_s: f64,
 }
 
-pub const BUILT_IN: &[&str] = &["step-roll", "step-pitch", "step-yaw", "initial-attitude", "disturbance", "gusts"];
+pub const BUILT_IN: &[&str] = &[
+    "step-roll",
+    "step-pitch",
+    "step-yaw",
+    "initial-attitude",
+    "disturbance",
+    "gusts",
+    "recovery-45",
+    "yawing-roll-step",
+];
+
+/// The yaw rate of `yawing-roll-step` [deg/s]: near the airframe's limit
+/// (ATT_YRATE_MAX is 200), where the TV-LQR's coupling terms matter.
+pub const YAWING_RATE_DEG_S: f64 = 180.0;
 
 impl Scenario {
     fn base(name: &str) -> Self {
@@ -80,6 +98,7 @@ impl Scenario {
             sensor_noise: true,
             seed: 1,
             altitude_m: 50.0,
+            yaw_rate_deg_s: 0.0,
         }
     }
 
@@ -94,6 +113,14 @@ impl Scenario {
             // About 40 % of the hover roll authority: a visible offset without integral action.
             "disturbance" => s.disturbance_torque_n_m = [0.05, 0.0, 0.0],
             "gusts" => s.gust = Some(GustToml { torque_sigma_n_m: 0.02, force_sigma_n: 0.5, correlation_time_s: 0.5 }),
+            // Large attitudes: where the linear designs' small-angle model is furthest off.
+            "recovery-45" => s.initial_attitude_deg = [45.0, 45.0, 0.0],
+            // Large body rates: a roll step while yawing near the limit
+            // (the thesis's case for the time-varying LQR).
+            "yawing-roll-step" => {
+                s.yaw_rate_deg_s = YAWING_RATE_DEG_S;
+                s.step = Some(StepSpec { axis: "roll".into(), deg: 10.0, at_s: 1.0 });
+            }
             _ => return None,
         }
         Some(s)
@@ -127,6 +154,9 @@ impl Scenario {
         if !finite(&self.disturbance_torque_n_m) || !self.altitude_m.is_finite() || self.altitude_m <= 0.0 {
             return Err("disturbance_torque_n_m must be finite and altitude_m > 0".into());
         }
+        if !self.yaw_rate_deg_s.is_finite() || self.yaw_rate_deg_s.abs() > 1000.0 {
+            return Err("yaw_rate_deg_s must be finite and within +-1000".into());
+        }
         if let Some(st) = &self.step {
             self.step_axis()?;
             if !st.deg.is_finite() || st.deg.abs() > 80.0 || !st.at_s.is_finite() || st.at_s < 0.0 {
@@ -142,15 +172,25 @@ impl Scenario {
         Ok(())
     }
 
-    /// The attitude reference at `t`: level (heading 0) from the start, plus the step.
+    /// The attitude reference at `t`: level (heading 0, or turning at the
+    /// scenario's yaw rate) from the start, plus the step.
     pub fn reference_rad(&self, t: f64) -> [f64; 3] {
-        let mut euler = [0.0; 3];
+        let mut euler = [0.0, 0.0, common::frame::wrap_pi(self.yaw_rate_deg_s.to_radians() * t)];
         if let (Ok(Some(axis)), Some(st)) = (self.step_axis(), &self.step)
             && t >= st.at_s
         {
             euler[axis] = st.deg.to_radians();
         }
         euler
+    }
+
+    /// The body rates (FRD) of the reference at `t`, fed forward: a heading
+    /// turning at the yaw rate, seen from the reference attitude (rolled, a
+    /// turn about the vertical is part pitch rate, part yaw rate).
+    pub fn reference_rate_rad_s(&self, t: f64) -> [f64; 3] {
+        let [phi, theta, _] = self.reference_rad(t);
+        let yaw_rate = self.yaw_rate_deg_s.to_radians();
+        [-yaw_rate * theta.sin(), yaw_rate * theta.cos() * phi.sin(), yaw_rate * theta.cos() * phi.cos()]
     }
 
     /// Each axis's metrics of a flight of this scenario: against its step,
@@ -177,14 +217,15 @@ impl Scenario {
         let v3 = |v: [f64; 3]| format!("[{:?}, {:?}, {:?}]", v[0], v[1], v[2]);
         let mut s = format!(
             "name = {:?}\nsamples = {}\ninitial_attitude_deg = {}\ndisturbance_torque_n_m = {}\n\
-             sensor_noise = {}\nseed = {}\naltitude_m = {:?}\n",
+             sensor_noise = {}\nseed = {}\naltitude_m = {:?}\nyaw_rate_deg_s = {:?}\n",
             self.name,
             self.samples,
             v3(self.initial_attitude_deg),
             v3(self.disturbance_torque_n_m),
             self.sensor_noise,
             self.seed,
-            self.altitude_m
+            self.altitude_m,
+            self.yaw_rate_deg_s
         );
         if let Some(st) = &self.step {
             s += &format!("step = {{ axis = {:?}, deg = {:?}, at_s = {:?} }}\n", st.axis, st.deg, st.at_s);
