@@ -4,9 +4,10 @@
 //! [`board`] is the SITL board (plant in, ESC commands out, lockstep);
 //! [`run`] serves it over UDP and serial (`fc-sitl run`), [`hil_plant`] is
 //! the plant for hardware or QEMU in the loop, [`fly`] and [`fly_tilt`] fly
-//! [`scenario`]s offline and score them, [`compare`] tabulates and plots the
-//! controllers, [`design`] prints the designs, and [`mpc`] is the tilt quad's
-//! position MPC.
+//! [`scenario`]s offline and score them ([`ideal`]: on the documents' own
+//! plant), [`compare`] tabulates and plots the controllers, [`sweep`] flies
+//! them over model error, [`design`] prints the designs and their margins,
+//! and [`mpc`] is the tilt quad's position MPC.
 //!
 //! It depends on `fc` and `common` and may use the host freely (threads,
 //! files, plotting); nothing in `fc`, `common` or `gcs` may depend on it.
