@@ -18,6 +18,7 @@ use crate::mixer::{OutputStage, Outputs, TiltOutputStage};
 use crate::params::{self, PlusLaw};
 use common::airframe::Airframe;
 use common::design::attitude::AttitudeParams;
+use common::mixer::Saturation;
 use common::param::{ParamError, ParamSet};
 use common::plant::tiltrotor::TiltAirframe;
 
@@ -56,13 +57,31 @@ pub trait ControlChain {
     fn run(&mut self, input: &ChainInput<'_>) -> ChainOutput;
 }
 
-/// The "+" quad's controller.
+/// The "+" quad's controller: the law a parameter set selects, with its state.
 // No heap on the vehicle: the larger variant lives in place.
 #[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
-enum PlusController {
+pub enum PlusController {
     StateFeedback(StateFeedback),
     Pid(CascadedPid),
+}
+
+impl PlusController {
+    /// The controller of a designed law, from rest.
+    pub fn new(law: PlusLaw) -> Self {
+        match law {
+            PlusLaw::StateFeedback(gains, integral) => Self::StateFeedback(StateFeedback::new(gains, integral)),
+            PlusLaw::Pid(config) => Self::Pid(CascadedPid::new(config)),
+        }
+    }
+
+    /// One sample: the control inputs for `sp` at state `x`.
+    pub fn step(&mut self, sp: &AttitudeSetpoint, x: &AttitudeState, sat: &Saturation, dt: f32) -> ControlInputs {
+        match self {
+            Self::StateFeedback(c) => c.step(sp, x, sat, dt),
+            Self::Pid(c) => c.step(sp, x, sat, dt),
+        }
+    }
 }
 
 /// The "+" quad: its controller, the model its laws are designed on, its
@@ -114,11 +133,8 @@ impl ControlChain for PlusChain {
                 *sf = StateFeedback::new(gains, integral);
                 sf.take_integrator_from(&integrator_kept);
             }
-            (PlusLaw::StateFeedback(gains, integral), c) => {
-                *c = PlusController::StateFeedback(StateFeedback::new(gains, integral));
-            }
             (PlusLaw::Pid(config), PlusController::Pid(pid)) if same => pid.set_config(config),
-            (PlusLaw::Pid(config), c) => *c = PlusController::Pid(CascadedPid::new(config)),
+            (law, c) => *c = PlusController::new(law),
         }
     }
 
@@ -146,10 +162,7 @@ impl ControlChain for PlusChain {
         // Without an attitude (the IMU failed) no control input: the
         // vehicle flies on its collective while the failsafe descends.
         if i.armed && i.imu_ok {
-            u = match &mut self.controller {
-                PlusController::StateFeedback(c) => c.step(i.setpoint, &x, &sat, i.dt_s),
-                PlusController::Pid(c) => c.step(i.setpoint, &x, &sat, i.dt_s),
-            };
+            u = self.controller.step(i.setpoint, &x, &sat, i.dt_s);
         }
         if !u.iter().all(|v| v.is_finite()) {
             u = [0.0; 3];

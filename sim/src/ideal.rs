@@ -13,10 +13,9 @@ use common::design::attitude::AttitudeParams;
 use common::mixer::Saturation;
 use common::param::{self, ParamSet};
 use common::record::RecordSample;
-use fc::control::pid::CascadedPid;
-use fc::control::state_feedback::StateFeedback;
-use fc::control::{AttitudeSetpoint, AttitudeState, ControlInputs};
-use fc::params::{PlusLaw, plus_law};
+use fc::chain::PlusController;
+use fc::control::{AttitudeSetpoint, AttitudeState};
+use fc::params::plus_law;
 
 /// Integration steps per control sample (1 ms at the thesis's 10 ms).
 pub const SUBSTEPS: usize = 10;
@@ -59,32 +58,14 @@ fn rk4(s: &State, h: f64, inertia: [f64; 3], tau: [f64; 3]) -> State {
     core::array::from_fn(|i| s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]))
 }
 
-/// The law `params` selects, as the vehicle designs it.
-enum Law {
-    StateFeedback(Box<StateFeedback>),
-    Pid(CascadedPid),
-}
-
-impl Law {
-    fn step(&mut self, sp: &AttitudeSetpoint, x: &AttitudeState, dt: f32) -> ControlInputs {
-        let free = Saturation::default();
-        match self {
-            Law::StateFeedback(c) => c.step(sp, x, &free, dt),
-            Law::Pid(c) => c.step(sp, x, &free, dt),
-        }
-    }
-}
-
 /// Fly `scenario` on the ideal plant of airframe `af` with its law designed
 /// from `params` (the scenario's disturbances, gusts and sensor noise do
 /// not apply: there is no sensor, and the documents' simulations have none).
 pub fn fly(af: &Airframe, scenario: &Scenario, params: &ParamSet) -> Result<Flight, String> {
     scenario.validate()?;
     let ap = AttitudeParams::<f32>::from_airframe(af);
-    let mut law = match plus_law(params, &ap).map_err(|e| format!("the law does not design: {e}"))? {
-        PlusLaw::StateFeedback(gains, integral) => Law::StateFeedback(Box::new(StateFeedback::new(gains, integral))),
-        PlusLaw::Pid(config) => Law::Pid(CascadedPid::new(config)),
-    };
+    let law = plus_law(params, &ap).map_err(|e| format!("the law does not design: {e}"))?;
+    let mut law = PlusController::new(law);
     let init = scenario.initial_attitude_deg.map(|d| d * DEG);
     let mut s: State = [init[0], init[1], init[2], 0.0, 0.0, 0.0];
     let (dt, hover) = (af.sample_time_s, params.f32(param::THR_HOVER) as f64);
@@ -101,7 +82,8 @@ pub fn fly(af: &Airframe, scenario: &Scenario, params: &ParamSet) -> Result<Flig
             rate_frd_rad_s: rates.map(|v| v as f32),
             rotor_momentum_z: 0.0,
         };
-        let u = law.step(&sp, &x, dt as f32);
+        // No rotor limits: the law never sees a saturation.
+        let u = law.step(&sp, &x, &Saturation::default(), dt as f32);
         samples.push(RecordSample {
             time_s: t,
             setpoint_rad: euler.map(|v| v as f64),

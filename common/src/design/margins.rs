@@ -16,6 +16,7 @@
 
 use super::DesignError;
 use super::predict::{AxisPlant, axis_zoh};
+use crate::matrix::Mat;
 use nalgebra::{Complex, ComplexField, Matrix3, Vector3};
 
 /// The margins of one axis; `None` where the loop has no such crossing.
@@ -35,7 +36,18 @@ const LOWEST_RAD_S: f64 = 1e-2;
 /// `L(e^{j w Ts})` of `k` on `plant`.
 pub fn loop_at(plant: AxisPlant, k: [f64; 2], w_rad_s: f64) -> Result<Complex<f64>, DesignError> {
     let (ad, bd) = axis_zoh(plant)?;
-    let (s, c) = (w_rad_s * plant.sample_time_s).sin_cos();
+    loop_on(&ad, &bd, plant.sample_time_s, k, w_rad_s)
+}
+
+/// `L(e^{j w Ts})` of `k` on the held axis `(ad, bd)`.
+fn loop_on(
+    ad: &Mat<f64, 3, 3>,
+    bd: &Mat<f64, 3, 1>,
+    sample_time_s: f64,
+    k: [f64; 2],
+    w_rad_s: f64,
+) -> Result<Complex<f64>, DesignError> {
+    let (s, c) = (w_rad_s * sample_time_s).sin_cos();
     let z = Complex::new(c, s);
     let m = Matrix3::from_fn(|i, j| {
         let a = Complex::new(-ad[(i, j)], 0.0);
@@ -51,13 +63,15 @@ pub fn margins(plant: AxisPlant, k: [f64; 2]) -> Result<Margins, DesignError> {
     if !(k.iter().all(|v| v.is_finite()) && plant.sample_time_s > 0.0) {
         return Err(DesignError::InvalidInput("gains must be finite and the sample time positive"));
     }
+    // The held axis once; only the point on the unit circle changes.
+    let (ad, bd) = axis_zoh(plant)?;
     let nyquist = core::f64::consts::PI / plant.sample_time_s;
     let ratio = (0.999 * nyquist / LOWEST_RAD_S).ln() / (POINTS - 1) as f64;
     let mut pts = Vec::with_capacity(POINTS);
     let mut unwrapped: Option<f64> = None;
     for i in 0..POINTS {
         let w = LOWEST_RAD_S * (ratio * i as f64).exp();
-        let l = loop_at(plant, k, w)?;
+        let l = loop_on(&ad, &bd, plant.sample_time_s, k, w)?;
         let arg = l.argument();
         // Continuous phase, started on the branch (-2 pi, 0]: a type-2 loop starts near -pi.
         let phase = match unwrapped {
