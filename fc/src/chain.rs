@@ -133,8 +133,13 @@ impl ControlChain for PlusChain {
                 *sf = StateFeedback::new(gains, integral);
                 sf.take_integrator_from(&integrator_kept);
             }
+            // Built in place, arm by arm: moving the whole law into
+            // `PlusController::new` costs the Due 0.6 KB of flash.
+            (PlusLaw::StateFeedback(gains, integral), c) => {
+                *c = PlusController::StateFeedback(StateFeedback::new(gains, integral));
+            }
             (PlusLaw::Pid(config), PlusController::Pid(pid)) if same => pid.set_config(config),
-            (law, c) => *c = PlusController::new(law),
+            (PlusLaw::Pid(config), c) => *c = PlusController::Pid(CascadedPid::new(config)),
         }
     }
 
