@@ -58,7 +58,7 @@ fn mpc() {
     use sim::fly_tilt::gain_table;
     use sim::mpc::{MpcScenario, Start, fly_with};
     let af = TiltAirframe::quad_tilt();
-    let table = gain_table(&af).unwrap();
+    let table = gain_table(&af, sim::fly_tilt::TiltWeights::Document).unwrap();
     for (name, scenario, seconds, settle_s) in
         [("mpc-hover-wind", MpcScenario::HOVER, 10.0, 5.0), ("mpc-figure-eight", MpcScenario::EIGHT, 24.0, 6.0)]
     {

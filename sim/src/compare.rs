@@ -179,7 +179,7 @@ pub fn compare(airframes: &[AirframeKind], mut tick: impl FnMut(&str)) -> Result
             }
             AirframeKind::QuadTilt => {
                 let af = TiltAirframe::quad_tilt();
-                let table = gain_table_for(&af)?;
+                let table = gain_table_for(&af, super::fly_tilt::TiltWeights::Bryson)?;
                 for sc in tilt_scenarios()? {
                     let flights: Vec<(&str, TiltFlight)> = TILT_CONTROLLERS
                         .iter()

@@ -54,6 +54,9 @@ pub struct DesignArgs {
     /// Scheduled LQR: the five-state design with yaw rate in the loop.
     #[arg(long)]
     pub yaw: bool,
+    /// Scheduled LQR: the weight set, bryson (the vehicle's) or document (Q = 1e5 I, R = I).
+    #[arg(long, value_enum, default_value_t)]
+    pub weights: super::fly_tilt::TiltWeights,
 }
 
 fn mat_json<const R: usize, const C: usize>(m: &Mat<f64, R, C>) -> Value {
@@ -198,7 +201,7 @@ fn predictions(af: &Airframe, axes: &[AxisDesign<f64>; 3]) -> Result<Vec<(StepMe
 pub fn run(args: &DesignArgs) -> Result<String, String> {
     let tilt = args.airframe.parse() == Ok(AirframeKind::QuadTilt);
     match (tilt, args.controller) {
-        (true, DesignKind::ScheduledLqr) => return super::design_tilt::run(args.json, args.yaw),
+        (true, DesignKind::ScheduledLqr) => return super::design_tilt::run(args.json, args.yaw, args.weights),
         (true, _) => return Err("quad-tilt has the controller scheduled-lqr".into()),
         (false, DesignKind::ScheduledLqr) => {
             return Err("scheduled-lqr is the controller of --airframe quad-tilt".into());

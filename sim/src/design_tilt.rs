@@ -3,8 +3,9 @@
 //! 10 deg steps of phi and theta each predicts from its equilibrium.
 
 use super::design::prediction_json;
+use super::fly_tilt::TiltWeights;
 use common::design::predict::{StepMetrics, state_feedback_step, step_metrics};
-use common::design::scheduled::{DesignPoint, Q_DIAG, R_DIAG, ScheduledGain, design4, design5};
+use common::design::scheduled::{BRYSON_SPANS, DesignPoint, ScheduledGain, Weights, design4, design5};
 use common::design::trim::{RHO1, table_1};
 use common::matrix::Mat;
 use common::plant::tiltrotor::{TILT_FIELDS, TiltAirframe};
@@ -40,24 +41,58 @@ fn step_text(m: &StepMetrics) -> String {
     format!("rise {}, overshoot {:.1} %, settling {}", s(m.rise_time_s), m.overshoot_pct, s(m.settling_time_s))
 }
 
+/// Both weight sets, each with the 10 deg steps its five-state design
+/// predicts at hover (set 5).
+fn weight_sets(af: &TiltAirframe) -> Result<Value, String> {
+    let trims = table_1(af, RHO1).map_err(|e| format!("trim: {e}"))?;
+    let hover = DesignPoint::from(&trims[4]);
+    let mut sets = Vec::new();
+    for ws in [TiltWeights::Document, TiltWeights::Bryson] {
+        let w: Weights = ws.weights(af)?;
+        let g = design5(af, hover, &w).map_err(|e| format!("LQR at hover: {e}"))?;
+        let steps = predicted_steps(&g, af.sample_time_s);
+        let mut v = json!({
+            "name": w.name,
+            "q_diag": w.q_diag,
+            "r_diag": w.r_diag,
+            "predicted_step_at_hover": {"phi": prediction_json(&steps[0]), "theta": prediction_json(&steps[1])},
+        });
+        if ws == TiltWeights::Bryson {
+            let s = BRYSON_SPANS;
+            v["spans"] = json!({
+                "rate_rad_s": s.rate_rad_s,
+                "yaw_rate_rad_s": s.yaw_rate_rad_s,
+                "angle_rad": s.angle_rad,
+                "rotor_speed_rad_s": af.rotor_speed_max_rad_s - af.hover_rotor_speed_rad_s(),
+            });
+        }
+        sets.push(v);
+    }
+    Ok(json!(sets))
+}
+
 /// The equilibria and gains as JSON and as text.
-pub fn run(json_out: bool, five_state: bool) -> Result<String, String> {
+pub fn run(json_out: bool, five_state: bool, weights: TiltWeights) -> Result<String, String> {
     let af = TiltAirframe::quad_tilt();
+    let w = weights.weights(&af)?;
     let ts = af.sample_time_s;
     let trims = table_1(&af, RHO1).map_err(|e| format!("trim: {e}"))?;
     let mut rows = Vec::new();
     let mut text = format!(
-        "quad-tilt, scheduled LQR (document 001): Ts = {} s, Q = {Q_DIAG:e} I, R = {R_DIAG} I, rho1 = {RHO1:e}\n\
+        "quad-tilt, scheduled LQR (document 001): Ts = {} s, {} weights Q = diag [{}], R = diag [{}], rho1 = {RHO1:e}\n\
          angles in the document's frame (z up; theta > 0 nose down); u = Omega_0 - K (x - x_ref), \
          x = {}\n",
         af.sample_time_s,
+        w.name,
+        w.q_diag.map(|q| format!("{q:.4e}")).join(" "),
+        w.r_diag.map(|r| format!("{r:.4e}")).join(" "),
         if five_state { "[p q r phi theta]" } else { "[p q phi theta]" }
     );
     for (j, t) in trims.iter().enumerate() {
         let gain = |k: Value, ad: Value, bd: Value| json!({"k": k, "ad": ad, "bd": bd});
         let (g, k_text, steps) = if five_state {
             let g: ScheduledGain<5> =
-                design5(&af, DesignPoint::from(t), Q_DIAG, R_DIAG).map_err(|e| format!("LQR {}: {e}", j + 1))?;
+                design5(&af, DesignPoint::from(t), &w).map_err(|e| format!("LQR {}: {e}", j + 1))?;
             (
                 gain(mat_json(&g.k), mat_json(&g.ad), mat_json(&g.bd)),
                 format!("{:.3?}", g.k.to_rows()),
@@ -65,7 +100,7 @@ pub fn run(json_out: bool, five_state: bool) -> Result<String, String> {
             )
         } else {
             let g: ScheduledGain<4> =
-                design4(&af, DesignPoint::from(t), Q_DIAG, R_DIAG).map_err(|e| format!("LQR {}: {e}", j + 1))?;
+                design4(&af, DesignPoint::from(t), &w).map_err(|e| format!("LQR {}: {e}", j + 1))?;
             (
                 gain(mat_json(&g.k), mat_json(&g.ad), mat_json(&g.bd)),
                 format!("{:.3?}", g.k.to_rows()),
@@ -109,8 +144,10 @@ pub fn run(json_out: bool, five_state: bool) -> Result<String, String> {
         "frame": "document 001's body frame, z up (theta > 0 nose down); u = Omega_0 - K (x - x_ref)",
         "state": if five_state { json!(["p", "q", "r", "phi", "theta"]) } else { json!(["p", "q", "phi", "theta"]) },
         "sample_time_s": af.sample_time_s,
-        "q": Q_DIAG,
-        "r": R_DIAG,
+        "weights": w.name,
+        "q_diag": w.q_diag,
+        "r_diag": w.r_diag,
+        "weight_sets": weight_sets(&af)?,
         "rho1": RHO1,
         "parameters": fields,
         "equilibria": rows,

@@ -57,9 +57,11 @@ pub struct FlyArgs {
     /// solution) or forward (the thesis's, from P0 = 0.1 I at the first sample).
     #[arg(long, value_enum, default_value_t = TvlqrInit::Dare)]
     pub tvlqr_init: TvlqrInit,
-    /// full: motor lag, rotor limits, the MPU-6050 and the estimator; ideal:
-    /// the documents' own simulation (the true state fed back, torques as
-    /// commanded, RK4 at 1 ms: `sim::ideal`).
+    /// full: motor lag, rotor limits, the MPU-6050 and the estimator; ideal
+    /// (quad-plus): the thesis's own simulation (the true state fed back,
+    /// torques as commanded, RK4 at 1 ms: `sim::ideal`); document
+    /// (quad-tilt): document 001's, its four-state LQRs with the yaw rate
+    /// held at zero, tilts as commanded, the true state fed back.
     #[arg(long, value_enum, default_value_t = PlantKind::Full)]
     pub plant: PlantKind,
     /// The plant's airframe (a TOML file or a built-in name), when it is not
@@ -69,6 +71,10 @@ pub struct FlyArgs {
     /// The IMU's readings reach the vehicle this late [s] (0 to one sample).
     #[arg(long, default_value_t = 0.0)]
     pub imu_delay: f64,
+    /// quad-tilt: the LQR weight set, bryson or document (default: bryson,
+    /// and document with --plant document).
+    #[arg(long, value_enum)]
+    pub weights: Option<super::fly_tilt::TiltWeights>,
 }
 
 /// `--plant`: which plant the flight is flown on.
@@ -76,6 +82,7 @@ pub struct FlyArgs {
 pub enum PlantKind {
     Full,
     Ideal,
+    Document,
 }
 
 /// `--tvlqr-init`: the vehicle's TVLQR_INIT.
@@ -252,12 +259,20 @@ fn run_mpc(args: &FlyArgs) -> Result<Option<String>, String> {
 /// `fly --airframe quad-tilt`: document 001's scenarios, and the built-in
 /// ones it applies to.
 fn run_tilt(args: &FlyArgs) -> Result<String, String> {
-    use super::fly_tilt::{SCENARIOS, fly as fly_tilt, from_built_in, gain_table_for, to_csv};
+    use super::fly_tilt::{
+        SCENARIOS, TiltModel, TiltWeights, fly_on, four_state_table, from_built_in, gain_table_for, to_csv,
+    };
     use super::scenario::BUILT_IN;
     use fc::control::scheduled::Switching;
-    if args.plant != PlantKind::Full {
-        return Err("--plant ideal is the thesis's simulation of the \"+\" quad; quad-tilt flies its full plant".into());
-    }
+    let model = match args.plant {
+        PlantKind::Full => TiltModel::Full,
+        PlantKind::Document => TiltModel::Document,
+        PlantKind::Ideal => {
+            return Err(
+                "--plant ideal is the thesis's simulation of the \"+\" quad; quad-tilt has --plant document".into()
+            );
+        }
+    };
     if let Some(text) = run_mpc(args)? {
         return Ok(text);
     }
@@ -284,8 +299,17 @@ fn run_tilt(args: &FlyArgs) -> Result<String, String> {
         return Err("quad-tilt has the controller scheduled-lqr".into());
     }
     let af = common::plant::tiltrotor::TiltAirframe::quad_tilt();
-    let table = gain_table_for(&af)?;
-    let f = fly_tilt(af, &table, scenario, switching)?;
+    let weights =
+        args.weights.unwrap_or(if model == TiltModel::Document { TiltWeights::Document } else { TiltWeights::Bryson });
+    let mut table = gain_table_for(&af, weights)?;
+    if model == TiltModel::Document {
+        table = four_state_table(&af, &table, weights)?;
+    }
+    let f = fly_on(af, &table, scenario, switching, model)?;
+    let (plant, law) = match model {
+        TiltModel::Full => ("full (yaw free)", "five-state"),
+        TiltModel::Document => ("document (yaw rate held at 0)", "four-state"),
+    };
     if let Some(path) = &args.out {
         write_atomic(path, to_csv(&f.samples))?;
     }
@@ -300,6 +324,9 @@ fn run_tilt(args: &FlyArgs) -> Result<String, String> {
         let v = json!({
             "airframe": "quad-tilt",
             "controller": "scheduled-lqr",
+            "plant": if model == TiltModel::Document { "document" } else { "full" },
+            "weights": weights.name(),
+            "law": law,
             "scenario": scenario.name,
             "switching": args.switching,
             "samples": f.samples.len(),
@@ -316,10 +343,11 @@ fn run_tilt(args: &FlyArgs) -> Result<String, String> {
     }
     let opt = |v: Option<f64>| v.map(|t| format!("{t:.2} s")).unwrap_or("not settled".into());
     Ok(format!(
-        "scenario {} on quad-tilt, scheduled LQR ({} switching), {} samples at {} s\n\
+        "scenario {} on quad-tilt, {plant} plant, {law} scheduled LQR ({} weights, {} switching), {} samples at {} s\n\
          phi: settles {}, final error {:.3} deg; theta: settles {}, final error {:.3} deg\n\
          {} switches, {} chattering; controllers: {}\n",
         scenario.name,
+        weights.name(),
         args.switching,
         f.samples.len(),
         af.sample_time_s,
@@ -367,7 +395,15 @@ pub fn run(args: &FlyArgs) -> Result<String, String> {
         PlantKind::Ideal => {
             return Err("--plant ideal flies the design's own model: no --plant-airframe or --imu-delay".into());
         }
+        PlantKind::Document => {
+            return Err(
+                "--plant document is document 001's simulation of quad-tilt; quad-plus has --plant ideal".into()
+            );
+        }
     };
+    if args.weights.is_some() {
+        return Err("--weights is quad-tilt's; quad-plus takes its weights from the parameters".into());
+    }
     let plant = if args.plant == PlantKind::Ideal { "ideal" } else { "full" };
     if let Some(path) = &args.out {
         write_atomic(path, common::record::to_csv(&flight.samples))?;

@@ -9,7 +9,9 @@
 //! airframe has no IMU model yet). Angles in the record are the document's
 //! (z up), in degrees.
 
-use common::design::scheduled::{DesignPoint, Q_DIAG, R_DIAG, design5};
+use common::design::scheduled::{
+    BRYSON_SPANS, DOCUMENT_WEIGHTS, DesignPoint, Weights, bryson_weights, design4, design5,
+};
 use common::design::trim::{RHO1, table_1};
 use common::frame::{Euler, Quat};
 use common::param::{self, ParamSet};
@@ -122,14 +124,49 @@ pub struct TiltFlight {
     pub chatter: u32,
 }
 
+/// `--weights`: the LQR weight set of the tilt quad's gain table.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum TiltWeights {
+    /// Document 001's `Q = 1e5 I`, `R = I`: its slow pole near -1 rad/s.
+    Document,
+    /// Bryson's rule on the airframe's ranges ([`BRYSON_SPANS`]): the one the vehicle flies.
+    #[default]
+    Bryson,
+}
+
+impl TiltWeights {
+    pub fn name(self) -> &'static str {
+        match self {
+            TiltWeights::Document => "document",
+            TiltWeights::Bryson => "bryson",
+        }
+    }
+
+    pub fn weights(self, af: &TiltAirframe) -> Result<Weights, String> {
+        match self {
+            TiltWeights::Document => Ok(DOCUMENT_WEIGHTS),
+            TiltWeights::Bryson => bryson_weights(af, BRYSON_SPANS).map_err(|e| format!("Bryson weights: {e}")),
+        }
+    }
+
+    /// The design output shipped for the airframe of model.md.
+    pub fn shipped(self) -> &'static str {
+        match self {
+            TiltWeights::Document => SHIPPED_GAIN_TABLE,
+            TiltWeights::Bryson => SHIPPED_GAIN_TABLE_BRYSON,
+        }
+    }
+}
+
 /// The gain table of Table 1, five states, as the vehicle holds it.
-pub fn gain_table(af: &TiltAirframe) -> Result<Vec<GainSet>, String> {
+pub fn gain_table(af: &TiltAirframe, weights: TiltWeights) -> Result<Vec<GainSet>, String> {
+    let w = weights.weights(af)?;
     let trims = table_1(af, RHO1).map_err(|e| format!("trim: {e}"))?;
     trims
         .iter()
         .map(|t| {
             let pt = DesignPoint::from(t);
-            let g = design5(af, pt, Q_DIAG, R_DIAG).map_err(|e| format!("LQR: {e}"))?;
+            let g = design5(af, pt, &w).map_err(|e| format!("LQR: {e}"))?;
             Ok(GainSet {
                 phi0_rad: t.phi0_rad as f32,
                 theta0_rad: t.theta0_rad as f32,
@@ -143,18 +180,21 @@ pub fn gain_table(af: &TiltAirframe) -> Result<Vec<GainSet>, String> {
 
 /// The gain table a flight of `af` uses: the shipped one when `af` is the
 /// airframe it was designed for, else a fresh design.
-pub fn gain_table_for(af: &TiltAirframe) -> Result<Vec<GainSet>, String> {
+pub fn gain_table_for(af: &TiltAirframe, weights: TiltWeights) -> Result<Vec<GainSet>, String> {
     if *af == TiltAirframe::quad_tilt() {
-        gain_table_from_json(SHIPPED_GAIN_TABLE).map_err(|e| format!("the shipped gain table: {e}"))
+        gain_table_from_json(weights.shipped()).map_err(|e| format!("the shipped gain table: {e}"))
     } else {
-        gain_table(af)
+        gain_table(af, weights)
     }
 }
 
-/// The gain table `fc-sitl run --airframe quad-tilt` loads by default: the
-/// design output for the airframe of model.md (checked against a fresh
-/// design by a test), so that the vehicle starts without running the trim.
+/// The design output for the airframe of model.md with the document's
+/// weights (checked against a fresh design by a test), so that a flight
+/// starts without running the trim.
 pub const SHIPPED_GAIN_TABLE: &str = include_str!("../assets/quad-tilt-gains.json");
+/// The same with the Bryson weights: the table `fc-sitl run --airframe
+/// quad-tilt` loads by default.
+pub const SHIPPED_GAIN_TABLE_BRYSON: &str = include_str!("../assets/quad-tilt-gains-bryson.json");
 
 /// A gain table from the JSON `fc-sitl design --airframe quad-tilt
 /// --controller scheduled-lqr --yaw --json` prints: the equilibria and
@@ -220,12 +260,66 @@ pub fn controller_state(rate_frd_rad_s: [f64; 3], e: Euler<f64>) -> [f32; 5] {
     state_from_frd(rate_frd_rad_s.map(|w| w as f32), euler)
 }
 
+/// Which model of the tilt quad a flight is flown on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TiltModel {
+    /// The full model with yaw free and servo lag.
+    Full,
+    /// Document 001's simulation: the yaw rate held at zero, tilts as
+    /// commanded, the plant's state fed back (no sensor, no estimator).
+    Document,
+}
+
+/// Document 001's four-state LQRs (`x = [p q phi theta]`) at the
+/// equilibria of `table`, in the vehicle's five-state layout with a zero
+/// gain on `r`: the law as the document has it, blind to yaw rate.
+pub fn four_state_table(af: &TiltAirframe, table: &[GainSet], weights: TiltWeights) -> Result<Vec<GainSet>, String> {
+    let w = weights.weights(af)?;
+    table
+        .iter()
+        .map(|g| {
+            let pt = DesignPoint {
+                theta0_rad: g.theta0_rad as f64,
+                phi0_rad: g.phi0_rad as f64,
+                rotor_speed_rad_s: g.rotor_speed0_rad_s.map(f64::from),
+                tilt_rad: g.tilt0_rad.map(f64::from),
+            };
+            let d = design4(af, pt, &w).map_err(|e| format!("four-state LQR: {e}"))?;
+            let col = [0, 1, usize::MAX, 2, 3];
+            let k = core::array::from_fn(|i| {
+                core::array::from_fn(|c| if col[c] == usize::MAX { 0.0 } else { d.k[(i, col[c])] as f32 })
+            });
+            Ok(GainSet { k, ..*g })
+        })
+        .collect()
+}
+
+/// A flight on the full model ([`TiltModel::Full`]).
 pub fn fly(
     af: TiltAirframe,
     table: &[GainSet],
     scenario: &TiltScenario,
     switching: Switching,
 ) -> Result<TiltFlight, String> {
+    fly_on(af, table, scenario, switching, TiltModel::Full)
+}
+
+/// A flight of `scenario` on `model`.
+pub fn fly_on(
+    af: TiltAirframe,
+    table: &[GainSet],
+    scenario: &TiltScenario,
+    switching: Switching,
+    model: TiltModel,
+) -> Result<TiltFlight, String> {
+    let (af, scenario) = match model {
+        TiltModel::Full => (af, *scenario),
+        TiltModel::Document => (
+            TiltAirframe { servo_time_constant_s: 0.0, ..af },
+            TiltScenario { estimator: false, sensor_noise: false, ..*scenario },
+        ),
+    };
+    let scenario = &scenario;
     let mut ctrl = ScheduledLqr::new(table, switching, af.rotor_speed_max_rad_s as f32)
         .map_err(|e| format!("gain table: {e:?}"))?;
     let (phi0, theta0) = (scenario.initial_deg.0.to_radians(), scenario.initial_deg.1.to_radians());
@@ -242,6 +336,9 @@ pub fn fly(
     state.rotor_speed_rad_s = first.rotor_speed_rad_s.map(|w| w as f64);
     state.tilt_rad = first.tilt_rad.map(|a| a as f64);
     let mut plant = TiltPlant::new(af, state);
+    if model == TiltModel::Document {
+        plant = plant.with_yaw_rate_held();
+    }
     let mut disturbance = Disturbance::new(scenario.disturbance, Rng::stream(scenario.seed, 2));
     let mut imu =
         Mpu6050::new(ImuSpec { noisy: scenario.sensor_noise, ..ImuSpec::default() }, Rng::stream(scenario.seed, 1));
@@ -366,17 +463,20 @@ mod tests {
 
     #[test]
     fn the_shipped_gain_table_is_the_design_of_the_airframe() {
-        let shipped = gain_table_from_json(SHIPPED_GAIN_TABLE).unwrap();
-        let designed = gain_table(&TiltAirframe::quad_tilt()).unwrap();
-        assert_eq!(shipped.len(), 9);
-        let close = |a: f32, b: f32| (a - b).abs() <= 1e-5 * (1.0 + b.abs());
-        for (s, d) in shipped.iter().zip(&designed) {
-            assert!(close(s.phi0_rad, d.phi0_rad) && close(s.theta0_rad, d.theta0_rad));
-            for i in 0..4 {
-                assert!(
-                    close(s.rotor_speed0_rad_s[i], d.rotor_speed0_rad_s[i]) && close(s.tilt0_rad[i], d.tilt0_rad[i])
-                );
-                assert!((0..5).all(|c| close(s.k[i][c], d.k[i][c])), "{:?} vs {:?}", s.k, d.k);
+        for w in [TiltWeights::Document, TiltWeights::Bryson] {
+            let shipped = gain_table_from_json(w.shipped()).unwrap();
+            let designed = gain_table(&TiltAirframe::quad_tilt(), w).unwrap();
+            assert_eq!(shipped.len(), 9);
+            let close = |a: f32, b: f32| (a - b).abs() <= 1e-5 * (1.0 + b.abs());
+            for (s, d) in shipped.iter().zip(&designed) {
+                assert!(close(s.phi0_rad, d.phi0_rad) && close(s.theta0_rad, d.theta0_rad));
+                for i in 0..4 {
+                    assert!(
+                        close(s.rotor_speed0_rad_s[i], d.rotor_speed0_rad_s[i])
+                            && close(s.tilt0_rad[i], d.tilt0_rad[i])
+                    );
+                    assert!((0..5).all(|c| close(s.k[i][c], d.k[i][c])), "{:?} vs {:?}", s.k, d.k);
+                }
             }
         }
     }
@@ -424,5 +524,66 @@ mod tests {
         // every sample in the second scenario.
         let printed = fly(af, &table, &SCENARIOS[1], Switching::DOCUMENT).unwrap();
         assert!(printed.chatter >= 5, "{} returns", printed.chatter);
+    }
+}
+
+#[cfg(test)]
+mod document_plant {
+    use super::*;
+
+    /// Model.md, document 001 item 5: the document's four-state law ignores
+    /// `r`, and its scenarios reproduce only with the yaw rate held.
+    #[test]
+    fn the_four_state_law_flies_the_document_scenarios_only_with_the_yaw_rate_held() {
+        let af = TiltAirframe::quad_tilt();
+        let four =
+            four_state_table(&af, &gain_table_for(&af, TiltWeights::Document).unwrap(), TiltWeights::Document).unwrap();
+        assert!(four.iter().all(|g| g.k.iter().all(|row| row[2] == 0.0)), "the law is blind to r");
+        for sc in &SCENARIOS {
+            let held = fly_on(af, &four, sc, Switching::HYSTERESIS, TiltModel::Document).unwrap();
+            for axis in 0..2 {
+                let t = held.settling_time_s[axis];
+                assert!(t.is_some_and(|t| t < 7.0), "{}: axis {axis} settles at {t:?}", sc.name);
+                // Set 9's inputs balance (45, 45) deg, not (60, 30): without
+                // integral action a few tenths of a degree remain.
+                assert!(
+                    held.final_error_rad[axis].abs() < 0.5f64.to_radians(),
+                    "{}: {:?}",
+                    sc.name,
+                    held.final_error_rad
+                );
+            }
+            assert!(held.samples.iter().all(|s| s.rate_rad_s[2] == 0.0), "{}: the yaw rate is held", sc.name);
+            // The same law on the full model, yaw free: the heading turns
+            // away by tens of degrees, the yaw rate keeps going and neither
+            // angle reaches its reference.
+            let free = fly_on(af, &four, sc, Switching::HYSTERESIS, TiltModel::Full).unwrap();
+            let last = free.samples.last().unwrap();
+            assert!(last.rate_rad_s[2].abs() > 1.0, "{}: r = {} rad/s", sc.name, last.rate_rad_s[2]);
+            assert!(last.attitude_rad[2].abs() > 90f64.to_radians(), "{}: psi = {}", sc.name, last.attitude_rad[2]);
+            assert_eq!(free.settling_time_s, [None, None], "{}", sc.name);
+        }
+    }
+
+    /// Issue 15 item 9: the Bryson weights move the slow pole the
+    /// document's weights leave near -1 rad/s.
+    #[test]
+    fn with_the_bryson_weights_the_steps_settle_fast_on_the_vehicles_model() {
+        let af = TiltAirframe::quad_tilt();
+        let bryson = gain_table_for(&af, TiltWeights::Bryson).unwrap();
+        let document = gain_table_for(&af, TiltWeights::Document).unwrap();
+        let roll = from_built_in("step-roll").unwrap().unwrap();
+        let settle = |table: &[GainSet], sc: &TiltScenario| {
+            let f = fly(af, table, sc, Switching::HYSTERESIS).unwrap();
+            assert_eq!(f.chatter, 0, "{}", sc.name);
+            f.settling_time_s.map(|t| t.unwrap_or(f64::INFINITY)).into_iter().fold(0.0, f64::max)
+        };
+        // The roll step through the MPU-6050 and the estimator, with noise.
+        let (b, d) = (settle(&bryson, &roll), settle(&document, &roll));
+        assert!(b < 1.5 && d > 9.0, "step-roll settles in {b} s (document weights: {d} s)");
+        for sc in &SCENARIOS {
+            let (b, d) = (settle(&bryson, sc), settle(&document, sc));
+            assert!(b < 2.0 && d > 3.0, "{}: settles in {b} s (document weights: {d} s)", sc.name);
+        }
     }
 }

@@ -385,7 +385,8 @@ pub struct MpcFlight {
 
 /// Fly `scenario` for `seconds`; errors count after `settle_s`.
 pub fn fly(af: TiltAirframe, scenario: MpcScenario, seconds: f64, settle_s: f64) -> Result<MpcFlight, String> {
-    let table = gain_table_for(&af)?;
+    // The inner loop the MPC's weights were tuned over: the document's.
+    let table = gain_table_for(&af, super::fly_tilt::TiltWeights::Document)?;
     fly_with(af, &table, scenario, seconds, settle_s, Start::Shifted, 1.0)
 }
 

@@ -121,7 +121,7 @@ pub struct RunArgs {
     pub system_id: u8,
     /// quad-tilt: the gain table, as `fc-sitl design --airframe quad-tilt
     /// --controller scheduled-lqr --yaw --json` prints it (default: the one
-    /// shipped, that design for the airframe of model.md).
+    /// shipped, that design with the Bryson weights for the airframe of model.md).
     #[arg(long, value_name = "FILE")]
     pub gain_table: Option<PathBuf>,
     /// Read a signing key from standard input (as a key file holds it):
@@ -265,13 +265,13 @@ impl Mode {
 
 /// The thrust-vectoring quad's gain table: from `--gain-table`, or designed.
 fn tilt_gain_table(args: &RunArgs) -> Result<Vec<fc::control::scheduled::GainSet>, String> {
-    use super::fly_tilt::{SHIPPED_GAIN_TABLE, gain_table_from_json};
+    use super::fly_tilt::{SHIPPED_GAIN_TABLE_BRYSON, gain_table_from_json};
     match &args.gain_table {
         Some(path) => {
             let text = std::fs::read_to_string(path).map_err(|e| format!("--gain-table {}: {e}", path.display()))?;
             gain_table_from_json(&text).map_err(|e| format!("--gain-table {}: {e}", path.display()))
         }
-        None => gain_table_from_json(SHIPPED_GAIN_TABLE).map_err(|e| format!("the shipped gain table: {e}")),
+        None => gain_table_from_json(SHIPPED_GAIN_TABLE_BRYSON).map_err(|e| format!("the shipped gain table: {e}")),
     }
 }
 

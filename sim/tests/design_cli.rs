@@ -76,7 +76,7 @@ fn an_airframe_file_overrides_the_design_inputs() {
 
 #[test]
 fn quad_tilt_prints_the_nine_equilibria_of_table_1_and_their_lqr_gains() {
-    let v = json(&["--airframe", "quad-tilt", "--controller", "scheduled-lqr", "--json"]);
+    let v = json(&["--airframe", "quad-tilt", "--controller", "scheduled-lqr", "--weights", "document", "--json"]);
     let rows = v["equilibria"].as_array().unwrap();
     assert_eq!(rows.len(), 9);
     let table_1 = [(-45, -45), (-45, 0), (-45, 45), (0, -45), (0, 0), (0, 45), (45, -45), (45, 0), (45, 45)];
@@ -103,6 +103,16 @@ fn quad_tilt_prints_the_nine_equilibria_of_table_1_and_their_lqr_gains() {
         assert!(p["overshoot_pct"].as_f64().unwrap() < 0.1, "{p}");
     }
     assert!(rows.iter().all(|r| r["predicted_step"]["phi"]["settling_time_s"].as_f64().is_some_and(|s| s < 10.0)));
+    // Both weight sets, with their hover predictions: Bryson's weights
+    // (the vehicle's) close the angle loop ten times faster.
+    let sets = v["weight_sets"].as_array().unwrap();
+    let names: Vec<&str> = sets.iter().map(|s| s["name"].as_str().unwrap()).collect();
+    assert_eq!(names, ["document", "bryson"]);
+    let settle = |s: &serde_json::Value| s["predicted_step_at_hover"]["phi"]["settling_time_s"].as_f64().unwrap();
+    assert!(settle(&sets[1]) < 0.1 * settle(&sets[0]), "{sets:?}");
+    assert!(sets[1]["r_diag"][0].as_f64().unwrap() > 0.0 && sets[1]["spans"]["angle_rad"].as_f64().is_some());
+    let bryson = json(&["--airframe", "quad-tilt", "--controller", "scheduled-lqr", "--yaw", "--json"]);
+    assert_eq!(bryson["weights"], "bryson", "the vehicle's set is the default");
     // Every parameter is tagged document or assumed.
     let params = v["parameters"].as_array().unwrap();
     assert!(params.iter().all(|p| p["source"].get("document").is_some() || p["source"].get("assumed").is_some()));

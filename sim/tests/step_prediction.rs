@@ -160,7 +160,7 @@ fn every_controller_flies_the_step_its_design_predicts_and_a_gain_off_by_half_ag
 /// it scales with the loop gain until the loop pulls it back).
 mod quad_tilt {
     use common::design::predict::{StepMetrics, state_feedback_step, step_metrics};
-    use common::design::scheduled::{DesignPoint, Q_DIAG, R_DIAG, design5};
+    use common::design::scheduled::{DOCUMENT_WEIGHTS, DesignPoint, design5};
     use common::matrix::Mat;
     use common::plant::tiltrotor::{TILT_ROTORS, TiltAirframe};
     use fc::control::scheduled::Switching;
@@ -180,7 +180,7 @@ mod quad_tilt {
             rotor_speed_rad_s: TILT_ROTORS.map(|r| r.speed_sign() * w),
             tilt_rad: [0.0; 4],
         };
-        let g = design5(af, hover, Q_DIAG, R_DIAG).unwrap();
+        let g = design5(af, hover, &DOCUMENT_WEIGHTS).unwrap();
         // x = [p q r phi theta]: the reference moves phi.
         let x_ref = Mat::from_rows([[0.0], [0.0], [0.0], [step_rad], [0.0]]);
         let x = state_feedback_step(&g.ad, &g.bd, &g.k, &x_ref, 900);
@@ -240,7 +240,7 @@ mod quad_tilt {
 
     fn check(sc: &TiltScenario, b: &Bounds) {
         let af = TiltAirframe::quad_tilt();
-        let table = gain_table_for(&af).unwrap();
+        let table = gain_table_for(&af, sim::fly_tilt::TiltWeights::Document).unwrap();
         let pred = predict(&af, sc.reference_deg.0.to_radians());
         assert!(pred.metrics.rise_time_s.is_some_and(|r| r > 1.0) && pred.metrics.settling_time_s.is_some());
         for gain in [1.0, 1.5, 1.0 / 1.5] {
@@ -382,7 +382,7 @@ mod mpc {
     #[test]
     fn a_small_position_step_is_flown_as_the_mpcs_unconstrained_law_and_a_model_off_by_half_again_is_not() {
         let af = TiltAirframe::quad_tilt();
-        let table = gain_table_for(&af).unwrap();
+        let table = gain_table_for(&af, sim::fly_tilt::TiltWeights::Document).unwrap();
         let (pred, first) = predict(&af);
         let fly = |gain: f64| {
             let sc = MpcScenario::Step { position_ned_m: STEP_NED_M };

@@ -107,7 +107,7 @@ def test_gcs_runs_the_tilt_quad_as_its_sitl_vehicle_and_tunes_its_scheduling(sta
 
 def test_a_roll_step_record_of_the_tilt_quad_rises_as_its_hover_set_predicts(start_gcs):
     # `fc-sitl design`'s prediction for the hover set (Table 1's fifth), the
-    # five-state design the vehicle flies: a first-order loop at -1 rad/s.
+    # five-state design with the Bryson weights the vehicle flies.
     out = subprocess.run([fc_sitl_path(), "design", "--airframe", "quad-tilt", "--controller", "scheduled-lqr",
                           "--yaw", "--json"], capture_output=True, text=True, timeout=120, check=True)
     hover = json.loads(out.stdout)["equilibria"][4]

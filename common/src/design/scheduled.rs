@@ -24,9 +24,47 @@ pub struct DesignPoint {
     pub tilt_rad: [f64; 4],
 }
 
-/// The document's weights.
-pub const Q_DIAG: f64 = 1e5;
-pub const R_DIAG: f64 = 1.0;
+/// Diagonal LQR weights: on `x = [p q r phi theta]` (the four-state design
+/// drops `r`) and on the four rotor speeds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Weights {
+    pub name: &'static str,
+    pub q_diag: [f64; 5],
+    pub r_diag: [f64; 4],
+}
+
+/// The document's weights, `Q = 1e5 I`, `R = I`. Rates weigh as much as
+/// angles, so the angle loop closes at about `sqrt(Q_angle / Q_rate)`
+/// = 1 rad/s: the slow pole that leaves a 10 deg step unsettled after 9 s.
+pub const DOCUMENT_WEIGHTS: Weights = Weights { name: "document", q_diag: [1e5; 5], r_diag: [1.0; 4] };
+
+/// Bryson's rule ([`super::bryson`]) on this airframe's ranges.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TiltSpans {
+    /// Body rates (p, q), yaw rate, attitude error [rad/s, rad/s, rad].
+    pub rate_rad_s: f64,
+    pub yaw_rate_rad_s: f64,
+    pub angle_rad: f64,
+}
+
+/// The spans of the Bryson weight set: a rate of 2 rad/s, a yaw rate of
+/// 0.5 rad/s and an attitude error of 10 deg are each "as bad as" a rotor
+/// speed excursion across the headroom above hover.
+pub const BRYSON_SPANS: TiltSpans = TiltSpans { rate_rad_s: 2.0, yaw_rate_rad_s: 0.5, angle_rad: 0.1745 };
+
+/// The Bryson weight set: `1 / span^2` for each state, and for each rotor
+/// the speed headroom above hover, `Omega_max - Omega_hover` (about 300 rad/s).
+pub fn bryson_weights(af: &TiltAirframe, spans: TiltSpans) -> Result<Weights, DesignError> {
+    let headroom = af.rotor_speed_max_rad_s - af.hover_rotor_speed_rad_s();
+    let s = [spans.rate_rad_s, spans.rate_rad_s, spans.yaw_rate_rad_s, spans.angle_rad, spans.angle_rad];
+    let q = super::bryson::bryson(s)?;
+    let r = super::bryson::bryson([headroom; 4])?;
+    Ok(Weights {
+        name: "bryson",
+        q_diag: core::array::from_fn(|i| q[(i, i)]),
+        r_diag: core::array::from_fn(|i| r[(i, i)]),
+    })
+}
 
 /// Rotor momentum `h = J_M sum Omega_i n_i` at the point (z-up body).
 fn momentum(af: &TiltAirframe, pt: &DesignPoint) -> [f64; 3] {
@@ -103,24 +141,25 @@ fn design<const N: usize>(
     b: &Mat<f64, N, 4>,
     point: DesignPoint,
     ts: f64,
-    q: f64,
-    r: f64,
+    q_diag: [f64; N],
+    r_diag: [f64; 4],
 ) -> Result<ScheduledGain<N>, DesignError> {
     let (ad, bd) = zoh(a, b, ts)?;
-    let sol = dlqr(&ad, &bd, &Mat::identity().scale(q), &Mat::identity().scale(r))?;
+    let sol = dlqr(&ad, &bd, &Mat::diag(q_diag), &Mat::diag(r_diag))?;
     Ok(ScheduledGain { point, ad, bd, k: sol.k })
 }
 
-/// The document's four-state design at `point`.
-pub fn design4(af: &TiltAirframe, point: DesignPoint, q: f64, r: f64) -> Result<ScheduledGain<4>, DesignError> {
+/// The document's four-state design at `point` (`w.q_diag` without `r`).
+pub fn design4(af: &TiltAirframe, point: DesignPoint, w: &Weights) -> Result<ScheduledGain<4>, DesignError> {
     let (a, b) = linearise4(af, &point);
-    design(&a, &b, point, af.sample_time_s, q, r)
+    let q = [w.q_diag[0], w.q_diag[1], w.q_diag[3], w.q_diag[4]];
+    design(&a, &b, point, af.sample_time_s, q, w.r_diag)
 }
 
 /// The five-state design (yaw rate in the loop) at `point`.
-pub fn design5(af: &TiltAirframe, point: DesignPoint, q: f64, r: f64) -> Result<ScheduledGain<5>, DesignError> {
+pub fn design5(af: &TiltAirframe, point: DesignPoint, w: &Weights) -> Result<ScheduledGain<5>, DesignError> {
     let (a, b) = linearise5(af, &point);
-    design(&a, &b, point, af.sample_time_s, q, r)
+    design(&a, &b, point, af.sample_time_s, w.q_diag, w.r_diag)
 }
 
 #[cfg(test)]
@@ -194,7 +233,7 @@ mod tests {
     #[test]
     fn at_hover_the_gain_is_symmetric_and_speeds_up_the_rotor_on_the_low_side() {
         let af = TiltAirframe::quad_tilt();
-        let g = design4(&af, hover(&af), Q_DIAG, R_DIAG).unwrap();
+        let g = design4(&af, hover(&af), &DOCUMENT_WEIGHTS).unwrap();
         let k = g.k;
         // Reference values of the corrected model (u = -K dx, rad and rad/s).
         assert!((k[(0, 1)] + 106.044).abs() < 0.01 && (k[(0, 3)] + 104.701).abs() < 0.01, "{k:?}");
@@ -217,8 +256,8 @@ mod tests {
         let af = TiltAirframe::quad_tilt();
         for t in crate::design::trim::quad_tilt_table_1() {
             let pt = DesignPoint::from(t);
-            let g4 = design4(&af, pt, Q_DIAG, R_DIAG).unwrap();
-            let g5 = design5(&af, pt, Q_DIAG, R_DIAG).unwrap();
+            let g4 = design4(&af, pt, &DOCUMENT_WEIGHTS).unwrap();
+            let g5 = design5(&af, pt, &DOCUMENT_WEIGHTS).unwrap();
             // Spectral radius below one: |M^k|^(1/k) tends to it.
             let decays = |m: Mat<f64, 5, 5>| {
                 let mut p = m;

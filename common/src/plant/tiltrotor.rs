@@ -19,8 +19,11 @@
 //! - gyroscopic moment `-omega x h`, `h = J_M sum Omega_i n_i` (the physical
 //!   sign; eqs 9-11 print `+omega x h`);
 //! - linear body drag `-k_d v_body`;
-//! - servos: first-order lag with a rate limit, tilt within `+-alpha_max`;
-//!   rotor speeds: first-order lag (0 = the document's quasi-static rotors).
+//! - servos: first-order lag with a rate limit, tilt within `+-alpha_max`
+//!   (a time constant of 0: tilts as commanded);
+//!   rotor speeds: first-order lag (0 = the document's quasi-static rotors);
+//! - optionally the yaw rate held at zero ([`TiltPlant::with_yaw_rate_held`]),
+//!   the setting in which document 001's four-state LQRs fly its scenarios.
 //!
 //! ```
 //! use common::plant::tiltrotor::{TiltAirframe, TiltPlant, TiltState};
@@ -258,6 +261,8 @@ pub struct TiltInputs {
     pub tilt_cmd_rad: [f64; 4],
     pub force_ned_n: Vec3<f64>,
     pub torque_frd_n_m: Vec3<f64>,
+    /// A constraint holds the yaw rate (see [`TiltPlant::with_yaw_rate_held`]).
+    pub yaw_rate_held: bool,
 }
 
 /// The time derivative of the state (in the state's own layout).
@@ -272,7 +277,7 @@ pub fn derivative(af: &TiltAirframe, s: &TiltState, u: &TiltInputs) -> TiltState
     let j = af.inertia_kg_m2;
     let jw = [j[0] * w[0], j[1] * w[1], j[2] * w[2]];
     let net = add(add(frd_from_zup(moment_zup), u.torque_frd_n_m), scale(cross(w, jw), -1.0));
-    let rate_dot = [net[0] / j[0], net[1] / j[1], net[2] / j[2]];
+    let rate_dot = [net[0] / j[0], net[1] / j[1], if u.yaw_rate_held { 0.0 } else { net[2] / j[2] }];
     let limit = af.rotor_speed_max_rad_s;
     let tilt_limit = af.tilt_max_rad;
     let rotor_dot = core::array::from_fn(|i| {
@@ -281,6 +286,9 @@ pub fn derivative(af: &TiltAirframe, s: &TiltState, u: &TiltInputs) -> TiltState
     });
     let tilt_dot = core::array::from_fn(|i| {
         let target = u.tilt_cmd_rad[i].clamp(-tilt_limit, tilt_limit);
+        if af.servo_time_constant_s <= 0.0 {
+            return 0.0;
+        }
         ((target - s.tilt_rad[i]) / af.servo_time_constant_s).clamp(-af.servo_rate_max_rad_s, af.servo_rate_max_rad_s)
     });
     TiltState {
@@ -356,6 +364,15 @@ impl TiltPlant {
         self
     }
 
+    /// With the body's yaw rate held at zero, as document 001 flies its
+    /// four-state LQRs (model.md, document 001 item 5): a constraint that
+    /// takes whatever yaw moment the rotors make.
+    pub fn with_yaw_rate_held(mut self) -> Self {
+        self.inputs.yaw_rate_held = true;
+        self.state.rate_frd_rad_s[2] = 0.0;
+        self
+    }
+
     pub fn on_ground(&self) -> bool {
         self.on_ground
     }
@@ -379,6 +396,10 @@ impl TiltPlant {
         if self.af.motor_time_constant_s <= 0.0 {
             let limit = self.af.rotor_speed_max_rad_s;
             self.state.rotor_speed_rad_s = rotor_speed_rad_s.map(|w| w.clamp(-limit, limit));
+        }
+        if self.af.servo_time_constant_s <= 0.0 {
+            let limit = self.af.tilt_max_rad;
+            self.state.tilt_rad = tilt_rad.map(|a| a.clamp(-limit, limit));
         }
     }
 
