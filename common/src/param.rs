@@ -197,14 +197,24 @@ pub mod controller {
     pub const PID: i32 = 3;
     /// Document 001's gain-scheduled LQR: the thrust-vectoring quad only.
     pub const SCHEDULED: i32 = 4;
-    pub const NAMES: [&str; 5] = ["pole-placement", "lqr", "tvlqr", "pid", "scheduled-lqr"];
-    /// The laws of the fixed-rotor "+" quad (`NAMES[..4]`).
-    pub const FIXED_ROTOR: [&str; 4] = ["pole-placement", "lqr", "tvlqr", "pid"];
+    /// The robust LQR: designed on each axis with its motors' lag, with an
+    /// optional prescribed degree of stability (LQR_DECAY): the thesis's
+    /// future work.
+    pub const ROBUST_LQR: i32 = 5;
+    /// Indexed by CTRL_TYPE.
+    pub const NAMES: [&str; 6] = ["pole-placement", "lqr", "tvlqr", "pid", "scheduled-lqr", "robust-lqr"];
+    /// The laws of the fixed-rotor "+" quad.
+    pub const FIXED_ROTOR: [&str; 5] = ["pole-placement", "lqr", "tvlqr", "pid", "robust-lqr"];
+
+    /// The CTRL_TYPE of a law's name.
+    pub fn index(name: &str) -> Option<i32> {
+        NAMES.iter().position(|n| *n == name).map(|i| i as i32)
+    }
 }
 
 // Bryson defaults of document 000: 1/3.14^2, 1/13.96^2, 1/20^2.
 params! {
-    CTRL_TYPE: Int32 = 0.0, [0.0, 4.0], "", "control", "Attitude controller: 0 pole placement (thesis), 1 steady-state LQR, 2 time-varying LQR, 3 cascaded PID (the + quad); 4 gain-scheduled LQR (the thrust-vectoring quad). Changes only while disarmed.";
+    CTRL_TYPE: Int32 = 0.0, [0.0, 5.0], "", "control", "Attitude controller: 0 pole placement (thesis), 1 steady-state LQR, 2 time-varying LQR, 3 cascaded PID, 5 robust LQR, designed with the motor lag (the + quad); 4 gain-scheduled LQR (the thrust-vectoring quad). Changes only while disarmed.";
     CTRL_INT_EN: Int32 = 0.0, [0.0, 1.0], "", "control", "Integral action on the state-feedback laws (0 reproduces the document's laws exactly).";
     CTRL_INT_RATE: Real32 = 1.0, [0.0, 5.0], "1/s", "control", "Integral rate of the state-feedback laws: the angle gain times this acts on the integrated angle error.";
     CTRL_INT_MAX: Real32 = 1.0, [0.0, 10.0], "N", "control", "Largest control input the integral term may contribute (U_yaw in N m).";
@@ -255,6 +265,7 @@ params! {
     COM_DISARM_PRFLT: Real32 = 10.0, [1.0, 60.0], "s", "commander", "Disarm when armed on the ground this long without taking off (PX4's COM_DISARM_PRFLT, ArduPilot's DISARM_DELAY).";
     COM_DISARM_LAND: Real32 = 2.0, [0.1, 20.0], "s", "commander", "Disarm when landed this long after a flight: thrust setpoint low and the IMU at rest under gravity (PX4's COM_DISARM_LAND).";
     TVLQR_INIT: Int32 = 0.0, [0.0, 1.0], "", "lqr", "Where the time-varying LQR's Riccati recursion starts at each arming: 0 the steady-state (DARE) solution at hover; 1 the thesis's forward recursion from P0 = 0.1 I (the gain grows from small towards the DLQR's). Changes only while disarmed.";
+    LQR_DECAY: Real32 = 0.0, [0.0, 10.0], "rad/s", "lqr", "Robust LQR (CTRL_TYPE 5), designed with the motor lag in its model: every closed-loop pole of the design decays at least as fast as exp(-LQR_DECAY t). 0 leaves the poles where the weights put them; a faster decay makes the loop faster and leaves less margin.";
 }
 
 /// Whether a parameter is locked while armed: what decides how the vehicle
@@ -504,6 +515,7 @@ mod tests {
         "COM_DISARM_PRFLT",
         "COM_DISARM_LAND",
         "TVLQR_INIT",
+        "LQR_DECAY",
     ];
 
     #[test]

@@ -13,9 +13,9 @@ use std::hint::black_box;
 
 fn main() {
     let af = Airframe::quad_plus();
-    for (i, name) in param::controller::FIXED_ROTOR.iter().enumerate() {
+    for name in param::controller::FIXED_ROTOR {
         let mut ps = ParamSet::default();
-        ps.set(param::CTRL_TYPE, i as f32).unwrap();
+        ps.set(param::CTRL_TYPE, param::controller::index(name).unwrap() as f32).unwrap();
         let mut core = FlightCore::new(&af, &ps).unwrap();
         core.start_in_flight(0, Euler::default(), [0.0; 3], ps.f32(param::THR_HOVER));
         let sp = AttitudeSetpoint { euler_rad: [0.17, 0.0, 0.0], rate_frd_rad_s: [0.0; 3], thrust: 0.28 };

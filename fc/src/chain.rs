@@ -76,6 +76,13 @@ impl PlusController {
     }
 
     /// One sample: the control inputs for `sp` at state `x`.
+    /// The inputs the mixer achieved (see [`StateFeedback::applied`]).
+    pub fn applied(&mut self, achieved: [f32; 3]) {
+        if let Self::StateFeedback(c) = self {
+            c.applied(achieved);
+        }
+    }
+
     pub fn step(&mut self, sp: &AttitudeSetpoint, x: &AttitudeState, sat: &Saturation, dt: f32) -> ControlInputs {
         match self {
             Self::StateFeedback(c) => c.step(sp, x, sat, dt),
@@ -173,6 +180,9 @@ impl ControlChain for PlusChain {
             u = [0.0; 3];
         }
         self.last = self.output.run(i.armed, i.setpoint.thrust, u);
+        if i.armed && i.imu_ok {
+            self.controller.applied(self.output.achieved(&self.last));
+        }
         ChainOutput { outputs: self.last, control: u, scheduled_set: None }
     }
 }

@@ -68,6 +68,13 @@ impl OutputStage {
     }
 
     /// Total thrust of a normalised thrust setpoint (linear: 1 = all rotors at full thrust).
+    /// `[U_roll, U_pitch, U_yaw]` that `out`'s rotor thrusts make: the
+    /// inputs after the mixer's limits.
+    pub fn achieved(&self, out: &Outputs) -> [f32; 3] {
+        let u = self.mixer.unmix(out.rotor_thrust_n);
+        [u[1], u[2], u[3]]
+    }
+
     pub fn collective_n(&self, thrust: f32) -> f32 {
         thrust.clamp(0.0, 1.0) * self.thrust_total_max_n
     }

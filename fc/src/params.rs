@@ -9,7 +9,9 @@
 use crate::commander::rc::RcCalibration;
 use crate::control::pid::{AxisPid, PidConfig};
 use crate::control::scheduled::Switching;
-use crate::control::state_feedback::{Gains, IntegralAction, lqr_gains, pole_placement_gains, tvlqr_gains};
+use crate::control::state_feedback::{
+    Gains, IntegralAction, lqr_gains, pole_placement_gains, robust_lqr_gains, tvlqr_gains,
+};
 use common::design::attitude::{AttitudeParams, LqrWeights, TvStart};
 use common::design::sylvester::SecondOrder;
 use common::param::{self as p, ParamError, ParamSet, controller};
@@ -98,6 +100,7 @@ pub fn plus_law(ps: &ParamSet, ap: &AttitudeParams<f32>) -> Result<PlusLaw, Para
     let poles = SecondOrder { omega_n_rad_s: ps.f32(p::PP_OMEGA_N) as f64, zeta: ps.f32(p::PP_ZETA) as f64 };
     let gains = match ctrl_type {
         controller::LQR => lqr_gains(ap, w),
+        controller::ROBUST_LQR => robust_lqr_gains(ap, w, ps.f32(p::LQR_DECAY)),
         controller::TVLQR => {
             let start = if ps.i32(p::TVLQR_INIT) == 1 { TvStart::Forward } else { TvStart::Dare };
             tvlqr_gains(ap, w, start)

@@ -1,12 +1,15 @@
 //! `fc-sitl design`: print the gains of the thesis's controllers.
 
 use common::airframe::{Airframe, AirframeKind};
-use common::design::attitude::{AttitudeParams, Axis, AxisDesign, LqrWeights, TvLqr, lqr_design, pole_placement};
-use common::design::margins::{Margins, margins};
+use common::design::attitude::{
+    AttitudeParams, Axis, AxisDesign, LqrWeights, TvLqr, lqr_design, pole_placement, robust_lqr_design, spectral_radius,
+};
+use common::design::margins::{LoopLaw, Margins, margins};
 use common::design::predict::{AxisPlant, Law, StepMetrics, step_metrics, step_response};
 use common::design::sylvester::SecondOrder;
 use common::design::{Complex, eig2};
 use common::matrix::Mat;
+use common::param::{self, ParamSet};
 use serde_json::{Value, json};
 
 /// The controller whose design is printed.
@@ -17,6 +20,8 @@ pub enum DesignKind {
     Tvlqr,
     /// Document 001's nine LQRs (airframe quad-tilt).
     ScheduledLqr,
+    /// LQR with a prescribed degree of stability (`--decay`).
+    RobustLqr,
 }
 
 /// Options of `fc-sitl design`.
@@ -45,6 +50,10 @@ pub struct DesignArgs {
     /// LQR weight on the yaw input (default: the thesis's, equal to --r).
     #[arg(long)]
     pub r_yaw: Option<f64>,
+    /// Robust LQR: every closed-loop pole decays at least this fast [rad/s]
+    /// (default: the vehicle's LQR_DECAY).
+    #[arg(long)]
+    pub decay: Option<f64>,
     /// Body rates p,q,r [rad/s] at which to show one time-varying LQR step.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub rates: Option<Vec<f64>>,
@@ -81,13 +90,13 @@ pub const PREDICTED_STEP_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
 /// The predicted 10 deg step of one axis under gains `k`, on the design
 /// model with the airframe's motor lag (see [`common::design::predict`]).
 pub fn predicted_step(af: &Airframe, axis: usize, k: [f64; 2]) -> Result<StepMetrics, String> {
-    let y = step_response(
-        axis_plant(af, axis),
-        Law::StateFeedback { k },
-        PREDICTED_STEP_RAD,
-        (3.0 / af.sample_time_s) as usize,
-    )
-    .map_err(|e| format!("predicted step: {e}"))?;
+    predicted_step_of(af, axis, Law::StateFeedback { k })
+}
+
+/// The 10 deg step `law` gives on one axis of `af` (motor lag included).
+pub fn predicted_step_of(af: &Airframe, axis: usize, law: Law) -> Result<StepMetrics, String> {
+    let y = step_response(axis_plant(af, axis), law, PREDICTED_STEP_RAD, (3.0 / af.sample_time_s) as usize)
+        .map_err(|e| format!("predicted step: {e}"))?;
     Ok(step_metrics(&y, af.sample_time_s, PREDICTED_STEP_RAD))
 }
 
@@ -103,8 +112,8 @@ fn axis_plant(af: &Airframe, axis: usize) -> AxisPlant {
 
 /// The margins of one axis's loop under gains `k`, with the airframe's
 /// motor lag and one sample of computation delay.
-pub fn axis_margins(af: &Airframe, axis: usize, k: [f64; 2]) -> Result<Margins, String> {
-    margins(axis_plant(af, axis), k).map_err(|e| format!("margins: {e}"))
+pub fn axis_margins(af: &Airframe, axis: usize, law: impl Into<LoopLaw>) -> Result<Margins, String> {
+    margins(axis_plant(af, axis), law).map_err(|e| format!("margins: {e}"))
 }
 
 fn margins_json(m: &Margins) -> Value {
@@ -254,6 +263,48 @@ pub fn run(args: &DesignArgs) -> Result<String, String> {
             for (d, p) in axes.iter().zip(&predicted) {
                 text += &axis_text(d, p);
             }
+        }
+        DesignKind::RobustLqr => {
+            let decay = args.decay.unwrap_or(ParamSet::default().f32(param::LQR_DECAY) as f64);
+            let axes = robust_lqr_design(&params, w, decay).map_err(|e| format!("robust LQR: {e}"))?;
+            out_json["controller"] = json!("robust-lqr");
+            out_json["weights"] = json!({"q_angle": w.q_angle, "q_rate": w.q_rate, "r": w.r, "r_yaw": w.r_yaw});
+            out_json["decay_rate_rad_s"] = json!(decay);
+            out_json["motor_time_constant_s"] = json!(af.motor_time_constant_s);
+            out_json["state"] = json!(["angle_error", "rate_error", "applied_input"]);
+            text += &format!(
+                "robust LQR on [angle, rate, applied input] with the motor lag ({} s), Q = diag({:.6}, {:.6}, 0), \
+                 R = {} (yaw {}), every pole inside |z| = exp(-{decay} Ts) = {:.4}\n",
+                af.motor_time_constant_s,
+                w.q_angle,
+                w.q_rate,
+                w.r,
+                w.r_yaw,
+                (-decay * af.sample_time_s).exp()
+            );
+            let mut rows = Vec::new();
+            for (i, d) in axes.iter().enumerate() {
+                let law = LoopLaw { k: d.k, model: d.model };
+                let radius = spectral_radius(&d.closed_loop());
+                let predicted = predicted_step_of(&af, i, Law::Actuated { k: d.k })?;
+                let margins = axis_margins(&af, i, law)?;
+                text += &format!(
+                    "{:<5}  K = [{:.4} {:.4} {:.4}]   motor model [{:.4} {:.4}]   max |z| = {:.4}\n",
+                    d.axis.name(),
+                    d.k[0],
+                    d.k[1],
+                    d.k[2],
+                    d.model[0],
+                    d.model[1],
+                    radius
+                );
+                text += &prediction_text(&predicted);
+                text += &margins_text(&margins);
+                rows.push(json!({"axis": d.axis.name(), "k_discrete": d.k, "motor_model": d.model,
+                    "spectral_radius": radius, "riccati": mat_json(&d.riccati),
+                    "predicted_step": prediction_json(&predicted), "margins": margins_json(&margins)}));
+            }
+            out_json["axes"] = json!(rows);
         }
         DesignKind::ScheduledLqr => unreachable!("answered above for quad-tilt"),
         DesignKind::Tvlqr => {

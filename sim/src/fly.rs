@@ -17,10 +17,7 @@ const DEG: f64 = core::f64::consts::PI / 180.0;
 
 /// The controllers by name.
 pub fn controller_index(name: &str) -> Result<i32, String> {
-    controller::NAMES
-        .iter()
-        .position(|n| *n == name)
-        .map(|i| i as i32)
+    controller::index(name)
         .ok_or_else(|| format!("unknown controller '{name}' (known: {})", controller::NAMES.join(", ")))
 }
 
@@ -29,7 +26,7 @@ pub fn controller_index(name: &str) -> Result<i32, String> {
 pub struct FlyArgs {
     #[arg(long, default_value = "quad-plus")]
     pub airframe: String,
-    /// quad-plus: pole-placement (default), lqr, tvlqr or pid; quad-tilt: scheduled-lqr.
+    /// quad-plus: pole-placement (default), lqr, tvlqr, pid or robust-lqr; quad-tilt: scheduled-lqr.
     #[arg(long)]
     pub controller: Option<String>,
     /// step-roll, step-pitch, step-yaw, initial-attitude, disturbance, gusts, recovery-45,

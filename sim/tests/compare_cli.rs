@@ -11,9 +11,9 @@ fn compare_flies_every_controller_on_every_airframe_and_writes_the_table_and_plo
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
-    // 8 scenarios x 4 controllers on quad-plus; on quad-tilt 2 switching rules on 6 of them
+    // 8 scenarios x 5 controllers on quad-plus; on quad-tilt 2 switching rules on 6 of them
     // (not the yaw step or the yawing roll step) and on document 001's 2 scenarios (2 angles each).
-    assert_eq!(rows.len(), 32 + 2 * 6 + 8);
+    assert_eq!(rows.len(), 40 + 2 * 6 + 8);
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap_or_else(|| panic!("no column {name}"));
     let get = |sc: &str, ctrl: &str, axis: &str, c: &str| -> f64 {
         let r = rows
@@ -34,7 +34,7 @@ fn compare_flies_every_controller_on_every_airframe_and_writes_the_table_and_plo
         }
     }
     let md = std::fs::read_to_string(dir.join("compare.md")).unwrap();
-    assert!(md.starts_with("| airframe | scenario |") && md.lines().filter(|l| l.starts_with('|')).count() == 2 + 52);
+    assert!(md.starts_with("| airframe | scenario |") && md.lines().filter(|l| l.starts_with('|')).count() == 2 + 60);
     // A verdict per scenario and axis, naming a winner and a runner-up of the same group.
     let verdicts: Vec<&str> = md.lines().filter(|l| l.starts_with("- ")).collect();
     assert_eq!(verdicts.len(), 8 + 6 + 4, "{md}");
@@ -44,7 +44,7 @@ fn compare_flies_every_controller_on_every_airframe_and_writes_the_table_and_plo
             .any(|v| v.starts_with("- quad-plus yawing-roll-step (roll): ") && v.contains(" wins, RMS error "))
     );
     // Large rates: with the body rates of the turn fed forward every law follows the roll step.
-    for c in ["pole-placement", "lqr", "tvlqr", "pid"] {
+    for c in ["pole-placement", "lqr", "tvlqr", "pid", "robust-lqr"] {
         assert!(get("yawing-roll-step", c, "roll", "rms_error_deg") < 2.0, "{c}");
     }
     // The tilt quad on the gusts with sensor noise, through its estimator: it stays near level.

@@ -45,6 +45,25 @@ fn the_overdamped_lqr_survives_draws_that_pole_placement_does_not() {
     assert!(one.iter().zip(&pp).all(|(a, b)| a == b));
 }
 
+/// Motors three to ten times slower than the 30 ms every design assumes:
+/// the robust LQR, designed with the lag in its model, keeps the vehicle;
+/// the LQR and pole placement, designed on the double integrator, lose it.
+#[test]
+fn the_robust_lqr_survives_slow_motors_that_the_lqr_and_pole_placement_do_not() {
+    let af = Airframe::quad_plus();
+    let slow = Ranges { motor_lag_s: [0.1, 0.3], ..RANGES };
+    let (n, seed) = (24, 1);
+    let fly = |c: &str| sweep(&af, &scenario(), &params(c), &slow, (seed, n, 2), &|| {});
+    let (pp, lqr, robust) = (fly("pole-placement"), fly("lqr"), fly("robust-lqr"));
+    let ok = |v: &[sim::sweep::Outcome]| v.iter().filter(|o| o.success).count();
+    assert!(ok(&robust) >= n * 8 / 10, "robust LQR {} of {n}", ok(&robust));
+    assert!(ok(&lqr) <= n / 2 && ok(&pp) <= n / 2, "LQR {}, pole placement {} of {n}", ok(&lqr), ok(&pp));
+    let rescued = lqr.iter().zip(&robust).filter(|(a, b)| a.draw == b.draw && !a.success && b.success).count();
+    assert!(rescued >= n / 3, "{rescued} draws the LQR loses and the robust LQR keeps");
+    // Lost is physical: the vehicle ends far from level (or tumbled).
+    assert!(lqr.iter().filter(|o| !o.success).all(|o| o.final_error_rad > 1f64.to_radians()));
+}
+
 #[test]
 fn the_cli_writes_its_table_plot_and_a_worst_draw_that_replays_exactly() {
     let dir = std::env::temp_dir().join(format!("vetor-sweep-{}", std::process::id()));

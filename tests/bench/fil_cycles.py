@@ -7,7 +7,7 @@ tests/python/requirements.txt):
 
     .venv/bin/python tests/bench/fil_cycles.py \
         [--firmware target/thumbv7m-none-eabi/firmware/fc-qemu] [--fc-sitl target/debug/fc-sitl] \
-        [--controllers pole-placement,lqr,tvlqr,pid] [--windows 5] [--budget pole-placement=30000,...]
+        [--controllers pole-placement,lqr,tvlqr,pid,robust-lqr] [--windows 5] [--budget pole-placement=30000,...]
 
 For each controller it boots the firmware on QEMU's mps2-an385 (Cortex-M3)
 under `-icount shift=0`, flies it in the loop with `fc-sitl hil-plant` (set
@@ -37,7 +37,9 @@ from fil import Fil, GroundStation as Gcs  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 mavlink = mavutil.mavlink
-CONTROLLERS = ["pole-placement", "lqr", "tvlqr", "pid"]
+# By name, with each one's CTRL_TYPE (4 is the tilt quad's).
+CTRL_TYPE = {"pole-placement": 0, "lqr": 1, "tvlqr": 2, "pid": 3, "robust-lqr": 5}
+CONTROLLERS = list(CTRL_TYPE)
 HOVER_THRUST = 0.2749
 DUE_CYCLES_PER_SAMPLE = 840_000
 TARGETS = {"pole-placement": 30_000, "tvlqr": 140_000}
@@ -54,7 +56,7 @@ def measure(args, controller, log_dir):
     try:
         if gcs.recv("HEARTBEAT", 15) is None:
             raise RuntimeError(f"no HEARTBEAT from the firmware ({fil.state()})\n{fil.log_tail()}")
-        index = CONTROLLERS.index(controller)
+        index = CTRL_TYPE[controller]
         gcs.send(gcs.conn.mav.param_set_encode(1, 1, b"CTRL_TYPE", float(index), mavlink.MAV_PARAM_TYPE_INT32))
         deadline = time.monotonic() + 10
         while True:

@@ -17,7 +17,9 @@ import pytest
 from conftest import Link, GcsClient, fc_sitl_path
 from test_gcs import error_of, take_off, take_record, wait_vehicle_time
 
-CONTROLLERS = ["pole-placement", "lqr", "tvlqr", "pid"]
+# By name, with each one's CTRL_TYPE (4 is the tilt quad's).
+CTRL_TYPE = {"pole-placement": 0, "lqr": 1, "tvlqr": 2, "pid": 3, "robust-lqr": 5}
+CONTROLLERS = list(CTRL_TYPE)
 
 # Why these tolerances: the firmware runs the same core as `fc-sitl fly`,
 # against the same plant model with the same sensor-noise seed, so what
@@ -59,7 +61,7 @@ def fil_gcs(fil, start_gcs):
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_the_firmware_flies_a_10_deg_roll_step_with_each_controller_as_fc_sitl_fly_does(fil_gcs, controller):
     gcs = fil_gcs
-    r = put_param(gcs, "CTRL_TYPE", CONTROLLERS.index(controller))
+    r = put_param(gcs, "CTRL_TYPE", CTRL_TYPE[controller])
     assert r.status == 200, r
     take_off(gcs)
     wait_vehicle_time(gcs, 1.0)

@@ -54,6 +54,8 @@ pub struct AttitudeParams<T> {
     pub inertia_kg_m2: [T; 3],
     pub rotor_inertia_kg_m2: T,
     pub sample_time_s: T,
+    /// The motors' first-order lag (the robust LQR designs with it).
+    pub motor_time_constant_s: T,
 }
 
 impl<T: Real> AttitudeParams<T> {
@@ -63,6 +65,7 @@ impl<T: Real> AttitudeParams<T> {
             inertia_kg_m2: af.inertia_kg_m2.map(T::from_f64),
             rotor_inertia_kg_m2: T::from_f64(af.rotor_inertia_kg_m2),
             sample_time_s: T::from_f64(af.sample_time_s),
+            motor_time_constant_s: T::from_f64(af.motor_time_constant_s),
         }
     }
 
@@ -204,6 +207,106 @@ pub fn lqr_design<T: Real>(params: &AttitudeParams<T>, w: LqrWeights<T>) -> Resu
         })
     };
     Ok([design(Axis::Roll)?, design(Axis::Pitch)?, design(Axis::Yaw)?])
+}
+
+/// One axis of the robust LQR: designed on the axis with its motors, state
+/// `[angle, rate, applied input]`, the applied input following the command
+/// through the motors' lag.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ActuatedAxis<T> {
+    pub axis: Axis,
+    /// `u = -(k[0] angle_error + k[1] rate_error + k[2] applied)`.
+    pub k: [T; 3],
+    /// The vehicle's model of the applied input, `applied+ = m[0] applied + m[1] u`
+    /// (the motor lag held over a sample): the third state, which no sensor reads.
+    pub model: [T; 2],
+    /// The design model `(A_d, B_d)` and its Riccati solution.
+    pub ad: Mat<T, 3, 3>,
+    pub bd: Mat<T, 3, 1>,
+    pub riccati: Mat<T, 3, 3>,
+}
+
+impl<T: Real> ActuatedAxis<T> {
+    /// The closed loop on the design model, `A_d - B_d K`.
+    pub fn closed_loop(&self) -> Mat<T, 3, 3> {
+        self.ad - self.bd * Mat::from_rows([self.k])
+    }
+}
+
+/// One axis with its motors' lag `tau`, held over a sample `ts`: state
+/// `[angle, rate, applied]`, `applied' = (u - applied) / tau`,
+/// `rate' = g applied`. In closed form (`e = exp(-ts / tau)`), which the
+/// vehicle computes without a general matrix exponential.
+pub fn lagged_axis_zoh<T: Real>(g: T, tau: T, ts: T) -> (Mat<T, 3, 3>, Mat<T, 3, 1>) {
+    let e = (-ts / tau).exp();
+    let one_e = T::ONE - e;
+    let half = T::from_f64(0.5);
+    let ad = Mat::from_rows([
+        [T::ONE, ts, g * tau * (ts - tau * one_e)],
+        [T::ZERO, T::ONE, g * tau * one_e],
+        [T::ZERO, T::ZERO, e],
+    ]);
+    let bd = Mat::from_rows([[g * (half * ts * ts - tau * ts + tau * tau * one_e)], [g * (ts - tau * one_e)], [one_e]]);
+    (ad, bd)
+}
+
+/// The robust LQR, the thesis's future work: a DLQR with a prescribed
+/// degree of stability (Anderson and Moore) on each axis modelled with its
+/// motors' lag, which the thesis's laws leave out.
+///
+/// - The motors in the model: the loop is shaped where the actuators are,
+///   so its margins are those of an LQR on a model that contains the lag
+///   that eats them (the usual LQR designs on the double integrator and
+///   loses its margins to the unmodelled lag). The applied input is not
+///   measured; the vehicle runs `model` on its own commands.
+/// - The degree of stability: the DARE of `(A_d / rho, B_d / rho)`,
+///   `rho = exp(-decay Ts)`, whose stabilising gain puts every pole of
+///   `A_d - B_d K` inside `|z| < rho`.
+///
+/// The guarantees are on the nominal model; the margins are measured
+/// (`fc-sitl design`) and model error flown (`fc-sitl sweep`).
+pub fn robust_lqr_design<T: Real>(
+    params: &AttitudeParams<T>,
+    w: LqrWeights<T>,
+    decay_rate_rad_s: T,
+) -> Result<[ActuatedAxis<T>; 3], DesignError> {
+    if !(decay_rate_rad_s.is_finite() && decay_rate_rad_s >= T::ZERO) {
+        return Err(DesignError::InvalidInput("the decay rate must be finite and >= 0"));
+    }
+    let tau = params.motor_time_constant_s;
+    if !(tau.is_finite() && tau > T::ZERO) {
+        return Err(DesignError::InvalidInput("the robust LQR designs with the motor lag: it must be > 0"));
+    }
+    let inv_rho = (decay_rate_rad_s * params.sample_time_s).exp();
+    let q = Mat::diag([w.q_angle, w.q_rate, T::ZERO]);
+    let design = |axis: Axis| -> Result<ActuatedAxis<T>, DesignError> {
+        let (ad, bd) = lagged_axis_zoh(params.input_gain(axis), tau, params.sample_time_s);
+        let r = Mat::from_rows([[w.r_axis(axis)]]);
+        // The doubling solver: a few iterations, so a retune in flight
+        // costs the vehicle a sample at most.
+        let sol = dlqr(&ad.scale(inv_rho), &bd.scale(inv_rho), &q, &r)?;
+        let k = [sol.k[(0, 0)], sol.k[(0, 1)], sol.k[(0, 2)]];
+        Ok(ActuatedAxis { axis, k, model: [ad[(2, 2)], bd[(2, 0)]], ad, bd, riccati: sol.p })
+    };
+    Ok([design(Axis::Roll)?, design(Axis::Pitch)?, design(Axis::Yaw)?])
+}
+
+/// `max |z|` of a matrix's eigenvalues, by `|M^n|^(1/n)` (n = 2^10).
+pub fn spectral_radius<T: Real, const N: usize>(m: &Mat<T, N, N>) -> T {
+    let mut p = *m;
+    let mut log_scale = T::ZERO;
+    for _ in 0..10 {
+        p = p * p;
+        log_scale = log_scale + log_scale;
+        // Renormalise so the powers neither overflow nor vanish.
+        let s = p.max_abs();
+        if !(s > T::ZERO) {
+            return T::ZERO;
+        }
+        p = p.scale(T::ONE / s);
+        log_scale += s.ln();
+    }
+    (log_scale / T::from_f64(1024.0)).exp()
 }
 
 /// Where the time-varying LQR's Riccati recursion starts, at each arming.
@@ -485,6 +588,38 @@ mod tests {
         assert!(tv.k()[(0, 3)].abs() > 1e-4, "{:?}", tv.k());
         assert!(tv.update([f64::NAN, 0.0, 0.0], 0.0).is_err());
         assert!(tv.k().is_finite());
+    }
+
+    #[test]
+    fn the_robust_lqr_puts_every_pole_inside_its_prescribed_radius() {
+        let p = params();
+        let w = LqrWeights::thesis();
+        for decay in [0.0, 2.0, 5.0] {
+            let rho = libm::exp(-decay * p.sample_time_s);
+            for a in robust_lqr_design(&p, w, decay).unwrap() {
+                let radius = spectral_radius(&a.closed_loop());
+                assert!(radius < rho, "{:?} decay {decay}: {radius} >= {rho}", a.axis);
+                // A roll right of the setpoint commands a roll-left input,
+                // and input the motors already apply is taken off the command.
+                assert!(a.k[0] > 0.0 && a.k[1] > 0.0 && a.k[2] > 0.0, "{a:?}");
+                // The model is the motors' lag held over a sample.
+                let m0 = libm::exp(-p.sample_time_s / p.motor_time_constant_s);
+                assert!((a.model[0] - m0).abs() < 1e-9 && (a.model[0] + a.model[1] - 1.0).abs() < 1e-9);
+            }
+        }
+        // A faster prescribed decay is a faster loop: higher angle gain.
+        let (slow, fast) = (robust_lqr_design(&p, w, 0.0).unwrap(), robust_lqr_design(&p, w, 4.0).unwrap());
+        assert!(fast[0].k[0] > 2.0 * slow[0].k[0]);
+        // The closed form is the general ZOH of the lagged axis.
+        let (g, tau, ts) = (p.input_gain(Axis::Pitch), p.motor_time_constant_s, p.sample_time_s);
+        let a = Mat::from_rows([[0.0, 1.0, 0.0], [0.0, 0.0, g], [0.0, 0.0, -1.0 / tau]]);
+        let b = Mat::from_rows([[0.0], [0.0], [1.0 / tau]]);
+        let (ad, bd) = zoh(&a, &b, ts).unwrap();
+        let (ad_c, bd_c) = lagged_axis_zoh(g, tau, ts);
+        assert!((ad - ad_c).max_abs() < 1e-12 && (bd - bd_c).max_abs() < 1e-12, "{ad:?} {ad_c:?} {bd:?} {bd_c:?}");
+        let no_lag = AttitudeParams { motor_time_constant_s: 0.0, ..p };
+        assert!(robust_lqr_design(&no_lag, w, 0.0).is_err());
+        assert!(robust_lqr_design(&p, w, f64::NAN).is_err() && robust_lqr_design(&p, w, -1.0).is_err());
     }
 
     #[test]

@@ -13,6 +13,10 @@
 //! - phase margin: `180 deg + arg L` where `|L| = 1`;
 //! - delay margin: the further pure delay the loop takes, phase margin over
 //!   the crossover frequency.
+//!
+//! The robust LQR also feeds back the applied input from the vehicle's
+//! model of the motors, `M(z) = m1 / (z - m0)` on its own commands: that
+//! loop is inside the controller, so `L(z) = z^-1 (k0 X0 + k1 X1) / (1 + k2 M(z))`.
 
 use super::DesignError;
 use super::predict::{AxisPlant, axis_zoh};
@@ -33,18 +37,33 @@ pub struct Margins {
 const POINTS: usize = 4000;
 const LOWEST_RAD_S: f64 = 1e-2;
 
-/// `L(e^{j w Ts})` of `k` on `plant`.
-pub fn loop_at(plant: AxisPlant, k: [f64; 2], w_rad_s: f64) -> Result<Complex<f64>, DesignError> {
-    let (ad, bd) = axis_zoh(plant)?;
-    loop_on(&ad, &bd, plant.sample_time_s, k, w_rad_s)
+/// A law as the margins see it: gains on `[angle, rate]` and, for the
+/// robust LQR, on the modelled applied input.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LoopLaw {
+    pub k: [f64; 3],
+    /// `[m0, m1]` of the vehicle's motor model (unused when `k[2] = 0`).
+    pub model: [f64; 2],
 }
 
-/// `L(e^{j w Ts})` of `k` on the held axis `(ad, bd)`.
+impl From<[f64; 2]> for LoopLaw {
+    fn from(k: [f64; 2]) -> Self {
+        Self { k: [k[0], k[1], 0.0], model: [0.0; 2] }
+    }
+}
+
+/// `L(e^{j w Ts})` of `law` on `plant`.
+pub fn loop_at(plant: AxisPlant, law: impl Into<LoopLaw>, w_rad_s: f64) -> Result<Complex<f64>, DesignError> {
+    let (ad, bd) = axis_zoh(plant)?;
+    loop_on(&ad, &bd, plant.sample_time_s, law.into(), w_rad_s)
+}
+
+/// `L(e^{j w Ts})` of `law` on the held axis `(ad, bd)`.
 fn loop_on(
     ad: &Mat<f64, 3, 3>,
     bd: &Mat<f64, 3, 1>,
     sample_time_s: f64,
-    k: [f64; 2],
+    law: LoopLaw,
     w_rad_s: f64,
 ) -> Result<Complex<f64>, DesignError> {
     let (s, c) = (w_rad_s * sample_time_s).sin_cos();
@@ -55,12 +74,15 @@ fn loop_on(
     });
     let b = Vector3::from_fn(|i, _| Complex::new(bd[(i, 0)], 0.0));
     let x = m.lu().solve(&b).ok_or(DesignError::Singular("zI - Ad on the unit circle"))?;
-    Ok((x[0] * k[0] + x[1] * k[1]) / z)
+    let k = law.k;
+    let inner = Complex::new(1.0, 0.0) + Complex::new(k[2] * law.model[1], 0.0) / (z - law.model[0]);
+    Ok((x[0] * k[0] + x[1] * k[1]) / (z * inner))
 }
 
-/// The margins of `k` on `plant`.
-pub fn margins(plant: AxisPlant, k: [f64; 2]) -> Result<Margins, DesignError> {
-    if !(k.iter().all(|v| v.is_finite()) && plant.sample_time_s > 0.0) {
+/// The margins of `law` on `plant`.
+pub fn margins(plant: AxisPlant, law: impl Into<LoopLaw>) -> Result<Margins, DesignError> {
+    let law = law.into();
+    if !(law.k.iter().chain(&law.model).all(|v| v.is_finite()) && plant.sample_time_s > 0.0) {
         return Err(DesignError::InvalidInput("gains must be finite and the sample time positive"));
     }
     // The held axis once; only the point on the unit circle changes.
@@ -71,7 +93,7 @@ pub fn margins(plant: AxisPlant, k: [f64; 2]) -> Result<Margins, DesignError> {
     let mut unwrapped: Option<f64> = None;
     for i in 0..POINTS {
         let w = LOWEST_RAD_S * (ratio * i as f64).exp();
-        let l = loop_on(&ad, &bd, plant.sample_time_s, k, w)?;
+        let l = loop_on(&ad, &bd, plant.sample_time_s, law, w)?;
         let arg = l.argument();
         // Continuous phase, started on the branch (-2 pi, 0]: a type-2 loop starts near -pi.
         let phase = match unwrapped {
@@ -168,6 +190,28 @@ mod tests {
         assert!((20.0..90.0).contains(&pm), "{m:?}");
         assert!(m.gain_crossover_rad_s.unwrap() < m.phase_crossover_rad_s.unwrap());
         assert!((m.delay_margin_s.unwrap() - pm.to_radians() / m.gain_crossover_rad_s.unwrap()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_robust_lqr_keeps_more_phase_and_delay_margin_than_the_lqr_on_every_axis() {
+        use crate::design::attitude::{LqrWeights, lqr_design, robust_lqr_design};
+        let af = Airframe::quad_plus();
+        let ap = AttitudeParams::<f64>::from_airframe(&af);
+        let w = LqrWeights::thesis();
+        let (lqr, robust) = (lqr_design(&ap, w).unwrap(), robust_lqr_design(&ap, w, 0.0).unwrap());
+        for (l, r) in lqr.iter().zip(&robust) {
+            let plant = AxisPlant {
+                input_gain: ap.input_gain(l.axis),
+                sample_time_s: af.sample_time_s,
+                motor_lag_s: af.motor_time_constant_s,
+            };
+            let ml = margins(plant, [l.k_discrete[(0, 0)], l.k_discrete[(0, 1)]]).unwrap();
+            let mr = margins(plant, LoopLaw { k: r.k, model: r.model }).unwrap();
+            let (pl, pr) = (ml.phase_margin_deg.unwrap(), mr.phase_margin_deg.unwrap());
+            let (dl, dr) = (ml.delay_margin_s.unwrap(), mr.delay_margin_s.unwrap());
+            assert!(pr > pl + 10.0 && dr > 1.4 * dl, "{:?}: LQR {ml:?}, robust {mr:?}", l.axis);
+            assert!(mr.gain_margin_db.unwrap() > ml.gain_margin_db.unwrap(), "{:?}", l.axis);
+        }
     }
 
     #[test]

@@ -16,6 +16,9 @@ use crate::matrix::Mat;
 pub enum Law {
     /// `u = -k[0] (angle - ref) - k[1] rate`.
     StateFeedback { k: [f64; 2] },
+    /// The robust LQR: `u = -k[0] (angle - ref) - k[1] rate - k[2] applied`,
+    /// the applied input from the vehicle's model (here exact: the plant's).
+    Actuated { k: [f64; 3] },
     /// Angle P to a rate setpoint, rate PID to an angular acceleration
     /// (derivative on the measured rate), times `input_per_accel`.
     CascadedPid { angle_p: f64, rate_p: f64, rate_i: f64, rate_d: f64, input_per_accel: f64 },
@@ -62,6 +65,7 @@ pub fn step_response(plant: AxisPlant, law: Law, step_rad: f64, samples: usize) 
         let (angle, rate) = (x[(0, 0)], x[(1, 0)]);
         let u = match law {
             Law::StateFeedback { k } => -k[0] * (angle - step_rad) - k[1] * rate,
+            Law::Actuated { k } => -k[0] * (angle - step_rad) - k[1] * rate - k[2] * x[(2, 0)],
             Law::CascadedPid { angle_p, rate_p, rate_i, rate_d, input_per_accel } => {
                 let rate_err = -angle_p * (angle - step_rad) - rate;
                 let rate_dot = last_rate.map_or(0.0, |r| (rate - r) / dt);

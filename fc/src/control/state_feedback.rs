@@ -4,13 +4,17 @@
 //! offset a constant disturbance leaves (model.md correction 13). With it off
 //! the law is the document's exactly.
 //!
-//! The gains come from one of three designs, computed on the vehicle:
+//! The gains come from one of four designs, computed on the vehicle:
 //! discrete pole placement (Sylvester on the ZOH pair), steady-state DLQR,
-//! or the time-varying LQR (one ZOH + Riccati step per sample).
+//! the time-varying LQR (one ZOH + Riccati step per sample), or the robust
+//! LQR, which also feeds back the input the motors apply, from the vehicle's
+//! model of their lag run on its own commands.
 
 use super::{AttitudeSetpoint, AttitudeState, ControlInputs, angle_error, axis_saturated};
 use common::design::DesignError;
-use common::design::attitude::{AttitudeParams, LqrWeights, TvLqr, TvStart, lqr_design, pole_placement};
+use common::design::attitude::{
+    AttitudeParams, LqrWeights, TvLqr, TvStart, lqr_design, pole_placement, robust_lqr_design,
+};
 use common::design::sylvester::SecondOrder;
 use common::matrix::Mat;
 use common::mixer::Saturation;
@@ -24,6 +28,19 @@ pub enum Gains {
     PerAxis([[f32; 2]; 3]),
     /// The time-varying LQR: `K` (3x6 on `[roll p pitch q yaw r]`) updated every sample.
     TimeVarying(TvLqr<f32>),
+    /// The robust LQR on `[angle, rate, applied input]` per axis.
+    Actuated(ActuatedGains),
+}
+
+/// The robust LQR's gains and its estimate of the applied inputs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ActuatedGains {
+    pub k: [[f32; 3]; 3],
+    /// `applied+ = model[0] applied + model[1] u` per axis.
+    pub model: [[f32; 2]; 3],
+    /// The applied input per axis, as the model has it (N, N, N m): the
+    /// motors' lag run on what the mixer achieved ([`StateFeedback::applied`]).
+    pub applied: [f32; 3],
 }
 
 /// Integral action settings.
@@ -61,6 +78,16 @@ pub fn lqr_gains(params: &AttitudeParams<f32>, w: LqrWeights<f32>) -> Result<Gai
     Ok(Gains::PerAxis(d.map(|a| [a.k_discrete[(0, 0)], a.k_discrete[(0, 1)]])))
 }
 
+/// The LQR with a prescribed degree of stability (`decay_rate_rad_s`).
+pub fn robust_lqr_gains(
+    params: &AttitudeParams<f32>,
+    w: LqrWeights<f32>,
+    decay_rate_rad_s: f32,
+) -> Result<Gains, DesignError> {
+    let d = robust_lqr_design(params, w, decay_rate_rad_s)?;
+    Ok(Gains::Actuated(ActuatedGains { k: d.map(|a| a.k), model: d.map(|a| a.model), applied: [0.0; 3] }))
+}
+
 /// The time-varying LQR, its recursion started as `start` says at each arming.
 pub fn tvlqr_gains(params: &AttitudeParams<f32>, w: LqrWeights<f32>, start: TvStart) -> Result<Gains, DesignError> {
     Ok(Gains::TimeVarying(TvLqr::starting(*params, w, start)?))
@@ -85,8 +112,10 @@ impl StateFeedback {
     /// A new flight: the integrator empty, the TV-LQR's recursion at its start.
     pub fn reset(&mut self) {
         self.integrator = [0.0; 3];
-        if let Gains::TimeVarying(tv) = &mut self.gains {
-            tv.restart();
+        match &mut self.gains {
+            Gains::TimeVarying(tv) => tv.restart(),
+            Gains::Actuated(g) => g.applied = [0.0; 3],
+            Gains::PerAxis(_) => {}
         }
     }
 
@@ -102,6 +131,7 @@ impl StateFeedback {
         match &self.gains {
             Gains::PerAxis(k) => k[axis][0],
             Gains::TimeVarying(tv) => tv.k()[(axis, 2 * axis)],
+            Gains::Actuated(g) => g.k[axis][0],
         }
     }
 
@@ -134,6 +164,11 @@ impl StateFeedback {
                     u[i] = -ku[(i, 0)];
                 }
             }
+            Gains::Actuated(g) => {
+                for i in 0..3 {
+                    u[i] = -(g.k[i][0] * e_angle[i] + g.k[i][1] * e_rate[i] + g.k[i][2] * g.applied[i]);
+                }
+            }
         }
         if self.integral.enabled {
             for i in 0..3 {
@@ -146,6 +181,20 @@ impl StateFeedback {
             }
         }
         u
+    }
+
+    /// The inputs the mixer achieved this sample (after its limits): the
+    /// robust LQR's model of the motors runs on them, so a saturated axis
+    /// does not wind its estimate up with input that never acted.
+    pub fn applied(&mut self, achieved: [f32; 3]) {
+        if let Gains::Actuated(g) = &mut self.gains {
+            for i in 0..3 {
+                // A non-finite input would poison the estimate for good.
+                if achieved[i].is_finite() {
+                    g.applied[i] = g.model[i][0] * g.applied[i] + g.model[i][1] * achieved[i];
+                }
+            }
+        }
     }
 }
 
@@ -170,6 +219,33 @@ mod tests {
             let want = -(k[i][0] * x.euler_rad[i] + k[i][1] * x.rate_frd_rad_s[i]);
             assert!((u[i] - want).abs() < 1e-6);
         }
+    }
+
+    #[test]
+    fn the_robust_lqr_takes_off_the_input_its_motors_already_apply_and_only_what_they_achieved() {
+        let gains = robust_lqr_gains(&params(), LqrWeights::thesis(), 0.0).unwrap();
+        let Gains::Actuated(g) = gains else { panic!() };
+        let mut c = StateFeedback::new(gains, IntegralAction::OFF);
+        let sp = AttitudeSetpoint { euler_rad: [0.2, 0.0, 0.0], ..AttitudeSetpoint::default() };
+        let (x, sat) = (AttitudeState::default(), Saturation::default());
+        let u0 = c.step(&sp, &x, &sat, 0.01)[0];
+        assert!(u0 > 0.0, "setpoint right of the state: positive roll input");
+        // The motors did not respond (a saturated axis): the estimate stays
+        // at zero and so does the command.
+        c.applied([0.0; 3]);
+        assert_eq!(c.step(&sp, &x, &sat, 0.01)[0], u0);
+        // They applied it: the model follows through the lag, and the law
+        // asks for less as the motors deliver.
+        c.applied([u0, 0.0, 0.0]);
+        let Gains::Actuated(after) = *c.gains() else { panic!() };
+        assert!((after.applied[0] - g.model[0][1] * u0).abs() < 1e-6, "{after:?}");
+        let u1 = c.step(&sp, &x, &sat, 0.01)[0];
+        assert!(0.0 < u1 && u1 < u0, "{u1} vs {u0}");
+        c.applied([f32::NAN; 3]);
+        assert_eq!(*c.gains(), Gains::Actuated(after), "a non-finite input is not taken");
+        c.reset();
+        let Gains::Actuated(reset) = *c.gains() else { panic!() };
+        assert_eq!(reset.applied, [0.0; 3]);
     }
 
     #[test]
