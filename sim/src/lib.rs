@@ -7,7 +7,9 @@
 //! [`scenario`]s offline and score them ([`ideal`]: on the documents' own
 //! plant), [`compare`] tabulates and plots the controllers, [`sweep`] flies
 //! them over model error, [`design`] prints the designs and their margins,
-//! and [`mpc`] is the tilt quad's position MPC.
+//! [`reproduce`] redraws the documents' figures and walks a step through the
+//! layers of realism ([`figure`] draws them), and [`mpc`] is the tilt quad's
+//! position MPC.
 //!
 //! It depends on `fc` and `common` and may use the host freely (threads,
 //! files, plotting); nothing in `fc`, `common` or `gcs` may depend on it.
@@ -16,11 +18,13 @@ pub mod board;
 pub mod compare;
 pub mod design;
 pub mod design_tilt;
+pub mod figure;
 pub mod fly;
 pub mod fly_tilt;
 pub mod hil_plant;
 pub mod ideal;
 pub mod mpc;
+pub mod reproduce;
 pub mod run;
 pub mod scenario;
 pub mod sweep;

@@ -14,7 +14,7 @@ import subprocess
 
 import pytest
 
-from conftest import Link, GcsClient, fc_sitl_path
+from conftest import Link, GcsClient, fc_qemu_path, fc_sitl_path
 from test_gcs import error_of, take_off, take_record, wait_vehicle_time
 
 # By name, with each one's CTRL_TYPE (4 is the tilt quad's).
@@ -106,3 +106,23 @@ def test_a_parameter_set_through_gcs_reaches_the_firmware_and_its_refusals_come_
     assert rows["PP_OMEGA_N"]["value"] == 12.5 and rows["CTRL_TYPE"]["value"] == 0, rows["CTRL_TYPE"]
     r = gcs.request("POST", "/kill")
     assert r.status == 200, r
+
+
+def test_reproduce_flies_the_last_layer_of_realism_on_the_firmware(tmp_path):
+    # `fc-sitl reproduce --firmware`: the plant takes off and steps the
+    # firmware in QEMU itself, and that row sits beside the full plant's.
+    out = subprocess.run([fc_sitl_path(), "reproduce", "--json", "--out", str(tmp_path / "rep"),
+                          "--firmware", fc_qemu_path()], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    layers = json.loads(out.stdout)["layers"]
+    assert [r["layer"] for r in layers][-2:] == ["+ estimator (the full plant, fc-sitl fly)", "+ the firmware in QEMU"]
+    full, firmware = layers[-2]["metrics"], layers[-1]["metrics"]
+    print(f"full plant {full}\nfirmware {firmware}")
+    assert firmware is not None, layers[-1]
+    # The vehicle rolled right to the 10 deg step and held it, as the
+    # full plant does: the same rise within a few samples, the same
+    # estimator-driven overshoot within a few points, and no offset of a degree.
+    assert abs(firmware["rise_time_s"] - full["rise_time_s"]) <= 0.05, (firmware, full)
+    assert abs(firmware["overshoot_pct"] - full["overshoot_pct"]) <= 6.0, (firmware, full)
+    assert firmware["overshoot_pct"] > layers[0]["metrics"]["overshoot_pct"], layers
+    assert abs(firmware["steady_state_error_deg"]) < 1.0, firmware

@@ -8,6 +8,7 @@
 //! - `fc-sitl design`: gains of the thesis's controllers (and document 001's);
 //! - `fc-sitl compare`: every controller on every airframe, as a table and plots;
 //! - `fc-sitl sweep`: Monte-Carlo flights over model error;
+//! - `fc-sitl reproduce`: the documents' figures, and a step through the layers of realism;
 //! - `fc-sitl params`: the parameter table.
 
 use clap::{Parser, Subcommand};
@@ -15,6 +16,7 @@ use sim::compare::{self, CompareArgs};
 use sim::design::{self, DesignArgs};
 use sim::fly::{self, FlyArgs};
 use sim::hil_plant::{self, HilPlantArgs};
+use sim::reproduce::{self, ReproduceArgs};
 use sim::run::{self, RunArgs};
 use sim::sweep::{self, SweepArgs};
 
@@ -39,6 +41,8 @@ enum Command {
     Compare(CompareArgs),
     /// Monte-Carlo flights over model error, the controller designed on the nominal airframe.
     Sweep(SweepArgs),
+    /// The documents' figures as PNG with their metrics and corrections, and a roll step through the layers of realism.
+    Reproduce(ReproduceArgs),
     /// Print the parameter table.
     Params {
         /// As JSON (the only format).
@@ -56,6 +60,7 @@ fn main() {
         Command::Design(args) => design::run(args),
         Command::Compare(args) => compare::run(args),
         Command::Sweep(args) => sweep::run(args),
+        Command::Reproduce(args) => reproduce::run(args),
         Command::Params { .. } => Ok(sim::params_json()),
     };
     match result {
