@@ -108,6 +108,28 @@ def test_a_parameter_set_through_gcs_reaches_the_firmware_and_its_refusals_come_
     assert r.status == 200, r
 
 
+def test_the_firmware_flies_the_thesis_forward_tvlqr_and_locks_its_start_in_flight(fil_gcs):
+    gcs = fil_gcs
+    for name, value in (("CTRL_TYPE", 2), ("TVLQR_INIT", 1)):
+        r = put_param(gcs, name, value)
+        assert r.status == 200 and r.json()["value"] == value, r
+    take_off(gcs)
+    wait_vehicle_time(gcs, 1.0)
+    meta = take_record(gcs, {"samples": 300, "period_s": 0.01, "step": {"axis": "roll", "deg": 10}})
+    assert meta["controller"] == "tvlqr", meta
+    got = meta["metrics"]
+    print(f"firmware, TV-LQR started forward: {got}")
+    # The vehicle rolled right to 10 deg and held it.
+    assert got["rise_time_s"] is not None and got["rise_time_s"] < 1.0, got
+    assert abs(got["steady_state_error_deg"]) < 1.0, got
+    # Where the recursion starts is decided at arming: refused in flight, kept.
+    r = put_param(gcs, "TVLQR_INIT", 0)
+    assert r.status == 409 and "disarmed" in error_of(r), r
+    assert gcs.get("/params/TVLQR_INIT")["value"] == 1
+    r = gcs.request("POST", "/kill")
+    assert r.status == 200, r
+
+
 def test_reproduce_flies_the_last_layer_of_realism_on_the_firmware(tmp_path):
     # `fc-sitl reproduce --firmware`: the plant takes off and steps the
     # firmware in QEMU itself, and that row sits beside the full plant's.
