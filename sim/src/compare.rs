@@ -18,6 +18,7 @@
 //! per scenario saying which law wins and by how much), and one PNG per
 //! scenario and axis with every controller's response.
 
+use super::figure::{Figure, Panel, Series};
 use super::fly::{controller_index, fly, write_atomic};
 use super::fly_tilt::{SCENARIOS as DOC001, TiltFlight, TiltScenario, fly as fly_tilt, from_built_in, gain_table_for};
 use super::scenario::{BUILT_IN, Scenario};
@@ -331,85 +332,18 @@ pub struct Plot {
     traces: Vec<Trace>,
 }
 
-static FONT: std::sync::Once = std::sync::Once::new();
-
-/// The plots' font, vendored: they need no system fonts.
-pub(crate) fn register_font() {
-    FONT.call_once(|| {
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            plotters::style::FontStyle::Normal,
-            include_bytes!("../assets/DejaVuSans.ttf"),
-        );
-    });
-}
-
-/// An RGB buffer of `w x h` as a PNG file, written whole.
-pub(crate) fn write_png(path: &Path, buf: &[u8], w: u32, h: u32) -> Result<(), String> {
-    let mut png_bytes = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut png_bytes, w, h);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut wr = enc.write_header().map_err(|e| e.to_string())?;
-        wr.write_image_data(buf).map_err(|e| e.to_string())?;
-    }
-    write_atomic(path, &png_bytes)
-}
-
 fn draw(plot: &Plot, path: &Path) -> Result<(), String> {
-    use plotters::prelude::*;
-    register_font();
-    const W: u32 = 960;
-    const H: u32 = 540;
-    let colors = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189)];
-    let mut buf = vec![255u8; (W * H * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (W, H)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let all = plot.traces.iter().flat_map(|t| t.points_deg.iter().chain(&t.reference_deg));
-        let (mut lo, mut hi, mut t_end) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
-        for &(t, y) in all {
-            if y.is_finite() {
-                lo = lo.min(y);
-                hi = hi.max(y);
-            }
-            t_end = t_end.max(t);
-        }
-        let pad = ((hi - lo) * 0.1).max(0.5);
-        let mut chart = ChartBuilder::on(&root)
-            .caption(&plot.title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..t_end.max(0.01), (lo - pad)..(hi + pad))
-            .map_err(|e| e.to_string())?;
-        chart.configure_mesh().x_desc("time [s]").y_desc(&plot.y_label).draw().map_err(|e| e.to_string())?;
-        if let Some(first) = plot.traces.first() {
-            chart
-                .draw_series(LineSeries::new(first.reference_deg.iter().copied(), BLACK.stroke_width(1)))
-                .map_err(|e| e.to_string())?
-                .label("reference")
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
-        }
-        for (i, t) in plot.traces.iter().enumerate() {
-            let c = colors[i % colors.len()];
-            chart
-                .draw_series(LineSeries::new(t.points_deg.iter().copied(), c.stroke_width(2)))
-                .map_err(|e| e.to_string())?
-                .label(&t.controller)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::LowerRight)
-            .draw()
-            .map_err(|e| e.to_string())?;
-        root.present().map_err(|e| e.to_string())?;
+    let mut series = Vec::new();
+    if let Some(first) = plot.traces.first() {
+        series.push(Series::reference("reference", first.reference_deg.clone()));
     }
-    write_png(path, &buf, W, H)
+    series.extend(plot.traces.iter().map(|t| Series::line(t.controller.clone(), t.points_deg.clone())));
+    let fig = Figure {
+        title: plot.title.clone(),
+        panels: vec![Panel { y_label: plot.y_label.clone(), series }],
+        size_px: Some((960, 540)),
+    };
+    super::figure::draw(&fig, path)
 }
 
 pub fn run(args: &CompareArgs) -> Result<String, String> {

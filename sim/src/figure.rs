@@ -39,17 +39,46 @@ pub struct Panel {
 pub struct Figure {
     pub title: String,
     pub panels: Vec<Panel>,
+    /// Width and height [px]; by default 960 wide and tall enough for the panels.
+    pub size_px: Option<(u32, u32)>,
 }
 
-/// Width and height of a figure of `panels` panels [px].
-fn size(panels: usize) -> (u32, u32) {
-    (960, (120 + 230 * panels as u32).min(1600))
+impl Figure {
+    fn size(&self) -> (u32, u32) {
+        self.size_px.unwrap_or((960, (120 + 230 * self.panels.len() as u32).min(1600)))
+    }
+}
+
+static FONT: std::sync::Once = std::sync::Once::new();
+
+/// The plots' font, vendored: they need no system fonts.
+pub(crate) fn register_font() {
+    FONT.call_once(|| {
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            plotters::style::FontStyle::Normal,
+            include_bytes!("../assets/DejaVuSans.ttf"),
+        );
+    });
+}
+
+/// An RGB buffer of `w x h` as a PNG file, written whole.
+pub(crate) fn write_png(path: &Path, buf: &[u8], w: u32, h: u32) -> Result<(), String> {
+    let mut png_bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut png_bytes, w, h);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut wr = enc.write_header().map_err(|e| e.to_string())?;
+        wr.write_image_data(buf).map_err(|e| e.to_string())?;
+    }
+    super::fly::write_atomic(path, &png_bytes)
 }
 
 /// Draw `fig` to `path`.
 pub fn draw(fig: &Figure, path: &Path) -> Result<(), String> {
     use plotters::prelude::*;
-    super::compare::register_font();
+    register_font();
     let colors = [
         RGBColor(31, 119, 180),
         RGBColor(214, 39, 40),
@@ -58,7 +87,7 @@ pub fn draw(fig: &Figure, path: &Path) -> Result<(), String> {
         RGBColor(255, 127, 14),
         RGBColor(23, 190, 207),
     ];
-    let (w, h) = size(fig.panels.len());
+    let (w, h) = fig.size();
     let mut buf = vec![255u8; (w * h * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
@@ -113,5 +142,5 @@ pub fn draw(fig: &Figure, path: &Path) -> Result<(), String> {
         }
         root.present().map_err(|e| e.to_string())?;
     }
-    super::compare::write_png(path, &buf, w, h)
+    write_png(path, &buf, w, h)
 }

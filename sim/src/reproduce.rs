@@ -203,6 +203,7 @@ fn thesis_step(af: &Airframe, axis: usize, out: &Path) -> Result<Reproduced, Str
                 ],
             },
         ],
+        size_px: None,
     };
     let file = format!("thesis-fig{fig_no}-{angle}.png");
     draw(&fig, &out.join(&file))?;
@@ -373,6 +374,7 @@ fn thesis_tvlqr(af: &Airframe, out: &Path) -> Result<Reproduced, String> {
                 ],
             })
             .collect(),
+        size_px: None,
     };
     let file = "thesis-fig17-tvlqr.png".to_string();
     draw(&fig, &out.join(&file))?;
@@ -458,6 +460,7 @@ fn doc001(out: &Path, sc: &TiltScenario, figs: [u8; 3]) -> Result<Vec<Reproduced
     let angles = Figure {
         title: format!("Document 001 Fig {}: phi, theta, p, q for x_ref = [0 0 {ref_deg}], {start}", figs[0]),
         panels: angle_panels,
+        size_px: None,
     };
     let rotors = Figure {
         title: format!("Document 001 Fig {}: rotor speeds (the document's simulation)", figs[1]),
@@ -467,6 +470,7 @@ fn doc001(out: &Path, sc: &TiltScenario, figs: [u8; 3]) -> Result<Vec<Reproduced
                 .map(|i| Series::line(format!("Omega_{}", i + 1), curve(&held, &|s| s.rotor_speed_rad_s[i])))
                 .collect(),
         }],
+        size_px: None,
     };
     let index = Figure {
         title: format!("Document 001 Fig {}: the active controller (Table 1's index)", figs[2]),
@@ -477,6 +481,7 @@ fn doc001(out: &Path, sc: &TiltScenario, figs: [u8; 3]) -> Result<Vec<Reproduced
                 Series::line(label_ours, curve(&ours, &|s| s.controller as f64)),
             ],
         }],
+        size_px: None,
     };
     let files = [
         format!("doc001-fig{}-angles.png", figs[0]),
@@ -690,6 +695,7 @@ fn layers_figure(rows: &[Layer], out: &Path) -> Result<String, String> {
     let fig = Figure {
         title: "A 10 deg roll step (pole placement) through the layers of realism".into(),
         panels: vec![Panel { y_label: "roll, true [deg]".into(), series }],
+        size_px: None,
     };
     let file = "layers-step-roll.png".to_string();
     draw(&fig, &out.join(&file))?;

@@ -259,7 +259,7 @@ fn to_csv(outcomes: &[Outcome]) -> String {
 
 fn histogram(outcomes: &[Outcome], title: &str, path: &Path) -> Result<(), String> {
     use plotters::prelude::*;
-    super::compare::register_font();
+    super::figure::register_font();
     const W: u32 = 960;
     const H: u32 = 540;
     let settled: Vec<f64> = outcomes.iter().filter(|o| o.success).filter_map(|o| o.settling_time_s).collect();
@@ -297,7 +297,7 @@ fn histogram(outcomes: &[Outcome], title: &str, path: &Path) -> Result<(), Strin
             .map_err(|e| e.to_string())?;
         root.present().map_err(|e| e.to_string())?;
     }
-    super::compare::write_png(path, &buf, W, H)
+    super::figure::write_png(path, &buf, W, H)
 }
 
 pub fn run(args: &SweepArgs) -> Result<String, String> {
