@@ -11,6 +11,7 @@
 //! [`mixer`] turns them into rotor thrusts and the ESC curve of
 //! [`airframe`] into commands. [`frame`] fixes the frames (FRD body, NED
 //! world) and holds the one conversion from the documents' z-up frame.
+//! [`excitation`] makes the setpoint signals that identify the vehicle.
 //!
 //! `no_std` (with `libm`) by default on embedded targets; the `std` feature
 //! adds file loading.
@@ -24,6 +25,7 @@ pub mod bench;
 pub mod csv;
 pub mod design;
 pub mod dot;
+pub mod excitation;
 #[cfg(feature = "std")]
 pub mod files;
 pub mod frame;

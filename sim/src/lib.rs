@@ -7,6 +7,7 @@
 //! [`scenario`]s offline and score them ([`ideal`]: on the documents' own
 //! plant), [`compare`] tabulates and plots the controllers, [`sweep`] flies
 //! them over model error, [`design`] prints the designs and their margins,
+//! [`identify`] estimates the vehicle's model from its records,
 //! [`reproduce`] redraws the documents' figures and walks a step through the
 //! layers of realism ([`figure`] draws them), and [`mpc`] is the tilt quad's
 //! position MPC.
@@ -23,6 +24,7 @@ pub mod fly;
 pub mod fly_tilt;
 pub mod hil_plant;
 pub mod ideal;
+pub mod identify;
 pub mod mpc;
 pub mod reproduce;
 pub mod run;

@@ -10,8 +10,11 @@
 //! sensor_noise = true
 //! seed = 1
 //! yaw_rate_deg_s = 0                # a sustained yaw rate, the heading turning with it
+//! # superposed on one axis's setpoint, to identify the vehicle (common::excitation):
+//! excitation = { kind = "chirp", axis = "roll", amplitude_deg = 5, f0_hz = 0.3, f1_hz = 4, duration_s = 8, at_s = 1 }
 //! ```
 
+use common::excitation::{Excitation, ExcitationKind};
 use common::plant::GustSpec;
 use serde::Deserialize;
 
@@ -23,6 +26,47 @@ pub struct StepSpec {
     pub deg: f64,
     #[serde(default)]
     pub at_s: f64,
+}
+
+/// An excitation as in [`Excitation`] (degrees, the axis by name).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ExcitationToml {
+    pub kind: String,
+    pub axis: String,
+    pub amplitude_deg: f64,
+    #[serde(default)]
+    pub f0_hz: f64,
+    #[serde(default)]
+    pub f1_hz: f64,
+    pub duration_s: f64,
+    #[serde(default)]
+    pub at_s: f64,
+}
+
+impl ExcitationToml {
+    /// The signal, checked (at the vehicle's 10 ms sample).
+    pub fn excitation(&self) -> Result<Excitation, String> {
+        let kind = ExcitationKind::parse(&self.kind)
+            .ok_or_else(|| format!("excitation kind '{}': one of {}", self.kind, ExcitationKind::NAMES.join(", ")))?;
+        let axis =
+            axis_index(&self.axis).ok_or_else(|| format!("excitation axis '{}': roll, pitch or yaw", self.axis))?;
+        let e = Excitation {
+            kind,
+            axis,
+            amplitude_rad: self.amplitude_deg.to_radians(),
+            f0_hz: self.f0_hz,
+            f1_hz: self.f1_hz,
+            duration_s: self.duration_s,
+            start_s: self.at_s,
+        };
+        e.validate(0.01).map_err(|err| format!("excitation: {err}"))?;
+        Ok(e)
+    }
+}
+
+fn axis_index(name: &str) -> Option<usize> {
+    ["roll", "pitch", "yaw"].iter().position(|a| *a == name)
 }
 
 /// Gusts as in [`GustSpec`].
@@ -69,7 +113,15 @@ pub struct Scenario {
     /// the rate is fed forward.
     #[serde(default)]
     pub yaw_rate_deg_s: f64,
+    /// Superposed on one axis's setpoint.
+    #[serde(default)]
+    pub excitation: Option<ExcitationToml>,
 }
+
+/// The built-in excitation scenarios, for `fc-sitl identify` (not in
+/// `compare`'s set).
+pub const IDENTIFICATION: &[&str] =
+    &["chirp-roll", "chirp-pitch", "chirp-yaw", "doublet-roll", "doublet-pitch", "doublet-yaw"];
 
 pub const BUILT_IN: &[&str] = &[
     "step-roll",
@@ -99,6 +151,7 @@ impl Scenario {
             seed: 1,
             altitude_m: 50.0,
             yaw_rate_deg_s: 0.0,
+            excitation: None,
         }
     }
 
@@ -121,7 +174,25 @@ impl Scenario {
                 s.yaw_rate_deg_s = YAWING_RATE_DEG_S;
                 s.step = Some(StepSpec { axis: "roll".into(), deg: 10.0, at_s: 1.0 });
             }
-            _ => return None,
+            _ => {
+                let (kind, axis) = name.split_once('-')?;
+                if !IDENTIFICATION.contains(&name) {
+                    return None;
+                }
+                // A chirp across the attitude loop's band (yaw's is lower:
+                // its authority is a tenth of roll's), or a 2 s doublet; 5 deg.
+                let (f0_hz, f1_hz) = if axis == "yaw" { (0.2, 2.0) } else { (0.3, 4.0) };
+                let duration_s = if kind == "chirp" { 8.0 } else { 2.0 };
+                s.excitation = Some(ExcitationToml {
+                    kind: kind.into(),
+                    axis: axis.into(),
+                    amplitude_deg: 5.0,
+                    f0_hz,
+                    f1_hz,
+                    duration_s,
+                    at_s: 1.0,
+                });
+            }
         }
         Some(s)
     }
@@ -133,8 +204,9 @@ impl Scenario {
         }
         if !std::path::Path::new(name_or_path).exists() {
             return Err(format!(
-                "unknown scenario '{name_or_path}' (built in: {}; or a .toml file)",
-                BUILT_IN.join(", ")
+                "unknown scenario '{name_or_path}' (built in: {}, {}; or a .toml file)",
+                BUILT_IN.join(", "),
+                IDENTIFICATION.join(", ")
             ));
         }
         let text = std::fs::read_to_string(name_or_path).map_err(|e| format!("cannot read {name_or_path}: {e}"))?;
@@ -163,6 +235,9 @@ impl Scenario {
                 return Err("step: deg within +-80, at_s >= 0".into());
             }
         }
+        if let Some(e) = &self.excitation {
+            e.excitation()?;
+        }
         if let Some(g) = &self.gust
             && (![g.torque_sigma_n_m, g.force_sigma_n, g.correlation_time_s].iter().all(|v| v.is_finite() && *v >= 0.0)
                 || g.correlation_time_s <= 0.0)
@@ -180,6 +255,9 @@ impl Scenario {
             && t >= st.at_s
         {
             euler[axis] = st.deg.to_radians();
+        }
+        if let Some(e) = self.excitation.as_ref().and_then(|e| e.excitation().ok()) {
+            euler[e.axis] += e.value_rad(t);
         }
         euler
     }
@@ -236,6 +314,13 @@ impl Scenario {
                 g.torque_sigma_n_m, g.force_sigma_n, g.correlation_time_s
             );
         }
+        if let Some(e) = &self.excitation {
+            s += &format!(
+                "excitation = {{ kind = {:?}, axis = {:?}, amplitude_deg = {:?}, f0_hz = {:?}, f1_hz = {:?}, \
+                 duration_s = {:?}, at_s = {:?} }}\n",
+                e.kind, e.axis, e.amplitude_deg, e.f0_hz, e.f1_hz, e.duration_s, e.at_s
+            );
+        }
         s
     }
 
@@ -243,11 +328,9 @@ impl Scenario {
     pub fn step_axis(&self) -> Result<Option<usize>, String> {
         match &self.step {
             None => Ok(None),
-            Some(s) => match s.axis.as_str() {
-                "roll" => Ok(Some(0)),
-                "pitch" => Ok(Some(1)),
-                "yaw" => Ok(Some(2)),
-                other => Err(format!("step axis '{other}' must be roll, pitch or yaw")),
+            Some(s) => match axis_index(&s.axis) {
+                Some(i) => Ok(Some(i)),
+                None => Err(format!("step axis '{}' must be roll, pitch or yaw", s.axis)),
             },
         }
     }

@@ -8,6 +8,7 @@
 //! - `fc-sitl design`: gains of the thesis's controllers (and document 001's);
 //! - `fc-sitl compare`: every controller on every airframe, as a table and plots;
 //! - `fc-sitl sweep`: Monte-Carlo flights over model error;
+//! - `fc-sitl identify`: the vehicle's inertias and motor lag from its flight records;
 //! - `fc-sitl reproduce`: the documents' figures, and a step through the layers of realism;
 //! - `fc-sitl params`: the parameter table.
 
@@ -16,6 +17,7 @@ use sim::compare::{self, CompareArgs};
 use sim::design::{self, DesignArgs};
 use sim::fly::{self, FlyArgs};
 use sim::hil_plant::{self, HilPlantArgs};
+use sim::identify::{self, IdentifyArgs};
 use sim::reproduce::{self, ReproduceArgs};
 use sim::run::{self, RunArgs};
 use sim::sweep::{self, SweepArgs};
@@ -41,6 +43,8 @@ enum Command {
     Compare(CompareArgs),
     /// Monte-Carlo flights over model error, the controller designed on the nominal airframe.
     Sweep(SweepArgs),
+    /// The vehicle's inertias, motor lag and delay from its flight records, with intervals.
+    Identify(IdentifyArgs),
     /// The documents' figures as PNG with their metrics and corrections, and a roll step through the layers of realism.
     Reproduce(ReproduceArgs),
     /// Print the parameter table.
@@ -61,6 +65,7 @@ fn main() {
         Command::Compare(args) => compare::run(args),
         Command::Sweep(args) => sweep::run(args),
         Command::Reproduce(args) => reproduce::run(args),
+        Command::Identify(args) => identify::run(args),
         Command::Params { .. } => Ok(sim::params_json()),
     };
     match result {
