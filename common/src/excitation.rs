@@ -184,13 +184,17 @@ mod tests {
     #[test]
     fn the_chirp_sweeps_its_band() {
         let e = chirp();
-        // Zero crossings per second early and late: twice the frequency.
-        let rate = |from: f64| {
-            let v: Vec<f64> = (0..200).map(|i| e.value_rad(from + i as f64 * 0.001)).collect();
-            v.windows(2).filter(|w| w[0].signum() != w[1].signum()).count() as f64 / 0.2 / 2.0
+        let crossings = |from: f64, to: f64| {
+            let v: Vec<f64> =
+                (0..((to - from) / 0.001) as usize).map(|i| e.value_rad(from + i as f64 * 0.001)).collect();
+            v.windows(2).filter(|w| w[0] != 0.0 && w[0].signum() != w[1].signum()).count()
         };
-        let (early, late) = (rate(1.5), rate(8.5));
-        assert!((early - 0.66).abs() < 0.3 && (late - 4.8).abs() < 0.6, "{early} Hz early, {late} Hz late");
+        // f0 D + (f1 - f0) D / 2 = 22 cycles over the sweep, two crossings each.
+        let all = crossings(1.0, 9.0);
+        assert!((42..=46).contains(&all), "{all}");
+        // Near the end (tau 6.5 to 7.5 s) it runs at about 4.4 Hz.
+        let late = crossings(7.5, 8.5);
+        assert!((8..=10).contains(&late), "{late}");
     }
 
     #[test]
