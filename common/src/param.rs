@@ -266,6 +266,14 @@ params! {
     COM_DISARM_LAND: Real32 = 2.0, [0.1, 20.0], "s", "commander", "Disarm when landed this long after a flight: thrust setpoint low and the IMU at rest under gravity (PX4's COM_DISARM_LAND).";
     TVLQR_INIT: Int32 = 0.0, [0.0, 1.0], "", "lqr", "Where the time-varying LQR's Riccati recursion starts at each arming: 0 the steady-state (DARE) solution at hover; 1 the thesis's forward recursion from P0 = 0.1 I (the gain grows from small towards the DLQR's). Changes only while disarmed.";
     LQR_DECAY: Real32 = 0.0, [0.0, 10.0], "rad/s", "lqr", "Robust LQR (CTRL_TYPE 5), designed with the motor lag in its model: every closed-loop pole of the design decays at least as fast as exp(-LQR_DECAY t). 0 leaves the poles where the weights put them; a faster decay makes the loop faster and leaves less margin.";
+    MDL_IXX: Real32 = 0.0174775, [1e-4, 1.0], "kg m^2", "model", "Roll inertia the laws are designed on (thesis: 0.0174775; fc-sitl identify estimates it).";
+    MDL_IYY: Real32 = 0.0181872, [1e-4, 1.0], "kg m^2", "model", "Pitch inertia the laws are designed on (thesis: 0.0181872).";
+    MDL_IZZ: Real32 = 0.0344789, [1e-4, 1.0], "kg m^2", "model", "Yaw inertia the laws are designed on (thesis: 0.0344789).";
+    MDL_ARM: Real32 = 0.29, [0.05, 2.0], "m", "model", "Arm length: roll and pitch torque per unit input (thesis: 0.29).";
+    MDL_KT: Real32 = 2.0e-5, [1e-7, 1e-3], "N/(rad/s)^2", "model", "Rotor thrust coefficient b (assumed 2.0e-5): rotor speed from thrust, for the rotor momentum.";
+    MDL_KD: Real32 = 3.8e-7, [1e-10, 1e-4], "N m/(rad/s)^2", "model", "Rotor drag coefficient d (assumed 3.8e-7): the yaw torque per thrust, d/b, in the mixer.";
+    MDL_JR: Real32 = 1.0e-4, [0.0, 1e-2], "kg m^2", "model", "Rotor inertia (assumed 1.0e-4): the time-varying LQR's gyroscopic terms.";
+    MDL_TAU_M: Real32 = 0.03, [0.001, 0.5], "s", "model", "Motor time constant (assumed 0.03): the robust LQR's motor model.";
 }
 
 /// Whether a parameter is locked while armed: what decides how the vehicle
@@ -292,7 +300,20 @@ pub fn check_consistency(ps: &ParamSet) -> Result<(), ParamError> {
     if !(half_travel >= RC_MIN_TRAVEL_US) {
         return Err(ParamError::Inconsistent("RC (MAX-MIN)/2 - DZ must be >= 100 us"));
     }
+    // A rigid body's principal moments: each at most the sum of the others.
+    let [x, y, z] = [ps.f32(MDL_IXX), ps.f32(MDL_IYY), ps.f32(MDL_IZZ)];
+    if x > y + z || y > x + z || z > x + y {
+        return Err(ParamError::Inconsistent("MDL_IXX, MDL_IYY, MDL_IZZ: each at most the sum of the other two"));
+    }
     Ok(())
+}
+
+/// One line of a QGroundControl `.params` file. The value is written in
+/// the shortest form that reads back to the same `f32` (a fixed count of
+/// decimals would turn a tiny value into 0).
+#[cfg(feature = "std")]
+pub fn params_file_line(sys: u8, comp: u8, name: &str, value: f32, param_type: u32) -> std::string::String {
+    std::format!("{sys}\t{comp}\t{name}\t{value}\t{param_type}\n")
 }
 
 /// Case-insensitive lookup by name (MAVProxy upper-cases names).
@@ -323,6 +344,32 @@ impl Default for ParamSet {
 }
 
 impl ParamSet {
+    /// The defaults with the model (MDL_*) of `af`: what a vehicle built
+    /// for that airframe starts with.
+    pub fn for_airframe(af: &crate::airframe::Airframe) -> Result<Self, ParamError> {
+        let mut ps = Self::default();
+        ps.set_model(af)?;
+        Ok(ps)
+    }
+
+    /// The model parameters (MDL_*) from `af`, each checked as a PARAM_SET.
+    pub fn set_model(&mut self, af: &crate::airframe::Airframe) -> Result<(), ParamError> {
+        let [ixx, iyy, izz] = af.inertia_kg_m2;
+        for (id, v) in [
+            (MDL_IXX, ixx),
+            (MDL_IYY, iyy),
+            (MDL_IZZ, izz),
+            (MDL_ARM, af.arm_length_m),
+            (MDL_KT, af.thrust_coeff_n_s2_rad2),
+            (MDL_KD, af.drag_coeff_n_m_s2_rad2),
+            (MDL_JR, af.rotor_inertia_kg_m2),
+            (MDL_TAU_M, af.motor_time_constant_s),
+        ] {
+            self.set(id, v as f32)?;
+        }
+        Ok(())
+    }
+
     pub fn get(&self, id: ParamId) -> ParamValue {
         self.values[id.0]
     }
@@ -516,6 +563,14 @@ mod tests {
         "COM_DISARM_LAND",
         "TVLQR_INIT",
         "LQR_DECAY",
+        "MDL_IXX",
+        "MDL_IYY",
+        "MDL_IZZ",
+        "MDL_ARM",
+        "MDL_KT",
+        "MDL_KD",
+        "MDL_JR",
+        "MDL_TAU_M",
     ];
 
     #[test]

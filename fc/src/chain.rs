@@ -91,48 +91,72 @@ impl PlusController {
     }
 }
 
-/// The "+" quad: its controller, the model its laws are designed on, its
-/// mixer and ESCs.
+/// The "+" quad: its controller, the model its laws are designed on
+/// (MDL_*), its mixer and ESCs.
 #[derive(Clone, Debug)]
 pub struct PlusChain {
     controller: PlusController,
-    pending: Option<PlusLaw>,
-    attitude_params: AttitudeParams<f32>,
+    pending: Option<(PlusLaw, PlusModel)>,
+    model: PlusModel,
     output: OutputStage,
-    rotor_momentum_per_speed: [f32; 4],
-    thrust_coeff: f32,
     /// The last sample's outputs: rotor thrusts (the TV-LQR's rotor
     /// momentum) and saturation (the integrators hold on it).
     last: Outputs,
+    /// Its rotors and ESCs (the mixer is rebuilt when d/b changes).
+    airframe: Airframe,
+}
+
+/// What the "+" quad's chain takes from the model parameters.
+#[derive(Clone, Copy, Debug)]
+struct PlusModel {
+    attitude: AttitudeParams<f32>,
+    rotor_momentum_per_speed: [f32; 4],
+    thrust_coeff: f32,
+    yaw_per_thrust_m: f32,
+}
+
+impl PlusModel {
+    fn of(af: &Airframe, ps: &ParamSet) -> Self {
+        let mut momentum = [0.0; 4];
+        for (m, r) in momentum.iter_mut().zip(af.rotors()) {
+            *m = r.spin.sign_z_frd() as f32 * ps.f32(common::param::MDL_JR);
+        }
+        Self {
+            attitude: params::model(ps, af.sample_time_s as f32),
+            rotor_momentum_per_speed: momentum,
+            thrust_coeff: ps.f32(common::param::MDL_KT),
+            yaw_per_thrust_m: params::yaw_per_thrust_m(ps),
+        }
+    }
 }
 
 impl PlusChain {
     pub fn new(af: &Airframe, ps: &ParamSet) -> Self {
-        let attitude_params = AttitudeParams::from_airframe(af);
-        let mut momentum = [0.0; 4];
-        for (m, r) in momentum.iter_mut().zip(af.rotors()) {
-            *m = (r.spin.sign_z_frd() * af.rotor_inertia_kg_m2) as f32;
-        }
+        let model = PlusModel::of(af, ps);
         Self {
-            controller: PlusController::Pid(CascadedPid::new(params::pid_config(ps, &attitude_params))),
+            controller: PlusController::Pid(CascadedPid::new(params::pid_config(ps, &model.attitude))),
             pending: None,
-            attitude_params,
-            output: OutputStage::new(af),
-            rotor_momentum_per_speed: momentum,
-            thrust_coeff: af.thrust_coeff_n_s2_rad2 as f32,
+            model,
+            output: OutputStage::with_yaw_per_thrust(af, model.yaw_per_thrust_m),
             last: Outputs::default(),
+            airframe: *af,
         }
     }
 }
 
 impl ControlChain for PlusChain {
     fn retune(&mut self, ps: &ParamSet) -> Result<(), ParamError> {
-        self.pending = Some(params::plus_law(ps, &self.attitude_params)?);
+        let model = PlusModel::of(&self.airframe, ps);
+        self.pending = Some((params::plus_law(ps, &model.attitude)?, model));
         Ok(())
     }
 
     fn apply_pending(&mut self, same: bool) {
-        let Some(law) = self.pending.take() else { return };
+        let Some((law, model)) = self.pending.take() else { return };
+        if model.yaw_per_thrust_m != self.model.yaw_per_thrust_m {
+            self.output = OutputStage::with_yaw_per_thrust(&self.airframe, model.yaw_per_thrust_m);
+        }
+        self.model = model;
         match (law, &mut self.controller) {
             // New gains, same integrator: no bump when tuning in flight.
             (PlusLaw::StateFeedback(gains, integral), PlusController::StateFeedback(sf)) if same => {
@@ -160,7 +184,8 @@ impl ControlChain for PlusChain {
     fn run(&mut self, i: &ChainInput<'_>) -> ChainOutput {
         let rotor_momentum: f32 = (0..4)
             .map(|k| {
-                self.rotor_momentum_per_speed[k] * libm::sqrtf(self.last.rotor_thrust_n[k].max(0.0) / self.thrust_coeff)
+                self.model.rotor_momentum_per_speed[k]
+                    * libm::sqrtf(self.last.rotor_thrust_n[k].max(0.0) / self.model.thrust_coeff)
             })
             .sum();
         let e = &i.estimate.euler;

@@ -49,10 +49,16 @@ pub struct OutputStage {
 
 impl OutputStage {
     pub fn new(af: &Airframe) -> Self {
+        Self::with_yaw_per_thrust(af, af.yaw_torque_per_thrust_m() as f32)
+    }
+
+    /// `af`'s rotors and ESCs, the yaw allocated at `yaw_per_thrust_m` (d/b
+    /// of the vehicle's model, MDL_KD / MDL_KT).
+    pub fn with_yaw_per_thrust(af: &Airframe, yaw_per_thrust_m: f32) -> Self {
         Self {
             mixer: Mixer::new(
                 af.rotors(),
-                af.yaw_torque_per_thrust_m() as f32,
+                yaw_per_thrust_m,
                 af.rotor_thrust_min_n as f32,
                 af.rotor_thrust_max_n as f32,
             ),

@@ -73,6 +73,22 @@ impl Tuning {
     }
 }
 
+/// The model the laws are designed on (MDL_*), at the vehicle's sample time.
+pub fn model(ps: &ParamSet, sample_time_s: f32) -> AttitudeParams<f32> {
+    AttitudeParams {
+        arm_length_m: ps.f32(p::MDL_ARM),
+        inertia_kg_m2: [ps.f32(p::MDL_IXX), ps.f32(p::MDL_IYY), ps.f32(p::MDL_IZZ)],
+        rotor_inertia_kg_m2: ps.f32(p::MDL_JR),
+        sample_time_s,
+        motor_time_constant_s: ps.f32(p::MDL_TAU_M),
+    }
+}
+
+/// The yaw torque per unit of rotor thrust the mixer allocates with, d/b [m].
+pub fn yaw_per_thrust_m(ps: &ParamSet) -> f32 {
+    ps.f32(p::MDL_KD) / ps.f32(p::MDL_KT)
+}
+
 /// The "+" quad's law a parameter set selects, designed.
 // No heap on the vehicle: the larger variant lives in place.
 #[allow(clippy::large_enum_variant)]

@@ -369,7 +369,7 @@ pub fn run(args: &FlyArgs) -> Result<String, String> {
     let af = Airframe::load(&args.airframe).map_err(|e| e.to_string())?;
     let mut scenario = Scenario::load(&args.scenario)?;
     scenario.seed = args.seed.unwrap_or(scenario.seed);
-    let mut base = ParamSet::default();
+    let mut base = ParamSet::for_airframe(&af).map_err(|e| format!("the model of {}: {e}", args.airframe))?;
     let controller = args.controller.as_deref().unwrap_or("pole-placement");
     base.set(param::CTRL_TYPE, controller_index(controller)? as f32).map_err(|e| e.to_string())?;
     if args.integral {

@@ -9,7 +9,6 @@
 use super::fly::Flight;
 use super::scenario::Scenario;
 use common::airframe::Airframe;
-use common::design::attitude::AttitudeParams;
 use common::mixer::{Mixer, Saturation};
 use common::param::{self, ParamSet};
 use common::plant::sensor::{ImuSpec, Mpu6050};
@@ -86,7 +85,8 @@ pub fn fly(af: &Airframe, scenario: &Scenario, params: &ParamSet) -> Result<Flig
 /// [`fly`] with `layers` of the vehicle put back.
 pub fn fly_with(af: &Airframe, scenario: &Scenario, params: &ParamSet, layers: Layers) -> Result<Flight, String> {
     scenario.validate()?;
-    let ap = AttitudeParams::<f32>::from_airframe(af);
+    // The law is designed on the vehicle's model (MDL_*), the body is `af`.
+    let ap = fc::params::model(params, af.sample_time_s as f32);
     let law = plus_law(params, &ap).map_err(|e| format!("the law does not design: {e}"))?;
     let mut law = PlusController::new(law);
     let init = scenario.initial_attitude_deg.map(|d| d * DEG);

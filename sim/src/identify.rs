@@ -40,6 +40,36 @@ pub struct IdentifyArgs {
     pub airframe: String,
     #[arg(long)]
     pub json: bool,
+    /// Write the estimates as a QGroundControl `.params` file of the model
+    /// parameters (MDL_IXX, MDL_IYY, MDL_IZZ, MDL_TAU_M), for gcs's import
+    /// or QGroundControl.
+    #[arg(long, value_name = "FILE")]
+    pub params_out: Option<PathBuf>,
+}
+
+/// The model parameters an identification sets, by name and value.
+pub fn model_parameters(axes: &[AxisModel; 3]) -> [(&'static str, f64); 4] {
+    [
+        ("MDL_IXX", axes[0].inertia_kg_m2.value),
+        ("MDL_IYY", axes[1].inertia_kg_m2.value),
+        ("MDL_IZZ", axes[2].inertia_kg_m2.value),
+        ("MDL_TAU_M", motor_time_constant(axes).value),
+    ]
+}
+
+/// The `.params` text of [`model_parameters`], each value checked as the
+/// vehicle checks a PARAM_SET (the file holds nothing the vehicle refuses).
+pub fn params_file(axes: &[AxisModel; 3]) -> Result<String, String> {
+    let mut ps = common::param::ParamSet::default();
+    let mut text =
+        String::from("# Vetor: the model identified by fc-sitl identify\n# Vehicle-Id Component-Id Name Value Type\n");
+    for (name, value) in model_parameters(axes) {
+        let id = common::param::find(name).ok_or_else(|| format!("no parameter {name}"))?;
+        ps.set(id, value as f32).map_err(|e| format!("{name} = {value}: {e}"))?;
+        text += &common::param::params_file_line(1, 1, name, value as f32, 9);
+    }
+    common::param::check_consistency(&ps).map_err(|e| format!("the identified model: {e}"))?;
+    Ok(text)
 }
 
 /// The motors' time constants tried [s].
@@ -305,6 +335,9 @@ pub fn run(args: &IdentifyArgs) -> Result<String, String> {
     }
     let axes = identify(&af, &records)?;
     let lag = motor_time_constant(&axes);
+    if let Some(path) = &args.params_out {
+        super::fly::write_atomic(path, params_file(&axes)?)?;
+    }
     let names = ["roll", "pitch", "yaw"];
     let v = json!({
         "airframe": args.airframe,
@@ -321,6 +354,7 @@ pub fn run(args: &IdentifyArgs) -> Result<String, String> {
         })).collect::<Vec<_>>(),
         "motor_time_constant_s": lag.json(),
         "nominal": {"inertia_kg_m2": af.inertia_kg_m2, "motor_time_constant_s": af.motor_time_constant_s},
+        "parameters": model_parameters(&axes).iter().map(|(n, v)| (n.to_string(), json!(v))).collect::<serde_json::Map<_, _>>(),
     });
     if args.json {
         return Ok(serde_json::to_string_pretty(&v).expect("json") + "\n");

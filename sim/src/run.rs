@@ -403,6 +403,10 @@ fn run_on(args: &RunArgs, socket: UdpSocket) -> Result<String, String> {
     let mut storage =
         FileStorage { path: args.param_file.clone().unwrap_or_else(|| default_param_file(&args.plant.airframe)) };
     let (mut params, origin, stored_image) = load_params(&mut storage);
+    // A vehicle that starts from defaults is designed on its airframe's model.
+    if origin != ParamOrigin::Stored && !tilt {
+        params.set_model(&args.plant.airframe()?).map_err(|e| format!("the airframe's model: {e}"))?;
+    }
     // quad-tilt has one controller: a stored CTRL_TYPE of the "+" quad's gives way to it.
     let controller = match &args.controller {
         Some(c) => Some(super::fly::controller_index(c)?),

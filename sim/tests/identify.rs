@@ -53,3 +53,95 @@ fn three_chirp_records_give_the_inertias_within_5_percent_and_the_motor_lag_with
         assert!(a.residual < 0.1, "{a:?}");
     }
 }
+
+/// The identified model uploaded as parameters (MDL_*): pole placement on
+/// the truth's ideal plant is back to its zeta = 0.8, omega_n = 10 design.
+#[test]
+fn uploading_the_identified_model_puts_pole_placement_back_on_its_design() {
+    let (nominal, truth) = (Airframe::quad_plus(), truth());
+    let mut ps = ParamSet::default();
+    ps.set(param::CTRL_TYPE, controller_index("pole-placement").unwrap() as f32).unwrap();
+    let records: Vec<_> = ["chirp-roll", "chirp-pitch", "chirp-yaw"]
+        .iter()
+        .map(|name| {
+            fly_model_error(nominal, truth, &Scenario::built_in(name).unwrap(), ps.clone(), 0.0).unwrap().samples
+        })
+        .collect();
+    let axes = identify(&nominal, &records).unwrap();
+    let mut step = Scenario::built_in("step-roll").unwrap();
+    step.step.as_mut().unwrap().at_s = 0.0;
+    let design = sim::ideal::fly(&nominal, &step, &ps).unwrap().metrics[0];
+    let before = sim::ideal::fly(&truth, &step, &ps).unwrap().metrics[0];
+    let mut tuned = ps.clone();
+    for (id, a) in [param::MDL_IXX, param::MDL_IYY, param::MDL_IZZ].into_iter().zip(&axes) {
+        tuned.set(id, a.inertia_kg_m2.value as f32).unwrap();
+    }
+    tuned.set(param::MDL_TAU_M, motor_time_constant(&axes).value as f32).unwrap();
+    let after = sim::ideal::fly(&truth, &step, &tuned).unwrap().metrics[0];
+    let (o, s) = (
+        |m: &common::metrics::AxisMetrics| m.overshoot_pct.unwrap(),
+        |m: &common::metrics::AxisMetrics| m.settling_time_s.unwrap(),
+    );
+    println!("design {design:?}\nbefore {before:?}\nafter {after:?}");
+    // 30 % more roll inertia than designed for: less damped, it overshoots.
+    assert!(o(&before) > o(&design) + 1.0, "before {before:?}, design {design:?}");
+    assert!((o(&after) - o(&design)).abs() < 1.0, "after {after:?}, design {design:?}");
+    assert!((s(&after) - s(&design)).abs() < 0.15 * s(&design), "after {after:?}, design {design:?}");
+}
+
+/// The command line as a user runs it: three records flown on a plant
+/// file, identified, written as a `.params` file the vehicle accepts.
+#[test]
+fn the_cli_identifies_records_and_writes_a_params_file() {
+    let dir = std::env::temp_dir().join(format!("vetor-identify-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let t = truth();
+    let plant = dir.join("truth.toml");
+    std::fs::write(
+        &plant,
+        format!(
+            "base = \"quad-plus\"\ninertia_xx_kg_m2 = {}\ninertia_yy_kg_m2 = {}\ninertia_zz_kg_m2 = {}\nmotor_time_constant_s = 0.055\n",
+            t.inertia_kg_m2[0], t.inertia_kg_m2[1], t.inertia_kg_m2[2]
+        ),
+    )
+    .unwrap();
+    let fc_sitl = env!("CARGO_BIN_EXE_fc-sitl");
+    let mut records = Vec::new();
+    for axis in ["roll", "pitch", "yaw"] {
+        let csv = dir.join(format!("chirp-{axis}.csv"));
+        let out = std::process::Command::new(fc_sitl)
+            .args(["fly", "--scenario", &format!("chirp-{axis}"), "--plant-airframe"])
+            .arg(&plant)
+            .arg("--out")
+            .arg(&csv)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        records.push(csv);
+    }
+    let params = dir.join("model.params");
+    let out = std::process::Command::new(fc_sitl)
+        .arg("identify")
+        .args(&records)
+        .arg("--json")
+        .arg("--params-out")
+        .arg(&params)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let ixx = v["parameters"]["MDL_IXX"].as_f64().unwrap();
+    assert!((ixx - t.inertia_kg_m2[0]).abs() < 0.05 * t.inertia_kg_m2[0], "{v}");
+    let text = std::fs::read_to_string(&params).unwrap();
+    let names: Vec<&str> =
+        text.lines().filter(|l| !l.starts_with('#')).map(|l| l.split('\t').nth(2).unwrap()).collect();
+    assert_eq!(names, ["MDL_IXX", "MDL_IYY", "MDL_IZZ", "MDL_TAU_M"]);
+    // A record that moves no axis is no model: the error names what to fly.
+    let level = dir.join("level.csv");
+    let out =
+        std::process::Command::new(fc_sitl).args(["fly", "--scenario", "gusts", "--out"]).arg(&level).output().unwrap();
+    assert!(out.status.success());
+    let out = std::process::Command::new(fc_sitl).arg("identify").arg(&level).output().unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("chirp-roll"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

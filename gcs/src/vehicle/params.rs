@@ -155,12 +155,7 @@ pub fn export(st: &VehicleState) -> String {
     s
 }
 
-/// One line of a `.params` file. The value is written in the shortest form
-/// that reads back to the same `f32` (a fixed count of decimals would turn
-/// a tiny value into 0).
-pub fn params_line(sys: u8, comp: u8, name: &str, value: f32, param_type: u32) -> String {
-    format!("{sys}\t{comp}\t{name}\t{value}\t{param_type}\n")
-}
+pub use common::param::params_file_line as params_line;
 
 /// Parse a `.params` file into (name, value) pairs, checking every line
 /// against the table before anything is sent.
