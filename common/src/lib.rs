@@ -29,6 +29,8 @@ pub mod excitation;
 #[cfg(feature = "std")]
 pub mod files;
 pub mod frame;
+#[cfg(feature = "std")]
+pub mod identify;
 pub mod matrix;
 #[cfg(feature = "std")]
 pub mod metrics;

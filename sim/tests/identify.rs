@@ -46,6 +46,19 @@ fn three_chirp_records_give_the_inertias_within_5_percent_and_the_motor_lag_with
         // Far from the nominal the controller was designed on.
         assert!((got.value - nominal.inertia_kg_m2[a.axis]).abs() > 0.1 * want);
     }
+    // A ground station's record has the ESC pulses, not the law's command:
+    // the same model from what the pulses make.
+    let from_pulses: Vec<_> = records
+        .iter()
+        .map(|r| r.iter().map(|s| common::record::RecordSample { control: [f64::NAN; 3], ..*s }).collect::<Vec<_>>())
+        .collect();
+    let by_esc = identify(&nominal, &from_pulses).unwrap();
+    for (a, b) in axes.iter().zip(&by_esc) {
+        let want = truth.inertia_kg_m2[a.axis];
+        println!("from the pulses: {b:?}");
+        assert!((b.inertia_kg_m2.value - want).abs() < 0.05 * want, "axis {}: {b:?} vs {want}", a.axis);
+    }
+    assert!((motor_time_constant(&by_esc).value - 0.055).abs() < 0.15 * 0.055);
     let lag = motor_time_constant(&axes);
     println!("lag {lag:?}");
     assert!((lag.value - 0.055).abs() < 0.15 * 0.055 && lag.low <= 0.055 && 0.055 <= lag.high, "{lag:?}");

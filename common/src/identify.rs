@@ -1,0 +1,357 @@
+//! The vehicle's rotational model from its own flight records (`fc-sitl
+//! identify`, gcs's `POST /api/v1/records/{id}/identify`): per axis the control effectiveness (angular
+//! acceleration per unit input, so the inertia, `l / I` or `1 / I`), the
+//! motors' time constant and any pure delay, each with a 95 % interval and
+//! the fit's residual.
+//!
+//! Method: equation error on the sampled model, with a prefilter. Over one
+//! sample the body rate changes by `g Ts m_k + c Ts`, where `m_k` is the
+//! mean over the sample of the input the motors apply: the recorded command
+//! `u`, `d` samples late, through a first-order lag of time constant `T`
+//! (integrated exactly over the held sample), and `c` a constant torque.
+//! The same low-pass filter on both sides keeps the rate noise (MPU-6050,
+//! estimator) out of the difference without biasing the fit, since a linear
+//! filter commutes with the model. For each `(T, d)` on a grid the fit in
+//! `(g, c)` is linear least squares; the pair with the least residual wins.
+//! On yaw the regression has a second input: a rotor spun up or down pushes
+//! the body back by its inertia times its acceleration, a torque on the
+//! change of the applied input, larger than the drag torque above 0.5 Hz.
+//! The interval of `g` is the regression's, with the residuals' serial
+//! correlation counted (an AR(1) correction of the sample count); that of
+//! `T` the range where the residual stays within the chi-square bound of
+//! its minimum (a profile). Both are statistical: they shrink with the
+//! noise, not with what the model leaves out (on yaw, about 2 %). The records may be any flights that move the
+//! axis: the excitation scenarios (`chirp-roll`, ...) and gcs's excitation
+//! records are made for it.
+
+use crate::airframe::Airframe;
+use crate::matrix::Mat;
+use crate::mixer::Mixer;
+use crate::record::RecordSample;
+
+/// The motors' time constants tried [s].
+const LAG_GRID_S: (f64, f64, f64) = (0.002, 0.2, 0.001);
+/// Pure delays tried [samples].
+const MAX_DELAY_SAMPLES: usize = 3;
+/// The prefilter's corner [Hz] (two first-order sections): above the
+/// excitation's band, below the noise.
+const PREFILTER_HZ: f64 = 8.0;
+/// An axis is identified from the records whose setpoint on it moves at
+/// least this much (RMS, rad: 0.5 deg): a record of another axis carries
+/// only noise on it.
+const MIN_SETPOINT_RMS_RAD: f64 = 0.5 * core::f64::consts::PI / 180.0;
+/// 95 % of chi-square with one degree of freedom.
+const CHI2_95: f64 = 3.841;
+
+/// An estimate and its 95 % interval.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    pub value: f64,
+    pub low: f64,
+    pub high: f64,
+}
+
+/// One axis identified.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AxisModel {
+    pub axis: usize,
+    /// Angular acceleration per unit input [rad/s^2 per N, or per N m on yaw].
+    pub input_gain: Estimate,
+    pub inertia_kg_m2: Estimate,
+    pub motor_time_constant_s: Estimate,
+    pub delay_s: f64,
+    /// Residual over the filtered rate change, RMS to RMS (1 - R^2, rooted).
+    pub residual: f64,
+    pub samples: usize,
+}
+
+/// One record's signals on one axis.
+struct Series {
+    u: Vec<f64>,
+    rate: Vec<f64>,
+}
+
+/// Two first-order low-pass sections at `hz`, from rest.
+fn prefilter(x: &[f64], dt: f64, hz: f64) -> Vec<f64> {
+    let a = (-2.0 * core::f64::consts::PI * hz * dt).exp();
+    let mut out = x.to_vec();
+    for _ in 0..2 {
+        let mut y = 0.0;
+        for v in out.iter_mut() {
+            y = a * y + (1.0 - a) * *v;
+            *v = y;
+        }
+    }
+    out
+}
+
+/// The input the motors apply, `u` delayed by `d` through the lag `tau`
+/// and held over each sample (exact): its mean over each sample, and its
+/// change over it.
+fn applied(u: &[f64], dt: f64, tau: f64, d: usize) -> (Vec<f64>, Vec<f64>) {
+    let a = (-dt / tau).exp();
+    let frac = tau / dt * (1.0 - a);
+    let mut state = 0.0;
+    let (mut mean, mut change) = (Vec::with_capacity(u.len()), Vec::with_capacity(u.len()));
+    for k in 0..u.len() {
+        let cmd = if k >= d { u[k - d] } else { 0.0 };
+        mean.push(cmd + (state - cmd) * frac);
+        let next = cmd + (state - cmd) * a;
+        change.push(next - state);
+        state = next;
+    }
+    (mean, change)
+}
+
+/// A least-squares fit of `y = g x + h z + c` (`h = 0` without `z`).
+struct Fit {
+    g: f64,
+    /// The variance factor of `g`: `[(X^T X)^-1]_gg`.
+    g_var: f64,
+    ssr: f64,
+    residuals: Vec<f64>,
+}
+
+/// Least squares over the records' samples, each `(x, z)` regressor row
+/// with its `y`.
+fn fit(rows: &[(f64, f64)], ys: &[f64], with_z: bool) -> Option<Fit> {
+    let reg = |r: &(f64, f64)| [r.0, if with_z { r.1 } else { 0.0 }, 1.0];
+    let mut xtx = Mat::<f64, 3, 3>::zeros();
+    let mut xty = Mat::<f64, 3, 1>::zeros();
+    for (r, y) in rows.iter().zip(ys) {
+        let v = reg(r);
+        for i in 0..3 {
+            xty[(i, 0)] += v[i] * y;
+            for j in 0..3 {
+                xtx[(i, j)] += v[i] * v[j];
+            }
+        }
+    }
+    if !with_z {
+        xtx[(1, 1)] = 1.0;
+    }
+    if rows.len() < 10 {
+        return None;
+    }
+    let inv = xtx.inverse().ok()?;
+    let beta = inv * xty;
+    let residuals: Vec<f64> = rows
+        .iter()
+        .zip(ys)
+        .map(|(r, y)| {
+            let v = reg(r);
+            y - (beta[(0, 0)] * v[0] + beta[(1, 0)] * v[1] + beta[(2, 0)] * v[2])
+        })
+        .collect();
+    let ssr = residuals.iter().map(|r| r * r).sum();
+    Some(Fit { g: beta[(0, 0)], g_var: inv[(0, 0)], ssr, residuals })
+}
+
+/// The samples' worth of independent information in `res`: `n (1 - rho) /
+/// (1 + rho)` with `rho` the lag-one autocorrelation.
+fn effective_count(res: &[f64]) -> f64 {
+    let n = res.len() as f64;
+    let var: f64 = res.iter().map(|r| r * r).sum();
+    let cov: f64 = res.windows(2).map(|w| w[0] * w[1]).sum();
+    let rho = if var > 0.0 { (cov / var).clamp(0.0, 0.99) } else { 0.0 };
+    (n * (1.0 - rho) / (1.0 + rho)).max(3.0)
+}
+
+/// Identify one axis from `series`; `lever` turns the input gain into an
+/// inertia (`l` on roll and pitch, 1 on yaw).
+fn identify_axis(axis: usize, series: &[Series], dt: f64, lever: f64) -> Result<AxisModel, String> {
+    let name = ["roll", "pitch", "yaw"][axis];
+    if series.is_empty() {
+        return Err(format!("{name}: no record moves this axis (fly chirp-{name} or doublet-{name})"));
+    }
+    // Filtered rate changes, sample k to k+1.
+    let ys: Vec<Vec<f64>> = series
+        .iter()
+        .map(|s| {
+            let diff: Vec<f64> = s.rate.windows(2).map(|w| (w[1] - w[0]) / dt).collect();
+            prefilter(&diff, dt, PREFILTER_HZ)
+        })
+        .collect();
+    let y: Vec<f64> = ys.concat();
+    // Yaw: a rotor spun up or down pushes the body back by its inertia
+    // times its acceleration, a torque on the change of the applied input.
+    let with_z = axis == 2;
+    let regress = |tau: f64, d: usize| {
+        let mut rows = Vec::with_capacity(y.len());
+        for s in series {
+            let (mean, change) = applied(&s.u, dt, tau, d);
+            let m = prefilter(&mean[..mean.len() - 1], dt, PREFILTER_HZ);
+            let c: Vec<f64> = change[..change.len() - 1].iter().map(|v| v / dt).collect();
+            let c = prefilter(&c, dt, PREFILTER_HZ);
+            rows.extend(m.into_iter().zip(c));
+        }
+        fit(&rows, &y, with_z)
+    };
+    let (lo, hi, step) = LAG_GRID_S;
+    let taus: Vec<f64> = (0..).map(|i| lo + i as f64 * step).take_while(|t| *t <= hi + 1e-12).collect();
+    let mut best: Option<(f64, usize, f64)> = None;
+    let mut profile = vec![f64::INFINITY; taus.len()];
+    for d in 0..=MAX_DELAY_SAMPLES {
+        for (i, &tau) in taus.iter().enumerate() {
+            let Some(ssr) = regress(tau, d).map(|f| f.ssr) else { continue };
+            if best.is_none_or(|b| ssr < b.2) {
+                best = Some((tau, d, ssr));
+            }
+            if d == best.map_or(d, |b| b.1) {
+                profile[i] = profile[i].min(ssr);
+            }
+        }
+    }
+    let (tau, d, _) = best.ok_or_else(|| format!("{name}: the input does not move (nothing to fit)"))?;
+    // The profile at the best delay alone.
+    for (i, &t) in taus.iter().enumerate() {
+        profile[i] = regress(t, d).map_or(f64::INFINITY, |f| f.ssr);
+    }
+    let Fit { g, g_var, ssr, residuals: res } = regress(tau, d).ok_or_else(|| format!("{name}: the fit failed"))?;
+    let n_eff = effective_count(&res);
+    let sigma2 = ssr / (n_eff - 3.0).max(1.0);
+    let se_g = (sigma2 * g_var * res.len() as f64 / n_eff).sqrt();
+    let bound = ssr * (1.0 + CHI2_95 / n_eff);
+    let within: Vec<f64> = taus.iter().zip(&profile).filter(|(_, s)| **s <= bound).map(|(t, _)| *t).collect();
+    // At least the grid's own resolution.
+    let half_step = 0.5 * LAG_GRID_S.2;
+    let (t_lo, t_hi) =
+        (within.first().copied().unwrap_or(tau) - half_step, within.last().copied().unwrap_or(tau) + half_step);
+    let g_est = Estimate { value: g, low: g - 1.96 * se_g, high: g + 1.96 * se_g };
+    if !(g_est.low > 0.0) {
+        return Err(format!("{name}: the input's effect is not told apart from zero (gain {g:.3e} +- {se_g:.1e})"));
+    }
+    let y_ss: f64 = y.iter().map(|y| y * y).sum();
+    Ok(AxisModel {
+        axis,
+        input_gain: g_est,
+        inertia_kg_m2: Estimate { value: lever / g, low: lever / g_est.high, high: lever / g_est.low },
+        motor_time_constant_s: Estimate { value: tau, low: t_lo, high: t_hi },
+        delay_s: d as f64 * dt,
+        residual: (ssr / y_ss.max(f64::MIN_POSITIVE)).sqrt(),
+        samples: res.len(),
+    })
+}
+
+/// The model of every axis from `records` (each a flight record of `af`'s
+/// vehicle): the records that move an axis identify it.
+pub fn identify(af: &Airframe, records: &[Vec<RecordSample>]) -> Result<[AxisModel; 3], String> {
+    let dt = af.sample_time_s;
+    let mixer =
+        Mixer::<f64>::new(af.rotors(), af.yaw_torque_per_thrust_m(), af.rotor_thrust_min_n, af.rotor_thrust_max_n);
+    let axes: Vec<AxisModel> = (0..3)
+        .map(|axis| {
+            let moves = |r: &[RecordSample]| {
+                let sp: Vec<f64> = r.iter().map(|s| s.setpoint_rad[axis]).collect();
+                let mean = sp.iter().sum::<f64>() / sp.len() as f64;
+                (sp.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / sp.len() as f64).sqrt() > MIN_SETPOINT_RMS_RAD
+            };
+            let series: Vec<Series> = records
+                .iter()
+                .filter(|r| r.len() > 50 && moves(r))
+                .map(|r| Series {
+                    u: r.iter().map(|s| input(af, &mixer, s, axis)).collect(),
+                    rate: r.iter().map(|s| s.rate_frd_rad_s[axis]).collect(),
+                })
+                .filter(|s| s.u.iter().chain(&s.rate).all(|v| v.is_finite()))
+                .collect();
+            let lever = if axis == 2 { 1.0 } else { af.arm_length_m };
+            identify_axis(axis, &series, dt, lever)
+        })
+        .collect::<Result<_, _>>()?;
+    Ok([axes[0], axes[1], axes[2]])
+}
+
+/// A sample's input on `axis`: the law's command where the record has it
+/// (`fc-sitl fly`), else what the ESC pulses make through the ESC curve
+/// and the mixer (a ground station's record has the pulses, not the law's
+/// command; they are the input after the rotors' limits).
+fn input(af: &Airframe, mixer: &Mixer<f64>, s: &RecordSample, axis: usize) -> f64 {
+    if s.control[axis].is_finite() {
+        return s.control[axis];
+    }
+    let thrust = s.esc_pulse_us.map(|p| af.esc.thrust_n((p - 1000.0) / 1000.0 * af.esc.command_max));
+    mixer.unmix(thrust)[axis + 1]
+}
+
+/// The motors' time constant over the axes: the estimates weighed by their
+/// intervals (one physical constant, seen three times).
+pub fn motor_time_constant(axes: &[AxisModel; 3]) -> Estimate {
+    let w: Vec<f64> = axes
+        .iter()
+        .map(|a| {
+            let width = (a.motor_time_constant_s.high - a.motor_time_constant_s.low).max(LAG_GRID_S.2);
+            1.0 / (width * width)
+        })
+        .collect();
+    let sum: f64 = w.iter().sum();
+    let value = axes.iter().zip(&w).map(|(a, w)| a.motor_time_constant_s.value * w).sum::<f64>() / sum;
+    let half = 1.0 / sum.sqrt() / 2.0 * 1.96;
+    Estimate { value, low: value - half, high: value + half }
+}
+
+/// The model parameters an identification sets, by name and value.
+pub fn model_parameters(axes: &[AxisModel; 3]) -> [(&'static str, f64); 4] {
+    [
+        ("MDL_IXX", axes[0].inertia_kg_m2.value),
+        ("MDL_IYY", axes[1].inertia_kg_m2.value),
+        ("MDL_IZZ", axes[2].inertia_kg_m2.value),
+        ("MDL_TAU_M", motor_time_constant(axes).value),
+    ]
+}
+
+/// The `.params` text of [`model_parameters`], each value checked as the
+/// vehicle checks a PARAM_SET (the file holds nothing the vehicle refuses).
+pub fn params_file(axes: &[AxisModel; 3]) -> Result<String, String> {
+    let mut ps = crate::param::ParamSet::default();
+    let mut text =
+        String::from("# Vetor: the model identified by fc-sitl identify\n# Vehicle-Id Component-Id Name Value Type\n");
+    for (name, value) in model_parameters(axes) {
+        let id = crate::param::find(name).ok_or_else(|| format!("no parameter {name}"))?;
+        ps.set(id, value as f32).map_err(|e| format!("{name} = {value}: {e}"))?;
+        text += &crate::param::params_file_line(1, 1, name, value as f32, 9);
+    }
+    crate::param::check_consistency(&ps).map_err(|e| format!("the identified model: {e}"))?;
+    Ok(text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_sampled_lag_is_exact_for_a_held_step() {
+        // A unit step held from sample 0 through a 30 ms lag: the mean over
+        // sample k is 1 - (tau/dt)(1 - a) a^k.
+        let (dt, tau) = (0.01, 0.03);
+        let (m, _) = applied(&[1.0; 5], dt, tau, 0);
+        let a = (-dt / tau).exp();
+        for (k, v) in m.iter().enumerate() {
+            let want = 1.0 - tau / dt * (1.0 - a) * a.powi(k as i32);
+            assert!((v - want).abs() < 1e-12, "{k}: {v} vs {want}");
+        }
+        // A delay of two samples shifts it.
+        let (d, _) = applied(&[1.0; 5], dt, tau, 2);
+        assert_eq!((d[0], d[1]), (0.0, 0.0));
+        assert!((d[2] - m[0]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_noise_free_lagged_double_integrator_is_recovered_exactly() {
+        let (dt, tau, g) = (0.01, 0.05, 16.6);
+        let u: Vec<f64> = (0..800).map(|k| (k as f64 * 0.07).sin() + 0.5 * (k as f64 * 0.23).sin()).collect();
+        let (m, _) = applied(&u, dt, tau, 1);
+        let mut rate = vec![0.0];
+        for k in 0..u.len() - 1 {
+            rate.push(rate[k] + g * dt * m[k]);
+        }
+        let a = identify_axis(0, &[Series { u, rate }], dt, 0.29).unwrap();
+        assert!((a.input_gain.value - g).abs() < 1e-6 * g, "{a:?}");
+        assert!((a.motor_time_constant_s.value - tau).abs() < 1e-9 && a.delay_s == dt, "{a:?}");
+        assert!((a.inertia_kg_m2.value - 0.29 / g).abs() < 1e-9);
+        assert!(a.residual < 1e-6);
+        // A record that does not move the axis identifies nothing, and says so.
+        let e = identify_axis(1, &[], dt, 0.29).unwrap_err();
+        assert!(e.contains("chirp-pitch"), "{e}");
+    }
+}
