@@ -43,8 +43,8 @@ const MIN_SETPOINT_RMS_RAD: f64 = 0.5 * core::f64::consts::PI / 180.0;
 /// 95 % of chi-square with one degree of freedom.
 const CHI2_95: f64 = 3.841;
 
-/// An estimate and its 95 % interval.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// An estimate and its 95 % interval `[low, high]`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Estimate {
     pub value: f64,
     pub low: f64,
@@ -52,8 +52,9 @@ pub struct Estimate {
 }
 
 /// One axis identified.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct AxisModel {
+    /// 0 roll, 1 pitch, 2 yaw.
     pub axis: usize,
     /// Angular acceleration per unit input [rad/s^2 per N, or per N m on yaw].
     pub input_gain: Estimate,
@@ -289,6 +290,34 @@ pub fn motor_time_constant(axes: &[AxisModel; 3]) -> Estimate {
     let half = 1.0 / sum.sqrt() / 2.0 * 1.96;
     Estimate { value, low: value - half, high: value + half }
 }
+
+/// Everything an identification gives, for a program: the axes, the
+/// motors' time constant over them, and the model parameters.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Identified {
+    pub axes: [AxisModel; 3],
+    pub motor_time_constant_s: Estimate,
+    pub parameters: std::collections::BTreeMap<String, f64>,
+    /// [`params_file`]'s text.
+    pub params_file: String,
+    pub method: &'static str,
+}
+
+/// [`identify`] and what follows from it.
+pub fn identified(af: &Airframe, records: &[Vec<RecordSample>]) -> Result<Identified, String> {
+    let axes = identify(af, records)?;
+    Ok(Identified {
+        axes,
+        motor_time_constant_s: motor_time_constant(&axes),
+        parameters: model_parameters(&axes).iter().map(|(n, v)| (n.to_string(), *v)).collect(),
+        params_file: params_file(&axes)?,
+        method: METHOD,
+    })
+}
+
+/// The method, in a line.
+pub const METHOD: &str = "equation error on the sampled model (exact ZOH of a first-order motor lag; on yaw the rotors' \
+     reaction torque), prefiltered, least squares over a grid of lag and delay";
 
 /// The model parameters an identification sets, by name and value.
 pub fn model_parameters(axes: &[AxisModel; 3]) -> [(&'static str, f64); 4] {

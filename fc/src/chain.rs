@@ -76,6 +76,11 @@ impl PlusController {
     }
 
     /// One sample: the control inputs for `sp` at state `x`.
+    /// Whether the law runs a model of the motors ([`Self::applied`]).
+    pub fn models_motors(&self) -> bool {
+        matches!(self, Self::StateFeedback(c) if matches!(c.gains(), crate::control::state_feedback::Gains::Actuated(_)))
+    }
+
     /// The inputs the mixer achieved (see [`StateFeedback::applied`]).
     pub fn applied(&mut self, achieved: [f32; 3]) {
         if let Self::StateFeedback(c) = self {
@@ -205,7 +210,8 @@ impl ControlChain for PlusChain {
             u = [0.0; 3];
         }
         self.last = self.output.run(i.armed, i.setpoint.thrust, u);
-        if i.armed && i.imu_ok {
+        // Only a law that models its motors pays for the unmixing.
+        if i.armed && i.imu_ok && self.controller.models_motors() {
             self.controller.applied(self.output.achieved(&self.last));
         }
         ChainOutput { outputs: self.last, control: u, scheduled_set: None }

@@ -10,7 +10,9 @@
 
 use crate::frame::Frame;
 use crate::vehicle::Hub;
+use crate::vehicle::commands::command;
 use crate::vehicle::setpoint::{AttitudeSetpoint, AttitudeTarget};
+use common::excitation::{Excitation, ExcitationKind};
 use common::files::write_atomic;
 use common::metrics::{Step, axis_metrics};
 use common::record::{RecordSample, to_csv};
@@ -34,6 +36,54 @@ pub struct RecordRequest {
     pub period_s: f64,
     #[serde(default)]
     pub step: Option<StepRequest>,
+    /// An identification record: the excitation superposed on one axis's
+    /// level setpoint (the ground station streams it).
+    #[serde(default)]
+    pub excitation: Option<ExcitationRequest>,
+}
+
+/// An excitation (`common::excitation`), in degrees at the interface.
+#[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExcitationRequest {
+    /// doublet, chirp or multisine.
+    pub kind: String,
+    pub axis: String,
+    pub amplitude_deg: f64,
+    #[serde(default)]
+    pub f0_hz: f64,
+    #[serde(default)]
+    pub f1_hz: f64,
+    pub duration_s: f64,
+    /// When it starts, after the record starts [s].
+    #[serde(default = "default_step_at")]
+    pub at_s: f64,
+}
+
+impl ExcitationRequest {
+    fn signal(&self, record_s: f64) -> Result<Excitation, String> {
+        let kind = ExcitationKind::parse(&self.kind).ok_or_else(|| {
+            format!("excitation kind '{}' must be one of {}", self.kind, ExcitationKind::NAMES.join(", "))
+        })?;
+        let axis = ["roll", "pitch", "yaw"]
+            .iter()
+            .position(|a| *a == self.axis)
+            .ok_or_else(|| format!("excitation axis '{}' must be roll, pitch or yaw", self.axis))?;
+        let e = Excitation {
+            kind,
+            axis,
+            amplitude_rad: self.amplitude_deg.to_radians(),
+            f0_hz: self.f0_hz,
+            f1_hz: self.f1_hz,
+            duration_s: self.duration_s,
+            start_s: self.at_s,
+        };
+        e.validate(TELEMETRY_PERIOD_S).map_err(|err| format!("excitation: {err}"))?;
+        if self.at_s + self.duration_s > record_s + 1e-9 {
+            return Err(format!("excitation: at_s + duration_s must end within the record ({record_s} s)"));
+        }
+        Ok(e)
+    }
 }
 
 /// A step test: the ground station streams the setpoints.
@@ -66,6 +116,7 @@ pub struct RecordStatus {
     pub period_s: f64,
     pub expected_duration_s: f64,
     pub step: Option<StepRequest>,
+    pub excitation: Option<ExcitationRequest>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -98,6 +149,8 @@ pub struct RecordMeta {
     /// Frames the station itself fell behind on.
     pub frames_missed_by_station: u64,
     pub step: Option<StepRequest>,
+    #[serde(default)]
+    pub excitation: Option<ExcitationRequest>,
     pub metrics: Option<StepMetrics>,
     pub columns: Vec<String>,
     pub files: RecordFiles,
@@ -171,6 +224,12 @@ impl RecordRequest {
                 "a record lasts at most {MAX_DURATION_S} s (samples x period_s); {} x {} is {duration} s",
                 self.samples, self.period_s
             ));
+        }
+        if let Some(e) = &self.excitation {
+            if self.step.is_some() {
+                return Err("a record has a step or an excitation, not both".into());
+            }
+            e.signal(duration)?;
         }
         match &self.step {
             None => Ok(None),
@@ -335,6 +394,11 @@ impl Records {
         v
     }
 
+    /// The airframe the records are of.
+    pub fn airframe(&self) -> &str {
+        &self.airframe
+    }
+
     /// A record id is ours only if it names a file in our directory.
     pub fn path(&self, id: &str, ext: &str) -> Option<PathBuf> {
         if id.is_empty() || !id.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
@@ -363,8 +427,8 @@ impl Records {
     pub async fn start(&self, hub: Hub, req: RecordRequest) -> Result<RecordStatus, (u16, String)> {
         let step_axis = req.validate().map_err(|e| (422, e))?;
         let Some((sys, comp)) = hub.vehicle_id().await else { return Err((503, "no vehicle connected".into())) };
-        if step_axis.is_some() && !hub.store.armed().await {
-            return Err((409, "a step test needs the vehicle armed and flying".into()));
+        if (step_axis.is_some() || req.excitation.is_some()) && !hub.store.armed().await {
+            return Err((409, "a step test or an excitation needs the vehicle armed and flying".into()));
         }
         let created = hub.clock.unix_s();
         let id = format!("rec-{}-{:03}", utc_stamp(created), ((created.fract()) * 1000.0) as u32);
@@ -375,6 +439,7 @@ impl Records {
             period_s: req.period_s,
             expected_duration_s: req.samples as f64 * req.period_s,
             step: req.step.clone(),
+            excitation: req.excitation.clone(),
         };
         let (cancel_tx, cancel_rx) = oneshot::channel();
         let (done_tx, done_rx) = watch::channel(());
@@ -469,6 +534,16 @@ impl Records {
         let deadline = tokio::time::Instant::now() + req.deadline();
         let mut tlog = Vec::new();
         let mut setpoint_tick = tokio::time::interval(Duration::from_millis(20));
+        let excitation = req.excitation.as_ref().and_then(|e| e.signal(req.samples as f64 * req.period_s).ok());
+        let streams_setpoint = step_axis.is_some() || excitation.is_some();
+        // The ESC pulses every sample (identification reads the input from
+        // them): SERVO_OUTPUT_RAW at the record's period, its default after.
+        if excitation.is_some() {
+            let interval_us = (req.period_s * 1e6) as f32;
+            let _ =
+                command(&hub, m::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, [36.0, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0])
+                    .await;
+        }
         // The step comes on the record's timeline, the vehicle's clock: a
         // vehicle slower than real time (firmware in the loop on a busy
         // machine) gets it at the same point of its flight.
@@ -477,15 +552,18 @@ impl Records {
             tokio::select! {
                 _ = tokio::time::sleep_until(deadline) => break,
                 _ = &mut cancel => { cancelled = true; break }
-                _ = setpoint_tick.tick(), if step_axis.is_some() => {
-                    let st = req.step.as_ref().expect("step");
+                _ = setpoint_tick.tick(), if streams_setpoint => {
                     let mut sp = AttitudeSetpoint::level(hover);
-                    if record_time_s >= st.at_s {
-                        let axis = step_axis.expect("a step axis");
+                    if let (Some(st), Some(axis)) = (req.step.as_ref(), step_axis)
+                        && record_time_s >= st.at_s
+                    {
                         sp.euler_rad[axis] = st.deg.to_radians();
                         if axis != 2 {
                             sp.thrust = hover / st.deg.to_radians().cos();
                         }
+                    }
+                    if let Some(e) = &excitation {
+                        sp.euler_rad[e.axis] += e.value_rad(record_time_s);
                     }
                     hub.held.set(sp.message(sys, comp));
                     hub.send(sp.message(sys, comp)).await;
@@ -527,10 +605,13 @@ impl Records {
             }
         }
         // Back to level when a step test ends, and held there.
-        if step_axis.is_some() {
+        if streams_setpoint {
             let level = AttitudeSetpoint::level(hover).message(sys, comp);
             hub.held.set(level.clone());
             hub.send(level).await;
+        }
+        if excitation.is_some() {
+            let _ = command(&hub, m::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, [36.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]).await;
         }
         if cancelled {
             return Err(Ended::Cancelled);
@@ -586,6 +667,7 @@ impl Records {
             sequence_gaps: link_loss.lost(),
             frames_missed_by_station: missed_here,
             step: req.step.clone(),
+            excitation: req.excitation.clone(),
             metrics,
             columns: common::record::CSV_HEADER.split(',').map(str::to_string).collect(),
             files: RecordFiles {

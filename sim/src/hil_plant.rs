@@ -136,8 +136,7 @@ pub fn run(args: &HilPlantArgs) -> Result<String, String> {
     if !(args.speed >= 0.0 && args.speed.is_finite()) {
         return Err("--speed must be >= 0 (0: as fast as the firmware answers)".into());
     }
-    let af = args.plant.airframe()?;
-    let plant = Plant::new(af, args.plant.config()?);
+    let plant = Plant::new(args.plant.truth()?, args.plant.config()?);
     let udp = UdpSocket::bind(args.listen).map_err(|e| format!("cannot listen on {}: {e}", args.listen))?;
     udp.set_nonblocking(true).map_err(|e| e.to_string())?;
     let signing = match &args.signing_key {

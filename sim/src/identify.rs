@@ -3,7 +3,7 @@
 
 use common::airframe::Airframe;
 pub use common::identify::*;
-use serde_json::{Value, json};
+use serde_json::json;
 use std::path::PathBuf;
 
 /// Options of `fc-sitl identify`.
@@ -24,10 +24,6 @@ pub struct IdentifyArgs {
     pub params_out: Option<PathBuf>,
 }
 
-fn estimate_json(e: &Estimate) -> Value {
-    json!({"value": e.value, "ci95": [e.low, e.high]})
-}
-
 pub fn run(args: &IdentifyArgs) -> Result<String, String> {
     let af = Airframe::load(&args.airframe).map_err(|e| e.to_string())?;
     let mut records = Vec::new();
@@ -35,29 +31,16 @@ pub fn run(args: &IdentifyArgs) -> Result<String, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
         records.push(common::record::from_csv(&text).map_err(|e| format!("{}: {e}", path.display()))?);
     }
-    let axes = identify(&af, &records)?;
-    let lag = motor_time_constant(&axes);
+    let found = identified(&af, &records)?;
+    let (axes, lag) = (found.axes, found.motor_time_constant_s);
     if let Some(path) = &args.params_out {
-        super::fly::write_atomic(path, params_file(&axes)?)?;
+        super::fly::write_atomic(path, &found.params_file)?;
     }
     let names = ["roll", "pitch", "yaw"];
-    let v = json!({
-        "airframe": args.airframe,
-        "records": args.records.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
-        "method": "equation error on the sampled model (exact ZOH of a first-order motor lag), prefiltered, grid over the lag and delay",
-        "axes": axes.iter().map(|a| json!({
-            "axis": names[a.axis],
-            "input_gain": estimate_json(&a.input_gain),
-            "inertia_kg_m2": estimate_json(&a.inertia_kg_m2),
-            "motor_time_constant_s": estimate_json(&a.motor_time_constant_s),
-            "delay_s": a.delay_s,
-            "residual": a.residual,
-            "samples": a.samples,
-        })).collect::<Vec<_>>(),
-        "motor_time_constant_s": estimate_json(&lag),
-        "nominal": {"inertia_kg_m2": af.inertia_kg_m2, "motor_time_constant_s": af.motor_time_constant_s},
-        "parameters": model_parameters(&axes).iter().map(|(n, v)| (n.to_string(), json!(v))).collect::<serde_json::Map<_, _>>(),
-    });
+    let mut v = serde_json::to_value(&found).map_err(|e| e.to_string())?;
+    v["airframe"] = json!(args.airframe);
+    v["records"] = json!(args.records.iter().map(|p| p.display().to_string()).collect::<Vec<_>>());
+    v["nominal"] = json!({"inertia_kg_m2": af.inertia_kg_m2, "motor_time_constant_s": af.motor_time_constant_s});
     if args.json {
         return Ok(serde_json::to_string_pretty(&v).expect("json") + "\n");
     }

@@ -49,11 +49,24 @@ pub struct PlantArgs {
     /// Ideal sensors (no noise or bias).
     #[arg(long)]
     pub no_noise: bool,
+    /// The airframe the plant flies (a TOML file or a built-in name), when
+    /// it is not the one the vehicle is built for (`--airframe`): model
+    /// error for identification to find.
+    #[arg(long)]
+    pub plant_airframe: Option<String>,
 }
 
 impl PlantArgs {
     pub fn airframe(&self) -> Result<Airframe, String> {
         Airframe::load(&self.airframe).map_err(|e| e.to_string())
+    }
+
+    /// What the plant flies: `--plant-airframe`, else `--airframe`.
+    pub fn truth(&self) -> Result<Airframe, String> {
+        match &self.plant_airframe {
+            Some(name) => Airframe::load(name).map_err(|e| format!("--plant-airframe {name}: {e}")),
+            None => self.airframe(),
+        }
     }
 
     /// The plant's initial state and world, checked.
@@ -394,6 +407,9 @@ fn run_on(args: &RunArgs, socket: UdpSocket) -> Result<String, String> {
     if tilt && args.hil {
         return Err("--hil flies quad-plus (the firmware's airframe)".into());
     }
+    if tilt && args.plant.plant_airframe.is_some() {
+        return Err("--plant-airframe flies a \"+\" quad's airframe file".into());
+    }
     if !tilt && args.gain_table.is_some() {
         return Err("--gain-table is quad-tilt's".into());
     }
@@ -429,7 +445,8 @@ fn run_on(args: &RunArgs, socket: UdpSocket) -> Result<String, String> {
         let af = args.plant.airframe()?;
         Mode::Hil(Box::new(Vehicle::new(&af, params, cfg).map_err(|e| format!("parameters: {e}"))?))
     } else {
-        Mode::Sim(Box::new(Sim::new(args.plant.airframe()?, args.plant.config()?, params, cfg)?))
+        let design = args.plant.airframe()?;
+        Mode::Sim(Box::new(Sim::with_plant(&design, args.plant.truth()?, args.plant.config()?, params, cfg)?))
     };
     if origin == ParamOrigin::DefaultsAfterBadImage {
         mode.vehicle().notify(Outbound::status_text(severity::WARNING, "Stored parameters invalid; using defaults"));

@@ -111,6 +111,7 @@ pub fn router(state: AppState) -> Router {
         .route("/records", post(records::start).get(records::list))
         .route("/records/{id}", get(records::get).delete(records::delete))
         .route("/records/{id}/cancel", post(records::cancel))
+        .route("/records/{id}/identify", post(records::identify))
         .route("/openapi.json", get(openapi::document))
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(BODY_LIMIT))

@@ -114,9 +114,14 @@ fn schemas() -> Value {
         "params": { "type": "array", "items": { "$ref": "#/components/schemas/Param" } } } });
     let step = json!({ "type": ["object", "null"], "properties": {
         "axis": {"enum": ["roll", "pitch", "yaw"]}, "deg": {"type": "number"}, "at_s": {"type": "number"} } });
+    let excitation = json!({ "type": ["object", "null"], "properties": {
+        "kind": {"enum": ["doublet", "chirp", "multisine"]}, "axis": {"enum": ["roll", "pitch", "yaw"]},
+        "amplitude_deg": {"type": "number"}, "f0_hz": {"type": "number"}, "f1_hz": {"type": "number"},
+        "duration_s": {"type": "number"}, "at_s": {"type": "number"} } });
     let active = json!({ "type": "object", "required": ["id", "status"], "description": "the record in progress", "properties": {
         "id": {"type": "string"}, "status": {"enum": ["recording", "cancelling"]}, "samples": int,
-        "period_s": {"type": "number"}, "expected_duration_s": {"type": "number"}, "step": step } });
+        "period_s": {"type": "number"}, "expected_duration_s": {"type": "number"}, "step": step,
+        "excitation": excitation } });
     let nullable_number = json!({"type": ["number", "null"]});
     let metrics = json!({ "type": ["object", "null"], "description": "step response metrics of a step test", "properties": {
         "axis": {"type": "string"}, "rise_time_s": nullable_number, "overshoot_pct": nullable_number,
@@ -132,7 +137,7 @@ fn schemas() -> Value {
         "samples_requested": int, "sample_count": int, "period_s": {"type": "number"},
         "start_time_boot_ms": {"type": ["integer", "null"], "minimum": 0},
         "gaps": {"type": "array", "items": gap}, "sequence_gaps": int, "frames_missed_by_station": int,
-        "step": step, "metrics": metrics, "columns": {"type": "array", "items": {"type": "string"}},
+        "step": step, "excitation": excitation, "metrics": metrics, "columns": {"type": "array", "items": {"type": "string"}},
         "files": {"type": "object", "properties": {"csv": {"type": "string"}, "json": {"type": "string"},
             "tlog": {"type": "string"}, "rrd": {"type": ["string", "null"]}}} } });
     let records = json!({ "type": "object", "required": ["active", "records"], "properties": {
@@ -225,7 +230,17 @@ pub fn spec() -> Value {
         "step": {"type": "object", "required": ["axis", "deg"], "additionalProperties": false,
             "description": "a step test: only while the vehicle is armed and flying", "properties": {
             "axis": {"enum": ["roll", "pitch", "yaw"]}, "deg": {"type": "number", "minimum": -45, "maximum": 45},
-            "at_s": {"type": "number", "default": 0.5, "minimum": 0, "description": "within the record"}}}}});
+            "at_s": {"type": "number", "default": 0.5, "minimum": 0, "description": "within the record"}}},
+        "excitation": {"type": "object", "required": ["kind", "axis", "amplitude_deg", "duration_s"],
+            "additionalProperties": false,
+            "description": "an identification record: superposed on one axis's level setpoint, only while the vehicle is armed and flying; not with a step",
+            "properties": {
+            "kind": {"enum": ["doublet", "chirp", "multisine"]}, "axis": {"enum": ["roll", "pitch", "yaw"]},
+            "amplitude_deg": {"type": "number", "exclusiveMinimum": 0, "maximum": 15},
+            "f0_hz": {"type": "number", "description": "chirp and multisine: 0 < f0 <= f1 <= 25"},
+            "f1_hz": {"type": "number"},
+            "duration_s": {"type": "number", "exclusiveMinimum": 0},
+            "at_s": {"type": "number", "default": 0.5, "minimum": 0, "description": "at_s + duration_s within the record"}}}}});
     let param_set = json!({ "type": "object", "required": ["value"], "additionalProperties": false,
         "properties": { "value": {"type": "number", "description": "within the parameter's min and max; an integer for INT32"} } });
     let name = json!([{ "name": "name", "in": "path", "required": true, "schema": {"type": "string"} }]);
@@ -235,6 +250,8 @@ pub fn spec() -> Value {
         "description": "record id; add .csv, .json, .tlog or .rrd to download that file" }]);
     let rec_id = json!([{ "name": "id", "in": "path", "required": true, "schema": {"type": "string"},
         "description": "the id of the record in progress (GET /api/v1/records, active.id)" }]);
+    let rec_id_stored = json!([{ "name": "id", "in": "path", "required": true, "schema": {"type": "string"},
+        "description": "a stored record's id (GET /api/v1/records)" }]);
 
     let ok = |schema: Value| answer("OK", schema);
     let r = |name: &str| json!({ "$ref": format!("#/components/schemas/{name}") });
@@ -317,6 +334,32 @@ pub fn spec() -> Value {
     take["responses"]["202"] = answer("started: the record in progress", r("ActiveRecord"));
     take["responses"]["409"] = error("a record is already in progress, or a step test on the ground");
     take["responses"]["503"] = error("no vehicle connected");
+    let estimate = json!({ "type": "object", "required": ["value", "low", "high"], "properties": {
+        "value": {"type": "number"}, "low": {"type": "number"}, "high": {"type": "number"} } });
+    let identified = json!({ "type": "object", "required": ["axes", "parameters", "params_file"], "properties": {
+        "axes": {"type": "array", "items": {"type": "object", "properties": {
+            "axis": {"type": "integer", "description": "0 roll, 1 pitch, 2 yaw"}, "input_gain": estimate,
+            "inertia_kg_m2": estimate, "motor_time_constant_s": estimate, "delay_s": {"type": "number"},
+            "residual": {"type": "number"}, "samples": {"type": "integer", "minimum": 0}}}},
+        "motor_time_constant_s": estimate,
+        "parameters": {"type": "object", "additionalProperties": {"type": "number"},
+            "description": "MDL_IXX, MDL_IYY, MDL_IZZ, MDL_TAU_M"},
+        "params_file": {"type": "string", "description": "the parameters as a .params text for POST /api/v1/params/import"},
+        "method": {"type": "string"}, "records": {"type": "array", "items": {"type": "string"}} } });
+    let mut identify = with_body(
+        op(
+            "Identify the vehicle's model (inertias, motor lag, delay, with 95 % intervals) from this record and others",
+            true,
+            ok(identified),
+        ),
+        json!({ "type": "object", "additionalProperties": false, "properties": {
+            "with": {"type": "array", "maxItems": 8, "items": {"type": "string"}, "description": "more record ids"} } }),
+        false,
+    );
+    identify["responses"]["404"] = error("no such record");
+    identify["responses"]["409"] = error("the station's airframe is not the \"+\" quad");
+    identify["responses"]["422"] =
+        error("no record moves an axis, or the fit cannot tell the input's effect from zero");
     let record_get = op(
         "Record metadata or file (404 says why a record was not stored)",
         false,
@@ -367,6 +410,7 @@ pub fn spec() -> Value {
             "/api/v1/records": { "get": op("Records and the one in progress", false, ok(r("Records"))), "post": take },
             "/api/v1/records/{id}": { "parameters": id, "get": record_get, "delete": record_delete },
             "/api/v1/records/{id}/cancel": { "parameters": rec_id, "post": cancel },
+            "/api/v1/records/{id}/identify": { "parameters": rec_id_stored, "post": identify },
             "/api/v1/openapi.json": { "get": document },
         }
     })

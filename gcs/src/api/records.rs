@@ -61,6 +61,45 @@ pub async fn get(State(st): State<AppState>, Path(id): Path<String>) -> ApiResul
     Ok(resp)
 }
 
+/// `POST /records/{id}/identify`: the vehicle's model from this record and
+/// the others the body names (`{"with": ["rec-...", ...]}`): per axis the
+/// inertia, the motors' time constant and the delay with their intervals,
+/// and the model parameters as a `.params` text for `POST /params/import`.
+pub async fn identify(State(st): State<AppState>, Path(id): Path<String>, raw: Bytes) -> ApiResult<Json<Value>> {
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Body {
+        #[serde(default)]
+        with: Vec<String>,
+    }
+    let req: Body = if raw.is_empty() { body(b"{}")? } else { body(&raw)? };
+    if req.with.len() > 8 {
+        return Err(ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "at most 8 more records"));
+    }
+    let af = common::airframe::Airframe::load(st.records.airframe())
+        .map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("identification is the \"+\" quad's ({e})")))?;
+    let mut records = Vec::new();
+    for rec in std::iter::once(&id).chain(&req.with) {
+        let path = st
+            .records
+            .path(rec, "csv")
+            .ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no record '{rec}'")))?;
+        let text = tokio::fs::read_to_string(&path)
+            .await
+            .map_err(|e| ApiError::new(StatusCode::NOT_FOUND, format!("record '{rec}': {e}")))?;
+        let rows = common::record::from_csv(&text)
+            .map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, format!("record '{rec}': {e}")))?;
+        records.push(rows);
+    }
+    let found = tokio::task::spawn_blocking(move || common::identify::identified(&af, &records))
+        .await
+        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("identification: {e}")))?
+        .map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e))?;
+    let mut v = json!(found);
+    v["records"] = json!(std::iter::once(&id).chain(&req.with).collect::<Vec<_>>());
+    Ok(Json(v))
+}
+
 pub async fn delete(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Json<Value>> {
     if st.records.delete(&id) {
         Ok(Json(json!({ "deleted": id })))
