@@ -243,18 +243,32 @@ pub fn identify(af: &Airframe, records: &[Vec<RecordSample>]) -> Result<[AxisMod
     let axes: Vec<AxisModel> = (0..3)
         .map(|axis| {
             let moves = |r: &[RecordSample]| {
-                let sp: Vec<f64> = r.iter().map(|s| s.setpoint_rad[axis]).collect();
-                let mean = sp.iter().sum::<f64>() / sp.len() as f64;
-                (sp.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / sp.len() as f64).sqrt() > MIN_SETPOINT_RMS_RAD
+                let sp: Vec<f64> = r.iter().map(|s| s.setpoint_rad[axis]).filter(|v| v.is_finite()).collect();
+                let n = sp.len().max(1) as f64;
+                let mean = sp.iter().sum::<f64>() / n;
+                (sp.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt() > MIN_SETPOINT_RMS_RAD
             };
             let series: Vec<Series> = records
                 .iter()
-                .filter(|r| r.len() > 50 && moves(r))
-                .map(|r| Series {
-                    u: r.iter().map(|s| input(af, &mixer, s, axis)).collect(),
-                    rate: r.iter().map(|s| s.rate_frd_rad_s[axis]).collect(),
+                .filter(|r| moves(r))
+                .map(|r| {
+                    let u: Vec<f64> = r.iter().map(|s| input(af, &mixer, s, axis)).collect();
+                    let rate: Vec<f64> = r.iter().map(|s| s.rate_frd_rad_s[axis]).collect();
+                    // The longest run of samples with both (a ground station's
+                    // record may start before the first pulses, or have gaps).
+                    let ok: Vec<bool> = u.iter().zip(&rate).map(|(a, b)| a.is_finite() && b.is_finite()).collect();
+                    let (mut best, mut start) = ((0, 0), 0);
+                    for i in 0..=ok.len() {
+                        if i == ok.len() || !ok[i] {
+                            if i - start > best.1 - best.0 {
+                                best = (start, i);
+                            }
+                            start = i + 1;
+                        }
+                    }
+                    Series { u: u[best.0..best.1].to_vec(), rate: rate[best.0..best.1].to_vec() }
                 })
-                .filter(|s| s.u.iter().chain(&s.rate).all(|v| v.is_finite()))
+                .filter(|s| s.u.len() > 50)
                 .collect();
             let lever = if axis == 2 { 1.0 } else { af.arm_length_m };
             identify_axis(axis, &series, dt, lever)

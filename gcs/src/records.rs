@@ -584,7 +584,20 @@ impl Records {
                     }
                     match f.message() {
                         Some(m::MavMessage::ATTITUDE_TARGET(t)) => latest.target = Some(t.clone()),
-                        Some(m::MavMessage::SERVO_OUTPUT_RAW(s)) => latest.servo = Some(s.clone()),
+                        Some(m::MavMessage::SERVO_OUTPUT_RAW(s)) => {
+                            latest.servo = Some(s.clone());
+                            // The pulses of a sample already taken (they may
+                            // come after its ATTITUDE): by the vehicle's clock.
+                            if let Some(start) = t0 {
+                                let off = (s.time_usec / 1000) as i64 - start;
+                                let k = ((off as f64) / period_ms as f64).round() as i64;
+                                if off >= 0 && (off - k * period_ms).abs() * 4 <= period_ms
+                                    && let Some(Some(row)) = samples.get_mut(k as usize)
+                                {
+                                    row.esc_pulse_us = pulses(s);
+                                }
+                            }
+                        }
                         Some(m::MavMessage::ATTITUDE(a)) => {
                             let t = a.time_boot_ms as i64;
                             let start = *t0.get_or_insert(t);
@@ -756,16 +769,19 @@ fn gaps_of(samples: &[Option<RecordSample>], period_s: f64) -> Vec<Gap> {
     gaps
 }
 
+fn pulses(s: &m::SERVO_OUTPUT_RAW_DATA) -> [f64; 4] {
+    [s.servo1_raw as f64, s.servo2_raw as f64, s.servo3_raw as f64, s.servo4_raw as f64]
+}
+
 fn sample(t: f64, a: &m::ATTITUDE_DATA, latest: &Latest) -> RecordSample {
     let (sp, rate_sp, thrust) = match latest.target.as_ref().map(AttitudeTarget::of) {
         Some(t) => (t.euler_rad, t.rate_frd_rad_s, t.thrust),
         None => ([f64::NAN; 3], [f64::NAN; 3], f64::NAN),
     };
-    let esc = latest
-        .servo
-        .as_ref()
-        .map(|s| [s.servo1_raw as f64, s.servo2_raw as f64, s.servo3_raw as f64, s.servo4_raw as f64])
-        .unwrap_or([f64::NAN; 4]);
+    // The pulses of this sample, or the last ones when the vehicle sends
+    // them less often than ATTITUDE; a later SERVO_OUTPUT_RAW of this
+    // sample replaces them.
+    let esc = latest.servo.as_ref().map(pulses).unwrap_or([f64::NAN; 4]);
     RecordSample {
         time_s: t,
         setpoint_rad: sp,

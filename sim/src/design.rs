@@ -20,7 +20,8 @@ pub enum DesignKind {
     Tvlqr,
     /// Document 001's nine LQRs (airframe quad-tilt).
     ScheduledLqr,
-    /// LQR with a prescribed degree of stability (`--decay`).
+    /// The robust LQR: designed with the motor lag (`--decay` adds a
+    /// prescribed degree of stability).
     RobustLqr,
 }
 
@@ -63,6 +64,12 @@ pub struct DesignArgs {
     /// Scheduled LQR: the five-state design with yaw rate in the loop.
     #[arg(long)]
     pub yaw: bool,
+    /// A model to retune on: a `.params` file of MDL_* values (as `fc-sitl
+    /// identify --params-out` writes it). Adds, per axis, the gains that
+    /// model gives beside the current ones, and the 10 deg step each pair
+    /// of gains predicts on it.
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<std::path::PathBuf>,
     /// Scheduled LQR: the weight set, bryson (the vehicle's) or document (Q = 1e5 I, R = I).
     #[arg(long, value_enum, default_value_t)]
     pub weights: super::fly_tilt::TiltWeights,
@@ -363,5 +370,96 @@ pub fn run(args: &DesignArgs) -> Result<String, String> {
             }
         }
     }
+    if let Some(path) = &args.model {
+        let (v, t) = retune(&af, args, w, path)?;
+        out_json["retune"] = v;
+        text += &t;
+    }
     if args.json { Ok(serde_json::to_string_pretty(&out_json).expect("json") + "\n") } else { Ok(text) }
+}
+
+/// `af` with the model parameters (MDL_*) of a `.params` file, each checked
+/// as the vehicle checks a PARAM_SET.
+pub fn airframe_with_model(af: &Airframe, path: &std::path::Path) -> Result<Airframe, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("--model {}: {e}", path.display()))?;
+    let mut ps = ParamSet::for_airframe(af).map_err(|e| format!("the airframe's model: {e}"))?;
+    for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#')) {
+        let cols: Vec<&str> = line.split('\t').collect();
+        let at = || format!("--model {} line {}", path.display(), n + 1);
+        let (name, value) = match cols.as_slice() {
+            [_, _, name, value, ..] => (*name, value.trim().parse::<f32>().map_err(|e| format!("{}: {e}", at()))?),
+            _ => return Err(format!("{}: expected VEHICLE COMPONENT NAME VALUE TYPE", at())),
+        };
+        let id = param::find(name).ok_or_else(|| format!("{}: no parameter {name}", at()))?;
+        ps.set(id, value).map_err(|e| format!("{}: {name}: {e}", at()))?;
+    }
+    param::check_consistency(&ps).map_err(|e| format!("--model {}: {e}", path.display()))?;
+    let f = |id| ps.f32(id) as f64;
+    Ok(Airframe {
+        inertia_kg_m2: [f(param::MDL_IXX), f(param::MDL_IYY), f(param::MDL_IZZ)],
+        arm_length_m: f(param::MDL_ARM),
+        thrust_coeff_n_s2_rad2: f(param::MDL_KT),
+        drag_coeff_n_m_s2_rad2: f(param::MDL_KD),
+        rotor_inertia_kg_m2: f(param::MDL_JR),
+        motor_time_constant_s: f(param::MDL_TAU_M),
+        ..*af
+    })
+}
+
+/// The gains of `args.controller` on the current model and on the one in
+/// `path`, and the step each predicts on the latter (the vehicle as it is).
+fn retune(
+    af: &Airframe,
+    args: &DesignArgs,
+    w: LqrWeights<f64>,
+    path: &std::path::Path,
+) -> Result<(Value, String), String> {
+    let identified = airframe_with_model(af, path)?;
+    let decay = args.decay.unwrap_or(ParamSet::default().f32(param::LQR_DECAY) as f64);
+    let laws = |a: &Airframe| -> Result<[Law; 3], String> {
+        let ap = AttitudeParams::<f64>::from_airframe(a);
+        let two =
+            |d: [AxisDesign<f64>; 3]| d.map(|x| Law::StateFeedback { k: [x.k_discrete[(0, 0)], x.k_discrete[(0, 1)]] });
+        Ok(match args.controller {
+            DesignKind::PolePlacement => {
+                two(pole_placement(&ap, SecondOrder { omega_n_rad_s: args.omega_n, zeta: args.zeta })
+                    .map_err(|e| e.to_string())?)
+            }
+            // The time-varying LQR is the DLQR at hover.
+            DesignKind::Lqr | DesignKind::Tvlqr => two(lqr_design(&ap, w).map_err(|e| e.to_string())?),
+            DesignKind::RobustLqr => {
+                robust_lqr_design(&ap, w, decay).map_err(|e| e.to_string())?.map(|x| Law::Actuated { k: x.k })
+            }
+            DesignKind::ScheduledLqr => unreachable!("answered above for quad-tilt"),
+        })
+    };
+    let (now, new) = (laws(af)?, laws(&identified)?);
+    let gains = |l: &Law| match l {
+        Law::StateFeedback { k } => k.to_vec(),
+        Law::Actuated { k } => k.to_vec(),
+        Law::CascadedPid { .. } => Vec::new(),
+    };
+    let mut text = format!(
+        "retune on {} (inertias [{:.5} {:.5} {:.5}] kg m^2, motor lag {:.1} ms): the 10 deg step predicted on it\n",
+        path.display(),
+        identified.inertia_kg_m2[0],
+        identified.inertia_kg_m2[1],
+        identified.inertia_kg_m2[2],
+        identified.motor_time_constant_s * 1e3
+    );
+    let mut axes = Vec::new();
+    for i in 0..3 {
+        let (p_now, p_new) = (predicted_step_of(&identified, i, now[i])?, predicted_step_of(&identified, i, new[i])?);
+        let k = |l: &Law| gains(l).iter().map(|g| format!("{g:.4}")).collect::<Vec<_>>().join(" ");
+        text += &format!("{:<5}  now K = [{}]\n       new K = [{}]\n", Axis::ALL[i].name(), k(&now[i]), k(&new[i]));
+        text += &prediction_text(&p_now).replace("design model, motor lag", "the current gains");
+        text += &prediction_text(&p_new).replace("design model, motor lag", "the new gains");
+        axes.push(json!({"axis": Axis::ALL[i].name(), "k_now": gains(&now[i]), "k_new": gains(&new[i]),
+            "predicted_now": prediction_json(&p_now), "predicted_new": prediction_json(&p_new)}));
+    }
+    Ok((
+        json!({"model": path.display().to_string(), "inertia_kg_m2": identified.inertia_kg_m2,
+        "motor_time_constant_s": identified.motor_time_constant_s, "axes": axes}),
+        text,
+    ))
 }

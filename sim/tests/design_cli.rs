@@ -143,3 +143,34 @@ fn every_design_prints_its_margins_and_a_faster_loop_has_less() {
     let text = String::from_utf8(design(&["--controller", "pole-placement"]).stdout).unwrap();
     assert!(text.contains("margins (motor lag, one sample of delay): gain 11.4 dB"), "{text}");
 }
+
+#[test]
+fn design_on_an_identified_model_shows_the_new_gains_beside_the_current_ones() {
+    let dir = std::env::temp_dir().join(format!("vetor-design-model-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("model.params");
+    // 30 % more roll inertia than the airframe says.
+    std::fs::write(&path, "# identified\n1\t1\tMDL_IXX\t0.02272075\t9\n").unwrap();
+    let v = json(&["--controller", "pole-placement", "--model", path.to_str().unwrap(), "--json"]);
+    let roll = &v["retune"]["axes"][0];
+    let (now, new) = (roll["k_now"][0].as_f64().unwrap(), roll["k_new"][0].as_f64().unwrap());
+    // Pole placement keeps its poles: the gain grows with the inertia.
+    assert!((new / now - 1.3).abs() < 0.01, "{roll}");
+    // With today's gains the heavier axis overshoots more; the new ones give the design back.
+    let over = |k: &str| roll[k]["overshoot_pct"].as_f64().unwrap();
+    let designed = v["axes"][0]["predicted_step"]["overshoot_pct"].as_f64().unwrap();
+    assert!(over("predicted_now") > designed + 1.0 && (over("predicted_new") - designed).abs() < 0.1, "{roll}");
+    // The other axes did not change (but for the parameters' f32).
+    let pitch = &v["retune"]["axes"][1];
+    for i in 0..2 {
+        let (a, b) = (pitch["k_now"][i].as_f64().unwrap(), pitch["k_new"][i].as_f64().unwrap());
+        assert!((a - b).abs() < 1e-6 * a.abs(), "{pitch}");
+    }
+    std::fs::write(&path, "1\t1\tMDL_IZZ\t0.2\t9\n").unwrap();
+    let out = design(&["--controller", "lqr", "--model", path.to_str().unwrap()]);
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("MDL_IZZ"));
+    std::fs::write(&path, "1\t1\tMDL_SPIN\t1\t9\n").unwrap();
+    let out = design(&["--controller", "lqr", "--model", path.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no parameter MDL_SPIN"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -762,7 +762,7 @@ def test_openapi_json_is_an_openapi_3_1_document_of_every_route(gcs):
         "/link": {"get"}, "/stream": {"get"}, "/params": {"get"}, "/params/{name}": {"get", "put"},
         "/params.params": {"get"}, "/params/import": {"post"}, "/setpoint": {"post"}, "/arm": {"post"},
         "/disarm": {"post"}, "/kill": {"post"}, "/records": {"get", "post"}, "/records/{id}": {"get", "delete"},
-        "/records/{id}/cancel": {"post"}, "/openapi.json": {"get"},
+        "/records/{id}/cancel": {"post"}, "/records/{id}/identify": {"post"}, "/openapi.json": {"get"},
     }
     methods = {"get", "put", "post", "delete", "patch"}
     paths = {p: {k for k in ops if k in methods} for p, ops in doc["paths"].items()}

@@ -76,7 +76,12 @@ pub async fn identify(State(st): State<AppState>, Path(id): Path<String>, raw: B
     if req.with.len() > 8 {
         return Err(ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "at most 8 more records"));
     }
-    let af = common::airframe::Airframe::load(st.records.airframe())
+    // A station linked to a vehicle it was not told of flies the firmware's airframe.
+    let name = match st.records.airframe() {
+        "unknown" => "quad-plus",
+        known => known,
+    };
+    let af = common::airframe::Airframe::load(name)
         .map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("identification is the \"+\" quad's ({e})")))?;
     let mut records = Vec::new();
     for rec in std::iter::once(&id).chain(&req.with) {
@@ -97,6 +102,7 @@ pub async fn identify(State(st): State<AppState>, Path(id): Path<String>, raw: B
         .map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e))?;
     let mut v = json!(found);
     v["records"] = json!(std::iter::once(&id).chain(&req.with).collect::<Vec<_>>());
+    v["airframe"] = json!(name);
     Ok(Json(v))
 }
 
