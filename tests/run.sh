@@ -63,7 +63,7 @@ fi
 step "the firmware's cycle on QEMU -icount (deterministic instruction counts), within budget"
 # About 5 % above what each law costs today: a regression fails the build.
 .venv/bin/python tests/bench/fil_cycles.py --firmware "$FC_QEMU" --fc-sitl "$FC_SITL" --windows 3 \
-    --budget pole-placement=30300,lqr=30100,tvlqr=127700,pid=32300
+    --budget pole-placement=30300,lqr=30100,tvlqr=127700,pid=32300,robust-lqr=31800
 step "end-to-end tests against fc-sitl, gcs and the firmware on QEMU (pymavlink, MAVProxy, MAVSDK, rerun, socat)"
 .venv/bin/python -m pytest -q --durations=15 tests/python
 
