@@ -150,6 +150,57 @@ fn multisine(f0: f64, f1: f64, t: f64) -> f64 {
 /// bound must hold for every band, so the sum's own ceiling is used).
 const MULTISINE_PEAK: f64 = MULTISINE_TONES as f64;
 
+/// An excitation as a file or a request gives it: the axis by name, the
+/// amplitude in degrees (`fc-sitl fly` scenarios, gcs records).
+#[cfg(feature = "std")]
+#[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExcitationSpec {
+    /// doublet, chirp or multisine.
+    pub kind: std::string::String,
+    pub axis: std::string::String,
+    pub amplitude_deg: f64,
+    #[serde(default)]
+    pub f0_hz: f64,
+    #[serde(default)]
+    pub f1_hz: f64,
+    pub duration_s: f64,
+    /// When it starts [s].
+    #[serde(default = "default_start_s")]
+    pub at_s: f64,
+}
+
+#[cfg(feature = "std")]
+fn default_start_s() -> f64 {
+    0.5
+}
+
+#[cfg(feature = "std")]
+impl ExcitationSpec {
+    /// The signal, checked for a vehicle sampled every `sample_time_s`.
+    pub fn signal(&self, sample_time_s: f64) -> Result<Excitation, std::string::String> {
+        use std::format;
+        let kind = ExcitationKind::parse(&self.kind).ok_or_else(|| {
+            format!("excitation kind '{}' must be one of {}", self.kind, ExcitationKind::NAMES.join(", "))
+        })?;
+        let axis = ["roll", "pitch", "yaw"]
+            .iter()
+            .position(|a| *a == self.axis)
+            .ok_or_else(|| format!("excitation axis '{}' must be roll, pitch or yaw", self.axis))?;
+        let e = Excitation {
+            kind,
+            axis,
+            amplitude_rad: self.amplitude_deg.to_radians(),
+            f0_hz: self.f0_hz,
+            f1_hz: self.f1_hz,
+            duration_s: self.duration_s,
+            start_s: self.at_s,
+        };
+        e.validate(sample_time_s).map_err(|err| format!("excitation: {err}"))?;
+        Ok(e)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -12,7 +12,7 @@ use crate::frame::Frame;
 use crate::vehicle::Hub;
 use crate::vehicle::commands::command;
 use crate::vehicle::setpoint::{AttitudeSetpoint, AttitudeTarget};
-use common::excitation::{Excitation, ExcitationKind};
+use common::excitation::ExcitationSpec;
 use common::files::write_atomic;
 use common::metrics::{Step, axis_metrics};
 use common::record::{RecordSample, to_csv};
@@ -39,51 +39,7 @@ pub struct RecordRequest {
     /// An identification record: the excitation superposed on one axis's
     /// level setpoint (the ground station streams it).
     #[serde(default)]
-    pub excitation: Option<ExcitationRequest>,
-}
-
-/// An excitation (`common::excitation`), in degrees at the interface.
-#[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct ExcitationRequest {
-    /// doublet, chirp or multisine.
-    pub kind: String,
-    pub axis: String,
-    pub amplitude_deg: f64,
-    #[serde(default)]
-    pub f0_hz: f64,
-    #[serde(default)]
-    pub f1_hz: f64,
-    pub duration_s: f64,
-    /// When it starts, after the record starts [s].
-    #[serde(default = "default_step_at")]
-    pub at_s: f64,
-}
-
-impl ExcitationRequest {
-    fn signal(&self, record_s: f64) -> Result<Excitation, String> {
-        let kind = ExcitationKind::parse(&self.kind).ok_or_else(|| {
-            format!("excitation kind '{}' must be one of {}", self.kind, ExcitationKind::NAMES.join(", "))
-        })?;
-        let axis = ["roll", "pitch", "yaw"]
-            .iter()
-            .position(|a| *a == self.axis)
-            .ok_or_else(|| format!("excitation axis '{}' must be roll, pitch or yaw", self.axis))?;
-        let e = Excitation {
-            kind,
-            axis,
-            amplitude_rad: self.amplitude_deg.to_radians(),
-            f0_hz: self.f0_hz,
-            f1_hz: self.f1_hz,
-            duration_s: self.duration_s,
-            start_s: self.at_s,
-        };
-        e.validate(TELEMETRY_PERIOD_S).map_err(|err| format!("excitation: {err}"))?;
-        if self.at_s + self.duration_s > record_s + 1e-9 {
-            return Err(format!("excitation: at_s + duration_s must end within the record ({record_s} s)"));
-        }
-        Ok(e)
-    }
+    pub excitation: Option<ExcitationSpec>,
 }
 
 /// A step test: the ground station streams the setpoints.
@@ -116,7 +72,7 @@ pub struct RecordStatus {
     pub period_s: f64,
     pub expected_duration_s: f64,
     pub step: Option<StepRequest>,
-    pub excitation: Option<ExcitationRequest>,
+    pub excitation: Option<ExcitationSpec>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -150,7 +106,7 @@ pub struct RecordMeta {
     pub frames_missed_by_station: u64,
     pub step: Option<StepRequest>,
     #[serde(default)]
-    pub excitation: Option<ExcitationRequest>,
+    pub excitation: Option<ExcitationSpec>,
     pub metrics: Option<StepMetrics>,
     pub columns: Vec<String>,
     pub files: RecordFiles,
@@ -229,7 +185,10 @@ impl RecordRequest {
             if self.step.is_some() {
                 return Err("a record has a step or an excitation, not both".into());
             }
-            e.signal(duration)?;
+            let sig = e.signal(TELEMETRY_PERIOD_S)?;
+            if sig.start_s + sig.duration_s > duration + 1e-9 {
+                return Err(format!("excitation: at_s + duration_s must end within the record ({duration} s)"));
+            }
         }
         match &self.step {
             None => Ok(None),
@@ -534,7 +493,7 @@ impl Records {
         let deadline = tokio::time::Instant::now() + req.deadline();
         let mut tlog = Vec::new();
         let mut setpoint_tick = tokio::time::interval(Duration::from_millis(20));
-        let excitation = req.excitation.as_ref().and_then(|e| e.signal(req.samples as f64 * req.period_s).ok());
+        let excitation = req.excitation.as_ref().and_then(|e| e.signal(TELEMETRY_PERIOD_S).ok());
         let streams_setpoint = step_axis.is_some() || excitation.is_some();
         // The ESC pulses every sample (identification reads the input from
         // them): SERVO_OUTPUT_RAW at the record's period, its default after.
@@ -810,6 +769,15 @@ mod tests {
         let r = |s: &str| serde_json::from_str::<RecordRequest>(s).unwrap().validate();
         assert_eq!(r("{}"), Ok(None));
         assert_eq!(r(r#"{"step": {"axis": "roll", "deg": 10}}"#), Ok(Some(0)));
+        let chirp =
+            r#""kind": "chirp", "axis": "pitch", "amplitude_deg": 5, "f0_hz": 0.3, "f1_hz": 4, "duration_s": 8"#;
+        assert_eq!(r(&format!(r#"{{"excitation": {{{chirp}}}}}"#)), Ok(None));
+        let both = format!(r#"{{"step": {{"axis": "roll", "deg": 10}}, "excitation": {{{chirp}}}}}"#);
+        assert!(r(&both).unwrap_err().contains("not both"));
+        let long = format!(r#"{{"samples": 500, "excitation": {{{chirp}}}}}"#);
+        assert!(r(&long).unwrap_err().contains("within the record"), "an 8 s chirp from 0.5 s in a 5 s record");
+        let loud = r#"{"excitation": {"kind": "doublet", "axis": "roll", "amplitude_deg": 40, "duration_s": 2}}"#;
+        assert!(r(loud).unwrap_err().contains("amplitude"));
         assert!(r(r#"{"period_s": 0.005}"#).unwrap_err().contains("multiple"));
         assert!(r(r#"{"period_s": 0.015}"#).unwrap_err().contains("multiple"));
         assert!(r(r#"{"samples": 0}"#).is_err());

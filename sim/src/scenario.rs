@@ -14,7 +14,7 @@
 //! excitation = { kind = "chirp", axis = "roll", amplitude_deg = 5, f0_hz = 0.3, f1_hz = 4, duration_s = 8, at_s = 1 }
 //! ```
 
-use common::excitation::{Excitation, ExcitationKind};
+use common::excitation::ExcitationSpec;
 use common::plant::GustSpec;
 use serde::Deserialize;
 
@@ -26,43 +26,6 @@ pub struct StepSpec {
     pub deg: f64,
     #[serde(default)]
     pub at_s: f64,
-}
-
-/// An excitation as in [`Excitation`] (degrees, the axis by name).
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct ExcitationToml {
-    pub kind: String,
-    pub axis: String,
-    pub amplitude_deg: f64,
-    #[serde(default)]
-    pub f0_hz: f64,
-    #[serde(default)]
-    pub f1_hz: f64,
-    pub duration_s: f64,
-    #[serde(default)]
-    pub at_s: f64,
-}
-
-impl ExcitationToml {
-    /// The signal, checked (at the vehicle's 10 ms sample).
-    pub fn excitation(&self) -> Result<Excitation, String> {
-        let kind = ExcitationKind::parse(&self.kind)
-            .ok_or_else(|| format!("excitation kind '{}': one of {}", self.kind, ExcitationKind::NAMES.join(", ")))?;
-        let axis =
-            axis_index(&self.axis).ok_or_else(|| format!("excitation axis '{}': roll, pitch or yaw", self.axis))?;
-        let e = Excitation {
-            kind,
-            axis,
-            amplitude_rad: self.amplitude_deg.to_radians(),
-            f0_hz: self.f0_hz,
-            f1_hz: self.f1_hz,
-            duration_s: self.duration_s,
-            start_s: self.at_s,
-        };
-        e.validate(0.01).map_err(|err| format!("excitation: {err}"))?;
-        Ok(e)
-    }
 }
 
 fn axis_index(name: &str) -> Option<usize> {
@@ -115,7 +78,7 @@ pub struct Scenario {
     pub yaw_rate_deg_s: f64,
     /// Superposed on one axis's setpoint.
     #[serde(default)]
-    pub excitation: Option<ExcitationToml>,
+    pub excitation: Option<ExcitationSpec>,
 }
 
 /// The built-in excitation scenarios, for `fc-sitl identify` (not in
@@ -183,7 +146,7 @@ impl Scenario {
                 // its authority is a tenth of roll's), or a 2 s doublet; 5 deg.
                 let (f0_hz, f1_hz) = if axis == "yaw" { (0.2, 2.0) } else { (0.3, 4.0) };
                 let duration_s = if kind == "chirp" { 8.0 } else { 2.0 };
-                s.excitation = Some(ExcitationToml {
+                s.excitation = Some(ExcitationSpec {
                     kind: kind.into(),
                     axis: axis.into(),
                     amplitude_deg: 5.0,
@@ -236,7 +199,7 @@ impl Scenario {
             }
         }
         if let Some(e) = &self.excitation {
-            e.excitation()?;
+            e.signal(0.01)?;
         }
         if let Some(g) = &self.gust
             && (![g.torque_sigma_n_m, g.force_sigma_n, g.correlation_time_s].iter().all(|v| v.is_finite() && *v >= 0.0)
@@ -256,7 +219,7 @@ impl Scenario {
         {
             euler[axis] = st.deg.to_radians();
         }
-        if let Some(e) = self.excitation.as_ref().and_then(|e| e.excitation().ok()) {
+        if let Some(e) = self.excitation.as_ref().and_then(|e| e.signal(0.01).ok()) {
             euler[e.axis] += e.value_rad(t);
         }
         euler

@@ -18,19 +18,28 @@ fn truth() -> Airframe {
     af
 }
 
-#[test]
-fn three_chirp_records_give_the_inertias_within_5_percent_and_the_motor_lag_within_15() {
-    let (nominal, truth) = (Airframe::quad_plus(), truth());
+fn pole_placement() -> ParamSet {
     let mut ps = ParamSet::default();
     ps.set(param::CTRL_TYPE, controller_index("pole-placement").unwrap() as f32).unwrap();
-    let records: Vec<_> = ["chirp-roll", "chirp-pitch", "chirp-yaw"]
+    ps
+}
+
+/// The three chirps on `truth`, pole placement designed on the nominal model.
+fn chirp_records(truth: Airframe) -> Vec<Vec<common::record::RecordSample>> {
+    ["chirp-roll", "chirp-pitch", "chirp-yaw"]
         .iter()
         .map(|name| {
             let s = Scenario::built_in(name).unwrap();
             assert!(s.sensor_noise, "through the noisy IMU and the estimator");
-            fly_model_error(nominal, truth, &s, ps.clone(), 0.0).unwrap().samples
+            fly_model_error(Airframe::quad_plus(), truth, &s, pole_placement(), 0.0).unwrap().samples
         })
-        .collect();
+        .collect()
+}
+
+#[test]
+fn three_chirp_records_give_the_inertias_within_5_percent_and_the_motor_lag_within_15() {
+    let (nominal, truth) = (Airframe::quad_plus(), truth());
+    let records = chirp_records(truth);
     let axes = identify(&nominal, &records).unwrap();
     for a in &axes {
         let want = truth.inertia_kg_m2[a.axis];
@@ -72,14 +81,8 @@ fn three_chirp_records_give_the_inertias_within_5_percent_and_the_motor_lag_with
 #[test]
 fn uploading_the_identified_model_puts_pole_placement_back_on_its_design() {
     let (nominal, truth) = (Airframe::quad_plus(), truth());
-    let mut ps = ParamSet::default();
-    ps.set(param::CTRL_TYPE, controller_index("pole-placement").unwrap() as f32).unwrap();
-    let records: Vec<_> = ["chirp-roll", "chirp-pitch", "chirp-yaw"]
-        .iter()
-        .map(|name| {
-            fly_model_error(nominal, truth, &Scenario::built_in(name).unwrap(), ps.clone(), 0.0).unwrap().samples
-        })
-        .collect();
+    let ps = pole_placement();
+    let records = chirp_records(truth);
     let axes = identify(&nominal, &records).unwrap();
     let mut step = Scenario::built_in("step-roll").unwrap();
     step.step.as_mut().unwrap().at_s = 0.0;
