@@ -250,18 +250,18 @@ pub fn lagged_axis_zoh<T: Real>(g: T, tau: T, ts: T) -> (Mat<T, 3, 3>, Mat<T, 3,
     (ad, bd)
 }
 
-/// The robust LQR, the thesis's future work: a DLQR with a prescribed
-/// degree of stability (Anderson and Moore) on each axis modelled with its
-/// motors' lag, which the thesis's laws leave out.
+/// The robust LQR, the thesis's future work: a DLQR on each axis modelled
+/// with its motors' lag, which the thesis's laws leave out, with an
+/// optional prescribed degree of stability (Anderson and Moore).
 ///
 /// - The motors in the model: the loop is shaped where the actuators are,
 ///   so its margins are those of an LQR on a model that contains the lag
 ///   that eats them (the usual LQR designs on the double integrator and
 ///   loses its margins to the unmodelled lag). The applied input is not
-///   measured; the vehicle runs `model` on its own commands.
-/// - The degree of stability: the DARE of `(A_d / rho, B_d / rho)`,
-///   `rho = exp(-decay Ts)`, whose stabilising gain puts every pole of
-///   `A_d - B_d K` inside `|z| < rho`.
+///   measured; the vehicle runs `model` on what its mixer achieved.
+/// - The degree of stability (`decay_rate_rad_s`, 0 for none): the DARE of
+///   `(A_d / rho, B_d / rho)`, `rho = exp(-decay Ts)`, whose stabilising
+///   gain puts every pole of `A_d - B_d K` inside `|z| < rho`.
 ///
 /// The guarantees are on the nominal model; the margins are measured
 /// (`fc-sitl design`) and model error flown (`fc-sitl sweep`).
