@@ -421,15 +421,17 @@ fn thesis_tvlqr(af: &Airframe, out: &Path) -> Result<Reproduced, String> {
     })
 }
 
-/// Document 001, one scenario: its three figures.
-fn doc001(out: &Path, sc: &TiltScenario, figs: [u8; 3]) -> Result<Vec<Reproduced>, String> {
-    let af = TiltAirframe::quad_tilt();
-    let document = gain_table_for(&af, TiltWeights::Document)?;
-    let four = four_state_table(&af, &document, TiltWeights::Document)?;
-    let vehicle = gain_table_for(&af, TiltWeights::Bryson)?;
-    let held = fly_on(af, &four, sc, Switching::DOCUMENT, TiltModel::Document)?;
-    let free = fly_on(af, &four, sc, Switching::DOCUMENT, TiltModel::Full);
-    let ours = fly_on(af, &vehicle, sc, Switching::HYSTERESIS, TiltModel::Full)?;
+/// The three flights of a document 001 scenario: the document's law with
+/// the yaw rate held, the same law yaw free (it may tumble), the vehicle's.
+struct Doc001Flights {
+    held: TiltFlight,
+    free: Result<TiltFlight, String>,
+    ours: TiltFlight,
+}
+
+/// Figs 3-5 (or 6-8) of one scenario, drawn into `out`; their file names.
+fn doc001_figures(f: &Doc001Flights, sc: &TiltScenario, figs: [u8; 3], out: &Path) -> Result<[String; 3], String> {
+    let (held, free, ours) = (&f.held, &f.free, &f.ours);
     let d = f64::to_degrees;
     let curve = |f: &TiltFlight, pick: &dyn Fn(&super::fly_tilt::TiltSample) -> f64| -> Vec<(f64, f64)> {
         f.samples.iter().map(|s| (s.time_s, pick(s))).collect()
@@ -441,19 +443,19 @@ fn doc001(out: &Path, sc: &TiltScenario, figs: [u8; 3]) -> Result<Vec<Reproduced
     let mut angle_panels = Vec::new();
     for (i, (name, rate)) in [("phi", "p"), ("theta", "q")].into_iter().enumerate() {
         let mut series = vec![
-            Series::reference("reference", curve(&held, &|s| d(s.reference_rad[i]))),
-            Series::line(label_held, curve(&held, &|s| d(s.attitude_rad[i]))),
+            Series::reference("reference", curve(held, &|s| d(s.reference_rad[i]))),
+            Series::line(label_held, curve(held, &|s| d(s.attitude_rad[i]))),
         ];
         if let Ok(f) = &free {
             series.push(Series::line(label_free, curve(f, &|s| d(s.attitude_rad[i]))));
         }
-        series.push(Series::line(label_ours, curve(&ours, &|s| d(s.attitude_rad[i]))));
+        series.push(Series::line(label_ours, curve(ours, &|s| d(s.attitude_rad[i]))));
         angle_panels.push(Panel { y_label: format!("{name} [deg]"), series });
-        let mut series = vec![Series::line(label_held, curve(&held, &|s| s.rate_rad_s[i]))];
+        let mut series = vec![Series::line(label_held, curve(held, &|s| s.rate_rad_s[i]))];
         if let Ok(f) = &free {
             series.push(Series::line(label_free, curve(f, &|s| s.rate_rad_s[i])));
         }
-        series.push(Series::line(label_ours, curve(&ours, &|s| s.rate_rad_s[i])));
+        series.push(Series::line(label_ours, curve(ours, &|s| s.rate_rad_s[i])));
         angle_panels.push(Panel { y_label: format!("{rate} [rad/s]"), series });
     }
     let start = format!("x0 = [0 0 {:.0} {:.0}]", sc.initial_deg.0, sc.initial_deg.1);
@@ -467,7 +469,7 @@ fn doc001(out: &Path, sc: &TiltScenario, figs: [u8; 3]) -> Result<Vec<Reproduced
         panels: vec![Panel {
             y_label: "Omega_i [rad/s]".into(),
             series: (0..4)
-                .map(|i| Series::line(format!("Omega_{}", i + 1), curve(&held, &|s| s.rotor_speed_rad_s[i])))
+                .map(|i| Series::line(format!("Omega_{}", i + 1), curve(held, &|s| s.rotor_speed_rad_s[i])))
                 .collect(),
         }],
         size_px: None,
@@ -477,8 +479,8 @@ fn doc001(out: &Path, sc: &TiltScenario, figs: [u8; 3]) -> Result<Vec<Reproduced
         panels: vec![Panel {
             y_label: "controller".into(),
             series: vec![
-                Series::line(label_held, curve(&held, &|s| s.controller as f64)),
-                Series::line(label_ours, curve(&ours, &|s| s.controller as f64)),
+                Series::line(label_held, curve(held, &|s| s.controller as f64)),
+                Series::line(label_ours, curve(ours, &|s| s.controller as f64)),
             ],
         }],
         size_px: None,
@@ -491,6 +493,24 @@ fn doc001(out: &Path, sc: &TiltScenario, figs: [u8; 3]) -> Result<Vec<Reproduced
     draw(&angles, &out.join(&files[0]))?;
     draw(&rotors, &out.join(&files[1]))?;
     draw(&index, &out.join(&files[2]))?;
+    Ok(files)
+}
+
+/// Document 001, one scenario: its three figures.
+fn doc001(out: &Path, sc: &TiltScenario, figs: [u8; 3]) -> Result<Vec<Reproduced>, String> {
+    let af = TiltAirframe::quad_tilt();
+    let document = gain_table_for(&af, TiltWeights::Document)?;
+    let four = four_state_table(&af, &document, TiltWeights::Document)?;
+    let vehicle = gain_table_for(&af, TiltWeights::Bryson)?;
+    let held = fly_on(af, &four, sc, Switching::DOCUMENT, TiltModel::Document)?;
+    let free = fly_on(af, &four, sc, Switching::DOCUMENT, TiltModel::Full);
+    let ours = fly_on(af, &vehicle, sc, Switching::HYSTERESIS, TiltModel::Full)?;
+    let flights = Doc001Flights { held, free, ours };
+    let files = doc001_figures(&flights, sc, figs, out)?;
+    let Doc001Flights { held, free, ours } = flights;
+    let d = f64::to_degrees;
+    let start = format!("x0 = [0 0 {:.0} {:.0}]", sc.initial_deg.0, sc.initial_deg.1);
+    let ref_deg = format!("{:.0} {:.0}", sc.reference_deg.0, sc.reference_deg.1);
     let settle = |f: &TiltFlight, i: usize| f.settling_time_s[i].map_or("not settled".into(), |t| format!("{t:.2} s"));
     let free_text = |f: &dyn Fn(&TiltFlight) -> String| match &free {
         Ok(fl) => f(fl),
