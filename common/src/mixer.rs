@@ -48,6 +48,13 @@ pub struct Mixer<T> {
 impl<T: Real> Mixer<T> {
     /// Build the allocation from geometry; `yaw_per_thrust_m` is k = d/b.
     pub fn new(rotors: &[RotorDef; 4], yaw_per_thrust_m: T, thrust_min_n: T, thrust_max_n: T) -> Self {
+        Self::try_new(rotors, yaw_per_thrust_m, thrust_min_n, thrust_max_n)
+            .expect("rotor layout must control all four axes")
+    }
+
+    /// [`Self::new`], or `None` where the allocation has no inverse (a
+    /// yaw per thrust of zero, or one too far from 1 for the arithmetic).
+    pub fn try_new(rotors: &[RotorDef; 4], yaw_per_thrust_m: T, thrust_min_n: T, thrust_max_n: T) -> Option<Self> {
         let mut e = Mat::<T, 4, 4>::zeros();
         for (i, r) in rotors.iter().enumerate() {
             // tau = r x (0, 0, -F): tau_x = -r_y F, tau_y = r_x F; drag opposes the spin.
@@ -56,8 +63,8 @@ impl<T: Real> Mixer<T> {
             e[(2, i)] = T::from_f64(r.direction_frd[0]);
             e[(3, i)] = -T::from_f64(r.spin.sign_z_frd()) * yaw_per_thrust_m;
         }
-        let allocation = e.inverse().expect("rotor layout must control all four axes");
-        Self { effectiveness: e, allocation, thrust_min_n, thrust_max_n }
+        let allocation = e.inverse().ok()?;
+        allocation.is_finite().then_some(Self { effectiveness: e, allocation, thrust_min_n, thrust_max_n })
     }
 
     pub fn thrust_range_n(&self) -> (T, T) {

@@ -285,6 +285,9 @@ pub fn locked_while_armed(id: ParamId) -> bool {
     id == CTRL_TYPE || id == TVLQR_INIT || matches!(PARAMS[id.0].group, "rc" | "failsafe" | "commander")
 }
 
+/// The range of MDL_KD / MDL_KT, the rotors' drag torque per thrust [m].
+pub const YAW_PER_THRUST_M: (f32, f32) = (0.001, 0.5);
+
 /// Usable RC stick travel each side of centre beyond the dead band [us].
 pub const RC_MIN_TRAVEL_US: f32 = 100.0;
 
@@ -299,6 +302,11 @@ pub fn check_consistency(ps: &ParamSet) -> Result<(), ParamError> {
     let half_travel = 0.5 * (ps.f32(RC_MAX_US) - ps.f32(RC_MIN_US)) - ps.f32(RC_DZ_US);
     if !(half_travel >= RC_MIN_TRAVEL_US) {
         return Err(ParamError::Inconsistent("RC (MAX-MIN)/2 - DZ must be >= 100 us"));
+    }
+    // A propeller's drag per thrust, d/b: centimetres (the thesis's 0.019 m).
+    let yaw_per_thrust = ps.f32(MDL_KD) / ps.f32(MDL_KT);
+    if !(YAW_PER_THRUST_M.0..=YAW_PER_THRUST_M.1).contains(&yaw_per_thrust) {
+        return Err(ParamError::Inconsistent("MDL_KD / MDL_KT (d/b) must be within 0.001..0.5 m"));
     }
     // A rigid body's principal moments: each at most the sum of the others.
     let [x, y, z] = [ps.f32(MDL_IXX), ps.f32(MDL_IYY), ps.f32(MDL_IZZ)];

@@ -101,7 +101,7 @@ impl PlusController {
 #[derive(Clone, Debug)]
 pub struct PlusChain {
     controller: PlusController,
-    pending: Option<(PlusLaw, PlusModel)>,
+    pending: Option<(PlusLaw, PlusModel, OutputStage)>,
     model: PlusModel,
     output: OutputStage,
     /// The last sample's outputs: rotor thrusts (the TV-LQR's rotor
@@ -142,7 +142,10 @@ impl PlusChain {
             controller: PlusController::Pid(CascadedPid::new(params::pid_config(ps, &model.attitude))),
             pending: None,
             model,
-            output: OutputStage::with_yaw_per_thrust(af, model.yaw_per_thrust_m),
+            // A stored model whose allocation fails is refused by the retune
+            // that follows; until then the airframe's own.
+            output: OutputStage::with_yaw_per_thrust(af, model.yaw_per_thrust_m)
+                .unwrap_or_else(|| OutputStage::new(af)),
             last: Outputs::default(),
             airframe: *af,
         }
@@ -152,15 +155,15 @@ impl PlusChain {
 impl ControlChain for PlusChain {
     fn retune(&mut self, ps: &ParamSet) -> Result<(), ParamError> {
         let model = PlusModel::of(&self.airframe, ps);
-        self.pending = Some((params::plus_law(ps, &model.attitude)?, model));
+        let output = OutputStage::with_yaw_per_thrust(&self.airframe, model.yaw_per_thrust_m)
+            .ok_or(ParamError::Inconsistent("MDL_KD / MDL_KT: the mixer has no allocation for this yaw per thrust"))?;
+        self.pending = Some((params::plus_law(ps, &model.attitude)?, model, output));
         Ok(())
     }
 
     fn apply_pending(&mut self, same: bool) {
-        let Some((law, model)) = self.pending.take() else { return };
-        if model.yaw_per_thrust_m != self.model.yaw_per_thrust_m {
-            self.output = OutputStage::with_yaw_per_thrust(&self.airframe, model.yaw_per_thrust_m);
-        }
+        let Some((law, model, output)) = self.pending.take() else { return };
+        self.output = output;
         self.model = model;
         match (law, &mut self.controller) {
             // New gains, same integrator: no bump when tuning in flight.

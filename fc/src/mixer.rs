@@ -49,19 +49,17 @@ pub struct OutputStage {
 
 impl OutputStage {
     pub fn new(af: &Airframe) -> Self {
-        Self::with_yaw_per_thrust(af, af.yaw_torque_per_thrust_m() as f32)
+        Self::with_yaw_per_thrust(af, af.yaw_torque_per_thrust_m() as f32).expect("a valid airframe's allocation")
     }
 
     /// `af`'s rotors and ESCs, the yaw allocated at `yaw_per_thrust_m` (d/b
-    /// of the vehicle's model, MDL_KD / MDL_KT).
-    pub fn with_yaw_per_thrust(af: &Airframe, yaw_per_thrust_m: f32) -> Self {
-        Self {
-            mixer: Mixer::new(
-                af.rotors(),
-                yaw_per_thrust_m,
-                af.rotor_thrust_min_n as f32,
-                af.rotor_thrust_max_n as f32,
-            ),
+    /// of the vehicle's model, MDL_KD / MDL_KT); `None` if that allocation
+    /// has no inverse.
+    pub fn with_yaw_per_thrust(af: &Airframe, yaw_per_thrust_m: f32) -> Option<Self> {
+        let mixer =
+            Mixer::try_new(af.rotors(), yaw_per_thrust_m, af.rotor_thrust_min_n as f32, af.rotor_thrust_max_n as f32)?;
+        Some(Self {
+            mixer,
             esc: [af.esc.a2 as f32, af.esc.a1 as f32, af.esc.a0 as f32],
             command_max: af.esc.command_max as f32,
             pulse_per_command: 1000.0 / af.esc.command_max as f32,
@@ -70,7 +68,7 @@ impl OutputStage {
                 [a1 * a1, 4.0 * a2, 0.5 / a2]
             },
             thrust_total_max_n: 4.0 * af.rotor_thrust_max_n as f32,
-        }
+        })
     }
 
     /// Total thrust of a normalised thrust setpoint (linear: 1 = all rotors at full thrust).

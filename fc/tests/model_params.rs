@@ -48,6 +48,13 @@ fn an_upload_is_checked_and_a_non_physical_model_is_refused_with_the_old_one_kep
     assert_eq!(v.params().f32(param::MDL_IZZ), izz);
     assert!(matches!(v.set_param(param::MDL_IXX, f32::NAN), Err(ParamError::NotFinite)));
     assert!(matches!(v.set_param(param::MDL_TAU_M, 2.0), Err(ParamError::OutOfRange { .. })));
+    // A drag coefficient that leaves the mixer no yaw allocation (d/b of
+    // 1e-7 m): refused, the vehicle keeps flying its old mixer.
+    let kd = v.params().f32(param::MDL_KD);
+    let e = v.set_param(param::MDL_KD, 1e-10).unwrap_err();
+    assert!(matches!(e, ParamError::Inconsistent(why) if why.contains("MDL_KD")), "{e:?}");
+    assert_eq!(v.params().f32(param::MDL_KD), kd);
+    assert!(matches!(v.set_param(param::MDL_KT, 1e-7), Err(ParamError::Inconsistent(_))), "d/b of 3.8 m");
     // A physical one takes, and the robust LQR designs with its motor lag.
     v.set_param(param::MDL_TAU_M, 0.055).unwrap();
     v.set_param(param::CTRL_TYPE, param::controller::ROBUST_LQR as f32).unwrap();
