@@ -190,30 +190,23 @@ fn identify_axis(axis: usize, series: &[Series], dt: f64, lever: f64) -> Result<
     };
     let (lo, hi, step) = LAG_GRID_S;
     let taus: Vec<f64> = (0..).map(|i| lo + i as f64 * step).take_while(|t| *t <= hi + 1e-12).collect();
-    let mut best: Option<(f64, usize, f64)> = None;
-    let mut profile = vec![f64::INFINITY; taus.len()];
-    for d in 0..=MAX_DELAY_SAMPLES {
-        for (i, &tau) in taus.iter().enumerate() {
-            let Some(ssr) = regress(tau, d).map(|f| f.ssr) else { continue };
-            if best.is_none_or(|b| ssr < b.2) {
-                best = Some((tau, d, ssr));
-            }
-            if d == best.map_or(d, |b| b.1) {
-                profile[i] = profile[i].min(ssr);
-            }
-        }
-    }
-    let (tau, d, _) = best.ok_or_else(|| format!("{name}: the input does not move (nothing to fit)"))?;
-    // The profile at the best delay alone.
-    for (i, &t) in taus.iter().enumerate() {
-        profile[i] = regress(t, d).map_or(f64::INFINITY, |f| f.ssr);
-    }
+    // The residual at every (delay, lag) of the grid; the least wins, and
+    // its delay's row is the lag's profile.
+    let grid: Vec<Vec<f64>> = (0..=MAX_DELAY_SAMPLES)
+        .map(|d| taus.iter().map(|&t| regress(t, d).map_or(f64::INFINITY, |f| f.ssr)).collect())
+        .collect();
+    let (d, i) = (0..grid.len())
+        .flat_map(|d| (0..taus.len()).map(move |i| (d, i)))
+        .filter(|&(d, i)| grid[d][i].is_finite())
+        .min_by(|a, b| grid[a.0][a.1].total_cmp(&grid[b.0][b.1]))
+        .ok_or_else(|| format!("{name}: the input does not move (nothing to fit)"))?;
+    let (tau, profile) = (taus[i], &grid[d]);
     let Fit { g, g_var, ssr, residuals: res } = regress(tau, d).ok_or_else(|| format!("{name}: the fit failed"))?;
     let n_eff = effective_count(&res);
     let sigma2 = ssr / (n_eff - 3.0).max(1.0);
     let se_g = (sigma2 * g_var * res.len() as f64 / n_eff).sqrt();
     let bound = ssr * (1.0 + CHI2_95 / n_eff);
-    let within: Vec<f64> = taus.iter().zip(&profile).filter(|(_, s)| **s <= bound).map(|(t, _)| *t).collect();
+    let within: Vec<f64> = taus.iter().zip(profile).filter(|(_, s)| **s <= bound).map(|(t, _)| *t).collect();
     // At least the grid's own resolution.
     let half_step = 0.5 * LAG_GRID_S.2;
     let (t_lo, t_hi) =
