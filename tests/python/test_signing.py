@@ -336,7 +336,7 @@ def test_setup_signing_over_udp_is_ignored_and_a_zero_key_over_serial_turns_sign
     udp.send(udp.mav.setup_signing_encode(*VEHICLE, list(KEY), signing_timestamp()))
     udp.pump(0.5)
     mark = udp.mark()
-    udp.pump(0.5)
+    udp.pump(1.5)  # heartbeats come at 1 Hz: a window this long holds at least one
     assert udp.messages("HEARTBEAT", since=mark) and not any(m.get_signed() for m in udp.received[mark:]), \
         "a key sent over UDP was taken"
     udp.arm()  # unsigned commands still work
@@ -351,8 +351,8 @@ def test_setup_signing_over_udp_is_ignored_and_a_zero_key_over_serial_turns_sign
     plain = Link(serial_sitl)
     plain.wait_until_talking()
     mark = plain.mark()
-    plain.pump(0.5)
-    assert not any(m.get_signed() for m in plain.received[mark:])
+    plain.pump(1.5)
+    assert plain.messages("HEARTBEAT", since=mark) and not any(m.get_signed() for m in plain.received[mark:])
     plain.arm()
     plain.close()
 
