@@ -66,6 +66,21 @@ pub struct AxisModel {
     pub samples: usize,
 }
 
+/// The fit laid over what it fits, on one axis: the filtered angular
+/// acceleration measured and the model's, over the first record that moves
+/// the axis (at most [`FIT_POINTS`] points).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct AxisFit {
+    pub axis: usize,
+    /// From the start of the record's run of usable samples.
+    pub time_s: Vec<f64>,
+    pub measured_rad_s2: Vec<f64>,
+    pub model_rad_s2: Vec<f64>,
+}
+
+/// The most points an [`AxisFit`] carries (a plot's worth).
+pub const FIT_POINTS: usize = 500;
+
 /// One record's signals on one axis.
 struct Series {
     u: Vec<f64>,
@@ -160,7 +175,7 @@ fn effective_count(res: &[f64]) -> f64 {
 
 /// Identify one axis from `series`; `lever` turns the input gain into an
 /// inertia (`l` on roll and pitch, 1 on yaw).
-fn identify_axis(axis: usize, series: &[Series], dt: f64, lever: f64) -> Result<AxisModel, String> {
+fn identify_axis(axis: usize, series: &[Series], dt: f64, lever: f64) -> Result<(AxisModel, AxisFit), String> {
     let name = ["roll", "pitch", "yaw"][axis];
     if series.is_empty() {
         return Err(format!("{name}: no record moves this axis (fly chirp-{name} or doublet-{name})"));
@@ -216,7 +231,15 @@ fn identify_axis(axis: usize, series: &[Series], dt: f64, lever: f64) -> Result<
         return Err(format!("{name}: the input's effect is not told apart from zero (gain {g:.3e} +- {se_g:.1e})"));
     }
     let y_ss: f64 = y.iter().map(|y| y * y).sum();
-    Ok(AxisModel {
+    let first = ys[0].len();
+    let every = first.div_ceil(FIT_POINTS).max(1);
+    let fit = AxisFit {
+        axis,
+        time_s: (0..first).step_by(every).map(|k| k as f64 * dt).collect(),
+        measured_rad_s2: y[..first].iter().step_by(every).copied().collect(),
+        model_rad_s2: y[..first].iter().zip(&res).step_by(every).map(|(y, r)| y - r).collect(),
+    };
+    let model = AxisModel {
         axis,
         input_gain: g_est,
         inertia_kg_m2: Estimate { value: lever / g, low: lever / g_est.high, high: lever / g_est.low },
@@ -224,16 +247,25 @@ fn identify_axis(axis: usize, series: &[Series], dt: f64, lever: f64) -> Result<
         delay_s: d as f64 * dt,
         residual: (ssr / y_ss.max(f64::MIN_POSITIVE)).sqrt(),
         samples: res.len(),
-    })
+    };
+    Ok((model, fit))
 }
 
 /// The model of every axis from `records` (each a flight record of `af`'s
 /// vehicle): the records that move an axis identify it.
 pub fn identify(af: &Airframe, records: &[Vec<RecordSample>]) -> Result<[AxisModel; 3], String> {
+    identify_with_fits(af, records).map(|(axes, _)| axes)
+}
+
+/// [`identify`], and each axis's fit over its measurements.
+pub fn identify_with_fits(
+    af: &Airframe,
+    records: &[Vec<RecordSample>],
+) -> Result<([AxisModel; 3], [AxisFit; 3]), String> {
     let dt = af.sample_time_s;
     let mixer =
         Mixer::<f64>::new(af.rotors(), af.yaw_torque_per_thrust_m(), af.rotor_thrust_min_n, af.rotor_thrust_max_n);
-    let axes: Vec<AxisModel> = (0..3)
+    let axes: Vec<(AxisModel, AxisFit)> = (0..3)
         .map(|axis| {
             let moves = |r: &[RecordSample]| {
                 let sp: Vec<f64> = r.iter().map(|s| s.setpoint_rad[axis]).filter(|v| v.is_finite()).collect();
@@ -267,7 +299,8 @@ pub fn identify(af: &Airframe, records: &[Vec<RecordSample>]) -> Result<[AxisMod
             identify_axis(axis, &series, dt, lever)
         })
         .collect::<Result<_, _>>()?;
-    Ok([axes[0], axes[1], axes[2]])
+    let [(a0, f0), (a1, f1), (a2, f2)]: [(AxisModel, AxisFit); 3] = axes.try_into().expect("three axes");
+    Ok(([a0, a1, a2], [f0, f1, f2]))
 }
 
 /// A sample's input on `axis`: the law's command where the record has it
@@ -280,6 +313,70 @@ fn input(af: &Airframe, mixer: &Mixer<f64>, s: &RecordSample, axis: usize) -> f6
     }
     let thrust = s.esc_pulse_us.map(|p| af.esc.thrust_n((p - 1000.0) / 1000.0 * af.esc.command_max));
     mixer.unmix(thrust)[axis + 1]
+}
+
+/// The rotors' thrust against the ESC map, from the accelerometer: along
+/// body z the specific force is the rotors' thrust over the mass (no drag
+/// acts there), so any record, hovering or not, gives it.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct ThrustModel {
+    /// The thrust the rotors make over the thrust the ESC map gives for
+    /// their pulses, with the model's mass (1: the map is right).
+    pub esc_thrust_scale: Estimate,
+    /// The normalised collective thrust that holds the vehicle (THR_HOVER);
+    /// it needs no mass: the map's thrust fraction times g over the
+    /// specific force.
+    pub hover_thrust: Estimate,
+    pub samples: usize,
+}
+
+/// Samples per block of the thrust fit: the interval comes from the
+/// spread of the blocks' ratios, which the serial correlation of the
+/// motor lag and the accelerometer's hold does not shrink.
+const THRUST_BLOCK_SAMPLES: usize = 100;
+/// The accelerometer's bias left after calibration [m/s^2] (the sensor
+/// model's 1 sigma): a systematic error in the specific force the blocks
+/// all share, counted in the thrust fit's interval beside the noise.
+const ACCEL_BIAS_M_S2: f64 = 0.05;
+
+/// [`ThrustModel`] from the records' samples that carry both pulses and the
+/// accelerometer (`None` when fewer than five blocks do).
+pub fn thrust(af: &Airframe, records: &[Vec<RecordSample>]) -> Option<ThrustModel> {
+    let map_n = |p: f64| {
+        af.esc.thrust_n((p - 1000.0) / 1000.0 * af.esc.command_max).clamp(af.rotor_thrust_min_n, af.rotor_thrust_max_n)
+    };
+    // (map's total thrust [N], specific force up [m/s^2]) over each block.
+    let mut blocks: Vec<(f64, f64)> = Vec::new();
+    for r in records {
+        let rows: Vec<(f64, f64)> = r
+            .iter()
+            .filter(|s| s.esc_pulse_us.iter().all(|p| p.is_finite()) && s.accel_frd_m_s2[2].is_finite())
+            .map(|s| (s.esc_pulse_us.iter().map(|&p| map_n(p)).sum(), -s.accel_frd_m_s2[2]))
+            .collect();
+        for b in rows.chunks_exact(THRUST_BLOCK_SAMPLES) {
+            let n = b.len() as f64;
+            blocks.push((b.iter().map(|x| x.0).sum::<f64>() / n, b.iter().map(|x| x.1).sum::<f64>() / n));
+        }
+    }
+    if blocks.len() < 5 || blocks.iter().any(|b| !(b.0 > 0.0 && b.1 > 0.0)) {
+        return None;
+    }
+    let force = blocks.iter().map(|b| b.1).sum::<f64>() / blocks.len() as f64;
+    let estimate = |f: &dyn Fn(&(f64, f64)) -> f64| {
+        let v: Vec<f64> = blocks.iter().map(f).collect();
+        let n = v.len() as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        let bias = mean * ACCEL_BIAS_M_S2 / force;
+        let half = 1.96 * (sd * sd / n + bias * bias).sqrt();
+        Estimate { value: mean, low: mean - half, high: mean + half }
+    };
+    let collective_max_n = 4.0 * af.rotor_thrust_max_n;
+    Some(ThrustModel {
+        esc_thrust_scale: estimate(&|b| af.mass_kg * b.1 / b.0),
+        hover_thrust: estimate(&|b| af.gravity_m_s2 * b.0 / (b.1 * collective_max_n)),
+        samples: blocks.len() * THRUST_BLOCK_SAMPLES,
+    })
 }
 
 /// The motors' time constant over the axes: the estimates weighed by their
@@ -303,7 +400,10 @@ pub fn motor_time_constant(axes: &[AxisModel; 3]) -> Estimate {
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Identified {
     pub axes: [AxisModel; 3],
+    pub fits: [AxisFit; 3],
     pub motor_time_constant_s: Estimate,
+    /// From the records with the accelerometer's columns.
+    pub thrust: Option<ThrustModel>,
     pub parameters: std::collections::BTreeMap<String, f64>,
     /// [`params_file`]'s text.
     pub params_file: String,
@@ -312,37 +412,49 @@ pub struct Identified {
 
 /// [`identify`] and what follows from it.
 pub fn identified(af: &Airframe, records: &[Vec<RecordSample>]) -> Result<Identified, String> {
-    let axes = identify(af, records)?;
+    let (axes, fits) = identify_with_fits(af, records)?;
+    let thrust = thrust(af, records);
+    let parameters = model_parameters(&axes, thrust.as_ref());
     Ok(Identified {
         axes,
+        fits,
         motor_time_constant_s: motor_time_constant(&axes),
-        parameters: model_parameters(&axes).iter().map(|(n, v)| (n.to_string(), *v)).collect(),
-        params_file: params_file(&axes)?,
+        thrust,
+        parameters: parameters.iter().map(|(n, v)| (n.to_string(), *v)).collect(),
+        params_file: params_file(&parameters)?,
         method: METHOD,
     })
 }
 
 /// The method, in a line.
 pub const METHOD: &str = "equation error on the sampled model (exact ZOH of a first-order motor lag; on yaw the rotors' \
-     reaction torque), prefiltered, least squares over a grid of lag and delay";
+     reaction torque), prefiltered, least squares over a grid of lag and delay; the thrust against the ESC map \
+     from the accelerometer's specific force, block means";
 
-/// The model parameters an identification sets, by name and value.
-pub fn model_parameters(axes: &[AxisModel; 3]) -> [(&'static str, f64); 4] {
-    [
+/// The model parameters an identification sets, by name and value: the
+/// inertias (as the vehicle's ESC map sees them: the torque its mixer
+/// allocates over the acceleration it makes), the motor lag and, with the
+/// accelerometer, the hover thrust.
+pub fn model_parameters(axes: &[AxisModel; 3], thrust: Option<&ThrustModel>) -> Vec<(&'static str, f64)> {
+    let mut out = vec![
         ("MDL_IXX", axes[0].inertia_kg_m2.value),
         ("MDL_IYY", axes[1].inertia_kg_m2.value),
         ("MDL_IZZ", axes[2].inertia_kg_m2.value),
         ("MDL_TAU_M", motor_time_constant(axes).value),
-    ]
+    ];
+    if let Some(t) = thrust {
+        out.push(("THR_HOVER", t.hover_thrust.value));
+    }
+    out
 }
 
-/// The `.params` text of [`model_parameters`], each value checked as the
-/// vehicle checks a PARAM_SET (the file holds nothing the vehicle refuses).
-pub fn params_file(axes: &[AxisModel; 3]) -> Result<String, String> {
+/// The `.params` text of `parameters`, each value checked as the vehicle
+/// checks a PARAM_SET (the file holds nothing the vehicle refuses).
+pub fn params_file(parameters: &[(&'static str, f64)]) -> Result<String, String> {
     let mut ps = crate::param::ParamSet::default();
     let mut text =
         String::from("# Vetor: the model identified by fc-sitl identify\n# Vehicle-Id Component-Id Name Value Type\n");
-    for (name, value) in model_parameters(axes) {
+    for &(name, value) in parameters {
         let id = crate::param::find(name).ok_or_else(|| format!("no parameter {name}"))?;
         ps.set(id, value as f32).map_err(|e| format!("{name} = {value}: {e}"))?;
         text += &crate::param::params_file_line(1, 1, name, value as f32, 9);
@@ -381,7 +493,12 @@ mod tests {
         for k in 0..u.len() - 1 {
             rate.push(rate[k] + g * dt * m[k]);
         }
-        let a = identify_axis(0, &[Series { u, rate }], dt, 0.29).unwrap();
+        let (a, fit) = identify_axis(0, &[Series { u, rate }], dt, 0.29).unwrap();
+        // The fit lies on what it fits.
+        assert!(fit.time_s.len() <= FIT_POINTS && fit.time_s.len() == fit.model_rad_s2.len());
+        for (m, f) in fit.measured_rad_s2.iter().zip(&fit.model_rad_s2) {
+            assert!((m - f).abs() < 1e-6 * g, "{m} vs {f}");
+        }
         assert!((a.input_gain.value - g).abs() < 1e-6 * g, "{a:?}");
         assert!((a.motor_time_constant_s.value - tau).abs() < 1e-9 && a.delay_s == dt, "{a:?}");
         assert!((a.inertia_kg_m2.value - 0.29 / g).abs() < 1e-9);

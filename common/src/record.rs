@@ -21,15 +21,22 @@ pub struct RecordSample {
     pub esc_pulse_us: [f64; 4],
     /// The plant's true roll, pitch, yaw (simulation only; NaN otherwise).
     pub true_attitude_rad: [f64; 3],
+    /// The accelerometer's specific force (FRD; about -g on z in hover):
+    /// the thrust the rotors make, against what the ESC map says.
+    pub accel_frd_m_s2: [f64; 3],
 }
 
 /// CSV header, with units.
 pub const CSV_HEADER: &str = "time_s,roll_sp_rad,pitch_sp_rad,yaw_sp_rad,roll_rad,pitch_rad,yaw_rad,\
 p_sp_rad_s,q_sp_rad_s,r_sp_rad_s,p_rad_s,q_rad_s,r_rad_s,u_roll_n,u_pitch_n,u_yaw_n_m,thrust,\
-esc1_us,esc2_us,esc3_us,esc4_us,roll_true_rad,pitch_true_rad,yaw_true_rad";
+esc1_us,esc2_us,esc3_us,esc4_us,roll_true_rad,pitch_true_rad,yaw_true_rad,accel_x_m_s2,accel_y_m_s2,accel_z_m_s2";
 
 /// Number of CSV columns.
-pub const CSV_COLUMNS: usize = 24;
+pub const CSV_COLUMNS: usize = 27;
+
+/// The columns of records written before the accelerometer's (read with it unknown).
+#[cfg(feature = "std")]
+const CSV_COLUMNS_NO_ACCEL: usize = 24;
 
 impl RecordSample {
     /// The values in [`CSV_HEADER`] order.
@@ -44,6 +51,7 @@ impl RecordSample {
         v[16] = self.thrust;
         v[17..21].copy_from_slice(&self.esc_pulse_us);
         v[21..24].copy_from_slice(&self.true_attitude_rad);
+        v[24..27].copy_from_slice(&self.accel_frd_m_s2);
         v
     }
 
@@ -59,6 +67,7 @@ impl RecordSample {
             thrust: v[16],
             esc_pulse_us: [v[17], v[18], v[19], v[20]],
             true_attitude_rad: a3(21),
+            accel_frd_m_s2: a3(24),
         }
     }
 }
@@ -78,17 +87,18 @@ pub fn to_csv(samples: &[RecordSample]) -> String {
 #[cfg(feature = "std")]
 pub fn from_csv(text: &str) -> Result<Vec<RecordSample>, String> {
     let mut lines = text.lines();
-    match lines.next() {
-        Some(h) if h.trim() == CSV_HEADER => {}
+    let columns = match lines.next() {
+        Some(h) if h.trim() == CSV_HEADER => CSV_COLUMNS,
+        Some(h) if CSV_HEADER.split(',').take(CSV_COLUMNS_NO_ACCEL).eq(h.trim().split(',')) => CSV_COLUMNS_NO_ACCEL,
         Some(h) => return Err(format!("unexpected CSV header: {h}")),
         None => return Err("empty record".into()),
-    }
+    };
     let mut out = Vec::new();
     for (n, line) in lines.enumerate() {
         let mut v = [f64::NAN; CSV_COLUMNS];
         let cells: Vec<&str> = line.split(',').collect();
-        if cells.len() != CSV_COLUMNS {
-            return Err(format!("line {}: {} columns, expected {CSV_COLUMNS}", n + 2, cells.len()));
+        if cells.len() != columns {
+            return Err(format!("line {}: {} columns, expected {columns}", n + 2, cells.len()));
         }
         for (i, c) in cells.iter().enumerate() {
             if !c.is_empty() {
@@ -116,5 +126,13 @@ mod tests {
         assert_eq!(back[0].attitude_rad, s.attitude_rad);
         assert!(back[0].control[0].is_nan());
         assert!(from_csv("a,b\n").is_err());
+        // A record from before the accelerometer's columns reads with it unknown.
+        let old: String = text
+            .lines()
+            .map(|l| l.split(',').take(CSV_COLUMNS_NO_ACCEL).collect::<Vec<_>>().join(",") + "\n")
+            .collect();
+        let back = from_csv(&old).unwrap();
+        assert_eq!(back[1].attitude_rad, s.attitude_rad);
+        assert!(back[1].accel_frd_m_s2.iter().all(|a| a.is_nan()));
     }
 }

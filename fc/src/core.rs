@@ -15,6 +15,7 @@ pub use crate::commander::{CoreEvent, DisarmRefusal, OffboardSetpoint};
 use crate::chain::{Chain, ChainInput, ControlChain, PlusChain, TiltChain};
 use crate::commander::arming::ArmRefusal;
 use crate::commander::failsafe::Failsafe;
+use crate::commander::motor_test::{self, MotorTest, MotorTestRefusal};
 use crate::commander::{Commander, Source};
 use crate::control::scheduled::ScheduledLqr;
 use crate::control::{AttitudeSetpoint, ControlInputs};
@@ -51,6 +52,9 @@ pub struct Telemetry {
     pub controller: i32,
     pub source: Source,
     pub imu_faults: u32,
+    /// The last good accelerometer reading (specific force, FRD; the
+    /// previous one while the IMU fails).
+    pub accel_frd_m_s2: [f32; 3],
     /// The scheduled LQR's active gain set, 1-based as in Table 1.
     pub scheduled_set: Option<u8>,
 }
@@ -68,6 +72,7 @@ pub struct FlightCore {
     /// Settings (and CTRL_TYPE) of a retune, in force from the next sample;
     /// the chain holds the law it designed.
     pending: Option<(i32, Tuning)>,
+    motor_test: Option<MotorTest>,
     telemetry: Telemetry,
 }
 
@@ -92,6 +97,7 @@ impl FlightCore {
             sample_time_s,
             ctrl_type: -1,
             pending: None,
+            motor_test: None,
             telemetry: Telemetry::default(),
         };
         core.retune(params)?;
@@ -145,6 +151,13 @@ impl FlightCore {
         Ok(())
     }
 
+    /// MAV_CMD_DO_MOTOR_TEST's parameters: start (or, at zero throttle,
+    /// stop) a test of one motor; see [`crate::commander::motor_test`].
+    pub fn motor_test(&mut self, now_us: u64, p: [f32; 7]) -> Result<(), MotorTestRefusal> {
+        self.motor_test = motor_test::request(now_us, self.armed(), 4, p)?;
+        Ok(())
+    }
+
     /// Disarm; without `force` only when the thrust setpoint is low.
     pub fn disarm(&mut self, force: bool) -> Result<(), DisarmRefusal> {
         self.commander.disarm(force)
@@ -192,7 +205,7 @@ impl FlightCore {
         let estimate = *self.estimator.estimate();
         let armed = self.commander.armed();
         let imu_ok = self.commander.imu_ok();
-        let out = self.chain.run(&ChainInput {
+        let mut out = self.chain.run(&ChainInput {
             armed,
             imu_ok,
             setpoint: &setpoint,
@@ -200,6 +213,12 @@ impl FlightCore {
             thrust_hover: self.commander.tuning().thrust_hover,
             dt_s: dt,
         });
+        if let Some(test) = self.motor_test {
+            match test.drive(now, armed, out.outputs.esc_pulse_us) {
+                Some(pulses) => out.outputs.esc_pulse_us = pulses,
+                None => self.motor_test = None,
+            }
+        }
         self.telemetry = Telemetry {
             time_us: now,
             estimate,
@@ -213,6 +232,7 @@ impl FlightCore {
             controller: self.ctrl_type,
             source: self.commander.source(),
             imu_faults: self.commander.imu_faults(),
+            accel_frd_m_s2: reading.map_or(self.telemetry.accel_frd_m_s2, |r| r.accel_frd_m_s2),
             scheduled_set: out.scheduled_set,
         };
         out.outputs

@@ -27,6 +27,8 @@ pub mod hal;
 pub mod link;
 pub mod mixer;
 pub mod params;
+#[cfg(any(test, feature = "std"))]
+pub mod retune;
 pub mod ring;
 pub mod vehicle;
 

@@ -289,6 +289,7 @@ pub fn utc_stamp(unix: f64) -> String {
 struct Latest {
     target: Option<m::ATTITUDE_TARGET_DATA>,
     servo: Option<m::SERVO_OUTPUT_RAW_DATA>,
+    imu: Option<m::SCALED_IMU_DATA>,
 }
 
 impl Records {
@@ -543,6 +544,7 @@ impl Records {
                     }
                     match f.message() {
                         Some(m::MavMessage::ATTITUDE_TARGET(t)) => latest.target = Some(t.clone()),
+                        Some(m::MavMessage::SCALED_IMU(i)) => latest.imu = Some(i.clone()),
                         Some(m::MavMessage::SERVO_OUTPUT_RAW(s)) => {
                             latest.servo = Some(s.clone());
                             // The pulses of a sample already taken (they may
@@ -732,6 +734,11 @@ fn pulses(s: &m::SERVO_OUTPUT_RAW_DATA) -> [f64; 4] {
     [s.servo1_raw as f64, s.servo2_raw as f64, s.servo3_raw as f64, s.servo4_raw as f64]
 }
 
+/// SCALED_IMU's specific force [m/s^2] (it counts milli-g).
+fn accel(i: &m::SCALED_IMU_DATA) -> [f64; 3] {
+    [i.xacc, i.yacc, i.zacc].map(|a| a as f64 * 9.80665e-3)
+}
+
 fn sample(t: f64, a: &m::ATTITUDE_DATA, latest: &Latest) -> RecordSample {
     let (sp, rate_sp, thrust) = match latest.target.as_ref().map(AttitudeTarget::of) {
         Some(t) => (t.euler_rad, t.rate_frd_rad_s, t.thrust),
@@ -751,6 +758,7 @@ fn sample(t: f64, a: &m::ATTITUDE_DATA, latest: &Latest) -> RecordSample {
         thrust,
         esc_pulse_us: esc,
         true_attitude_rad: [f64::NAN; 3],
+        accel_frd_m_s2: latest.imu.as_ref().map_or([f64::NAN; 3], accel),
     }
 }
 

@@ -1,5 +1,5 @@
-// Vetor dashboard: live attitude plots, gain editor, step test and records,
-// on the gcs HTTP API (/api/v1) and its WebSocket message stream.
+// Vetor dashboard: live attitude plots, gain editor, step test, records and
+// identification, on the gcs HTTP API (/api/v1) and its WebSocket message stream.
 'use strict';
 
 const API = '/api/v1';
@@ -17,6 +17,8 @@ const ui = {
   previousStep: null,
   thrustSp: 0,
   climbing: false,
+  identifyIds: new Set(), // records ticked for an identification
+  identified: null, // the last answer of /records/{id}/identify
 };
 
 // ---- API ------------------------------------------------------------------
@@ -458,6 +460,14 @@ async function loadRecords() {
     const r = await api('GET', '/records');
     const rows = r.records.map((m) => {
       const tr = document.createElement('tr');
+      const use = document.createElement('input');
+      use.type = 'checkbox';
+      use.dataset.testid = 'identify-use';
+      use.checked = ui.identifyIds.has(m.id);
+      use.addEventListener('change', () => { if (use.checked) ui.identifyIds.add(m.id); else ui.identifyIds.delete(m.id); });
+      const useCell = document.createElement('td');
+      useCell.appendChild(use);
+      tr.appendChild(useCell);
       const cells = [m.id, m.controller || '–', m.sample_count + ' × ' + m.period_s + ' s', (m.gaps || []).length];
       for (const c of cells) {
         const td = document.createElement('td');
@@ -505,6 +515,112 @@ async function plotRecord(id) {
   } catch (e) {
     say(e.message, 'error');
   }
+}
+
+// ---- Identification -----------------------------------------------------------
+
+const AXES = ['roll', 'pitch', 'yaw'];
+const MODEL_PARAMS = ['MDL_IXX', 'MDL_IYY', 'MDL_IZZ'];
+
+// A chirp on one axis over 8 s of a 10 s record: within the attitude
+// limits, up to where the motors' lag shows.
+function chirp(axis) {
+  const [f0, f1] = axis === 'yaw' ? [0.2, 2.0] : [0.3, 4.0];
+  return { kind: 'chirp', axis, amplitude_deg: 5, f0_hz: f0, f1_hz: f1, duration_s: 8, at_s: 1 };
+}
+
+async function exciteRecord() {
+  if (needToken()) return;
+  const axis = $('excite-axis').value;
+  $('excite').disabled = true;
+  say('Chirp record on ' + axis + '…');
+  try {
+    const rec = await api('POST', '/records', { samples: 1000, period_s: 0.01, excitation: chirp(axis) });
+    await waitRecord(rec.id);
+    ui.identifyIds.add(rec.id);
+    say('Chirp record on ' + axis + ' done: ' + rec.id, 'ok');
+    loadRecords();
+  } catch (e) {
+    say('Chirp record failed: ' + e.message, 'error');
+  }
+  $('excite').disabled = false;
+}
+
+function cell(tr, text) {
+  const td = document.createElement('td');
+  td.textContent = text;
+  tr.appendChild(td);
+}
+
+async function identifyRecords() {
+  if (needToken()) return;
+  const ids = [...ui.identifyIds];
+  if (!ids.length) { say('Tick the records to identify from (a chirp on each axis).', 'error'); return; }
+  $('identify-run').disabled = true;
+  say('Identifying from ' + ids.length + ' record(s)…');
+  try {
+    const r = await api('POST', '/records/' + ids[0] + '/identify', { with: ids.slice(1) });
+    ui.identified = r;
+    renderIdentified(r);
+    $('identify-apply').disabled = false;
+    say('Identified from ' + r.records.join(', '), 'ok');
+  } catch (e) {
+    say('Identification failed: ' + e.message, 'error');
+  }
+  $('identify-run').disabled = false;
+}
+
+function renderIdentified(r) {
+  const f = (v, d) => (v === null || v === undefined ? '–' : Number(v).toFixed(d));
+  $('identify-estimates').replaceChildren(...r.axes.map((a) => {
+    const tr = document.createElement('tr');
+    const i = a.inertia_kg_m2;
+    const now = ui.params.get(MODEL_PARAMS[a.axis]) || {};
+    const m = a.motor_time_constant_s;
+    for (const c of [AXES[a.axis], f(i.value, 5), f(i.low, 5) + ' … ' + f(i.high, 5), f(now.value ?? now.default, 5),
+      f(m.value * 1e3, 1) + ' (' + f(m.low * 1e3, 1) + ' … ' + f(m.high * 1e3, 1) + ')', f(a.delay_s * 1e3, 0), f(a.residual, 3)]) cell(tr, c);
+    return tr;
+  }));
+  const t = r.thrust;
+  $('identify-thrust').textContent = 'Motor time constant over the axes: ' + f(r.motor_time_constant_s.value * 1e3, 1) + ' ms. ' + (t
+    ? 'Thrust over the ESC map\'s: ' + f(t.esc_thrust_scale.value, 3) + ' (' + f(t.esc_thrust_scale.low, 3) + ' … ' + f(t.esc_thrust_scale.high, 3) + '); hover thrust ' + f(t.hover_thrust.value, 4) + '.'
+    : 'No record carries the accelerometer: no thrust model.');
+  $('identify-fits').replaceChildren();
+  for (const fit of r.fits) {
+    const p = makePlot($('identify-fits'), AXES[fit.axis] + ': angular acceleration, filtered [rad/s²]',
+      [['m', 'measured', COLORS.meas], ['f', 'model', COLORS.sp, [4, 4]]], 180);
+    p.u.setData([fit.time_s, fit.measured_rad_s2, fit.model_rad_s2]);
+  }
+  const k = (g) => (g.length ? g.map((v) => v.toFixed(3)).join(' ') : '(the PID\'s own)');
+  $('identify-gains').replaceChildren(...r.retune.axes.map((a) => {
+    const tr = document.createElement('tr');
+    for (const c of [a.axis, k(a.k_now), k(a.k_new), f(a.predicted_now.overshoot_pct, 1) + ' → ' + f(a.predicted_new.overshoot_pct, 1),
+      f(a.predicted_now.settling_time_s, 2) + ' → ' + f(a.predicted_new.settling_time_s, 2)]) cell(tr, c);
+    return tr;
+  }));
+  $('identify-steps').replaceChildren();
+  const dt = r.retune.sample_time_s;
+  for (const a of r.retune.axes) {
+    const p = makePlot($('identify-steps'), a.axis + ': ' + r.retune.step_deg + '° step predicted on the model [deg]',
+      [['now', 'gains in force', '#868e96'], ['new', 'gains on the model', COLORS.meas], ['sp', 'setpoint', COLORS.sp, [4, 4]]], 180);
+    const time = a.predicted_new.angle_deg.map((_, i) => (i + 1) * dt);
+    p.u.setData([time, a.predicted_now.angle_deg, a.predicted_new.angle_deg, time.map(() => r.retune.step_deg)]);
+  }
+}
+
+async function applyModel() {
+  const r = ui.identified;
+  if (!r || needToken()) return;
+  const names = Object.keys(r.parameters).join(', ');
+  if (!confirm('Upload the identified model (' + names + ')? The vehicle redesigns its gains on it.')) return;
+  try {
+    const out = await api('POST', '/params/import', r.params_file, true);
+    if (out.failed && out.failed.length) throw new Error(out.failed.map((x) => x.name + ': ' + x.error).join('; '));
+    say('Model applied: ' + names + ' (confirmed by the vehicle)', 'ok');
+  } catch (e) {
+    say('Model not applied: ' + e.message, 'error');
+  }
+  loadParams();
 }
 
 // ---- Wiring -----------------------------------------------------------------
@@ -566,6 +682,9 @@ function wire() {
     return { result: 'recording ' + r.id };
   }));
   $('records-refresh').addEventListener('click', loadRecords);
+  $('excite').addEventListener('click', exciteRecord);
+  $('identify-run').addEventListener('click', identifyRecords);
+  $('identify-apply').addEventListener('click', applyModel);
 }
 
 wire();

@@ -123,6 +123,7 @@ impl Sim {
                 let e = self.plant.state().attitude.to_euler();
                 [e.roll_rad, e.pitch_rad, e.yaw_rad]
             },
+            accel_frd_m_s2: d(t.accel_frd_m_s2),
         }
     }
 }

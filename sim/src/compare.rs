@@ -94,6 +94,7 @@ fn tilt_records(f: &TiltFlight, axis: usize) -> Vec<RecordSample> {
                 thrust: f64::NAN,
                 esc_pulse_us: [f64::NAN; 4],
                 true_attitude_rad: s.attitude_rad,
+                accel_frd_m_s2: [f64::NAN; 3],
             }
         })
         .collect()

@@ -91,8 +91,7 @@ fn fmt_pole(c: &Complex<f64>) -> String {
     }
 }
 
-/// The step for which responses are predicted: the built-in step scenarios' 10 deg.
-pub const PREDICTED_STEP_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
+pub use fc::retune::PREDICTED_STEP_RAD;
 
 /// The predicted 10 deg step of one axis under gains `k`, on the design
 /// model with the airframe's motor lag (see [`common::design::predict`]).
@@ -378,9 +377,9 @@ pub fn run(args: &DesignArgs) -> Result<String, String> {
     if args.json { Ok(serde_json::to_string_pretty(&out_json).expect("json") + "\n") } else { Ok(text) }
 }
 
-/// `af` with the model parameters (MDL_*) of a `.params` file, each checked
-/// as the vehicle checks a PARAM_SET.
-pub fn airframe_with_model(af: &Airframe, path: &std::path::Path) -> Result<Airframe, String> {
+/// `af`'s parameters with the model parameters (MDL_*) of a `.params`
+/// file, each checked as the vehicle checks a PARAM_SET.
+pub fn params_with_model(af: &Airframe, path: &std::path::Path) -> Result<ParamSet, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("--model {}: {e}", path.display()))?;
     let mut ps = ParamSet::for_airframe(af).map_err(|e| format!("the airframe's model: {e}"))?;
     for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#')) {
@@ -394,72 +393,68 @@ pub fn airframe_with_model(af: &Airframe, path: &std::path::Path) -> Result<Airf
         ps.set(id, value).map_err(|e| format!("{}: {name}: {e}", at()))?;
     }
     param::check_consistency(&ps).map_err(|e| format!("--model {}: {e}", path.display()))?;
-    let f = |id| ps.f32(id) as f64;
-    Ok(Airframe {
-        inertia_kg_m2: [f(param::MDL_IXX), f(param::MDL_IYY), f(param::MDL_IZZ)],
-        arm_length_m: f(param::MDL_ARM),
-        thrust_coeff_n_s2_rad2: f(param::MDL_KT),
-        drag_coeff_n_m_s2_rad2: f(param::MDL_KD),
-        rotor_inertia_kg_m2: f(param::MDL_JR),
-        motor_time_constant_s: f(param::MDL_TAU_M),
-        ..*af
-    })
+    Ok(ps)
+}
+
+/// The design the options ask for, as the vehicle's parameters select it.
+fn design_params(mut ps: ParamSet, args: &DesignArgs, w: LqrWeights<f64>) -> Result<ParamSet, String> {
+    let ctrl = match args.controller {
+        DesignKind::PolePlacement => param::controller::POLE_PLACEMENT,
+        DesignKind::Lqr => param::controller::LQR,
+        DesignKind::Tvlqr => param::controller::TVLQR,
+        DesignKind::RobustLqr => param::controller::ROBUST_LQR,
+        DesignKind::ScheduledLqr => unreachable!("answered before for quad-tilt"),
+    };
+    let decay = args.decay.unwrap_or(ParamSet::default().f32(param::LQR_DECAY) as f64);
+    for (id, v) in [
+        (param::CTRL_TYPE, ctrl as f64),
+        (param::PP_OMEGA_N, args.omega_n),
+        (param::PP_ZETA, args.zeta),
+        (param::LQR_Q_ANG, w.q_angle),
+        (param::LQR_Q_RATE, w.q_rate),
+        (param::LQR_R, w.r),
+        (param::LQR_R_YAW, w.r_yaw),
+        (param::LQR_DECAY, decay),
+    ] {
+        ps.set(id, v as f32).map_err(|e| format!("{}: {e}", param::PARAMS[id.0].name))?;
+    }
+    Ok(ps)
 }
 
 /// The gains of `args.controller` on the current model and on the one in
-/// `path`, and the step each predicts on the latter (the vehicle as it is).
+/// `path`, and the step each predicts on the latter (the vehicle as it is):
+/// the laws the vehicle designs on board from those parameters.
 fn retune(
     af: &Airframe,
     args: &DesignArgs,
     w: LqrWeights<f64>,
     path: &std::path::Path,
 ) -> Result<(Value, String), String> {
-    let identified = airframe_with_model(af, path)?;
-    let decay = args.decay.unwrap_or(ParamSet::default().f32(param::LQR_DECAY) as f64);
-    let laws = |a: &Airframe| -> Result<[Law; 3], String> {
-        let ap = AttitudeParams::<f64>::from_airframe(a);
-        let two =
-            |d: [AxisDesign<f64>; 3]| d.map(|x| Law::StateFeedback { k: [x.k_discrete[(0, 0)], x.k_discrete[(0, 1)]] });
-        Ok(match args.controller {
-            DesignKind::PolePlacement => {
-                two(pole_placement(&ap, SecondOrder { omega_n_rad_s: args.omega_n, zeta: args.zeta })
-                    .map_err(|e| e.to_string())?)
-            }
-            // The time-varying LQR is the DLQR at hover.
-            DesignKind::Lqr | DesignKind::Tvlqr => two(lqr_design(&ap, w).map_err(|e| e.to_string())?),
-            DesignKind::RobustLqr => {
-                robust_lqr_design(&ap, w, decay).map_err(|e| e.to_string())?.map(|x| Law::Actuated { k: x.k })
-            }
-            DesignKind::ScheduledLqr => unreachable!("answered above for quad-tilt"),
-        })
-    };
-    let (now, new) = (laws(af)?, laws(&identified)?);
-    let gains = |l: &Law| match l {
-        Law::StateFeedback { k } => k.to_vec(),
-        Law::Actuated { k } => k.to_vec(),
-        Law::CascadedPid { .. } => Vec::new(),
-    };
+    let now = design_params(ParamSet::for_airframe(af).map_err(|e| e.to_string())?, args, w)?;
+    let new = design_params(params_with_model(af, path)?, args, w)?;
+    let f = |id| new.f32(id) as f64;
+    let inertia = [f(param::MDL_IXX), f(param::MDL_IYY), f(param::MDL_IZZ)];
     let mut text = format!(
         "retune on {} (inertias [{:.5} {:.5} {:.5}] kg m^2, motor lag {:.1} ms): the 10 deg step predicted on it\n",
         path.display(),
-        identified.inertia_kg_m2[0],
-        identified.inertia_kg_m2[1],
-        identified.inertia_kg_m2[2],
-        identified.motor_time_constant_s * 1e3
+        inertia[0],
+        inertia[1],
+        inertia[2],
+        f(param::MDL_TAU_M) * 1e3
     );
     let mut axes = Vec::new();
-    for i in 0..3 {
-        let (p_now, p_new) = (predicted_step_of(&identified, i, now[i])?, predicted_step_of(&identified, i, new[i])?);
-        let k = |l: &Law| gains(l).iter().map(|g| format!("{g:.4}")).collect::<Vec<_>>().join(" ");
-        text += &format!("{:<5}  now K = [{}]\n       new K = [{}]\n", Axis::ALL[i].name(), k(&now[i]), k(&new[i]));
+    for a in fc::retune::retune(&now, &new, af.sample_time_s)? {
+        let k = |g: &[f64]| g.iter().map(|g| format!("{g:.4}")).collect::<Vec<_>>().join(" ");
+        let (p_now, p_new) = (a.predicted_now.metrics, a.predicted_new.metrics);
+        text += &format!("{:<5}  now K = [{}]\n       new K = [{}]\n", a.axis.name(), k(&a.k_now), k(&a.k_new));
         text += &prediction_text(&p_now).replace("design model, motor lag", "the current gains");
         text += &prediction_text(&p_new).replace("design model, motor lag", "the new gains");
-        axes.push(json!({"axis": Axis::ALL[i].name(), "k_now": gains(&now[i]), "k_new": gains(&new[i]),
+        axes.push(json!({"axis": a.axis.name(), "k_now": a.k_now, "k_new": a.k_new,
             "predicted_now": prediction_json(&p_now), "predicted_new": prediction_json(&p_new)}));
     }
     Ok((
-        json!({"model": path.display().to_string(), "inertia_kg_m2": identified.inertia_kg_m2,
-        "motor_time_constant_s": identified.motor_time_constant_s, "axes": axes}),
+        json!({"model": path.display().to_string(), "inertia_kg_m2": inertia,
+        "motor_time_constant_s": f(param::MDL_TAU_M), "axes": axes}),
         text,
     ))
 }

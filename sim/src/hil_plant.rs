@@ -432,6 +432,7 @@ impl Pilot {
                 thrust: self.thrust_hover,
                 esc_pulse_us: [f64::NAN; 4],
                 true_attitude_rad: attitude,
+                accel_frd_m_s2: [f64::NAN; 3],
             });
             (setpoint, self.thrust_hover)
         };

@@ -136,6 +136,7 @@ pub fn fly_with(af: &Airframe, scenario: &Scenario, params: &ParamSet, layers: L
             thrust: hover,
             esc_pulse_us: [f64::NAN; 4],
             true_attitude_rad: [s[0], s[1], s[2]],
+            accel_frd_m_s2: [f64::NAN; 3],
         });
         let command = [weight_n, u[0] as f64, u[1] as f64, u[2] as f64];
         let commanded_n = if layers.rotor_limits {

@@ -18,8 +18,8 @@ pub struct IdentifyArgs {
     #[arg(long)]
     pub json: bool,
     /// Write the estimates as a QGroundControl `.params` file of the model
-    /// parameters (MDL_IXX, MDL_IYY, MDL_IZZ, MDL_TAU_M), for gcs's import
-    /// or QGroundControl.
+    /// parameters (MDL_IXX, MDL_IYY, MDL_IZZ, MDL_TAU_M, and THR_HOVER from
+    /// records with the accelerometer), for gcs's import or QGroundControl.
     #[arg(long, value_name = "FILE")]
     pub params_out: Option<PathBuf>,
 }
@@ -69,5 +69,15 @@ pub fn run(args: &IdentifyArgs) -> Result<String, String> {
         lag.high * 1e3,
         af.motor_time_constant_s * 1e3
     );
+    match &found.thrust {
+        Some(t) => {
+            let (k, h) = (t.esc_thrust_scale, t.hover_thrust);
+            text += &format!(
+                "thrust over the ESC map's: {:.3} ({:.3} .. {:.3}); hover thrust {:.4} ({:.4} .. {:.4}); {} samples\n",
+                k.value, k.low, k.high, h.value, h.low, h.high, t.samples
+            );
+        }
+        None => text += "thrust: no record carries both the ESC pulses and the accelerometer\n",
+    }
     Ok(text)
 }

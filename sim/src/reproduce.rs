@@ -173,6 +173,7 @@ fn thesis_step(af: &Airframe, axis: usize, out: &Path) -> Result<Reproduced, Str
                 thrust: 0.0,
                 esc_pulse_us: [f64::NAN; 4],
                 true_attitude_rad: att,
+                accel_frd_m_s2: [f64::NAN; 3],
             }
         })
         .collect();

@@ -105,6 +105,35 @@ fn uploading_the_identified_model_puts_pole_placement_back_on_its_design() {
     assert!((s(&after) - s(&design)).abs() < 0.15 * s(&design), "after {after:?}, design {design:?}");
 }
 
+/// Rotors 8 % stronger than the ESC map says: the accelerometer's specific
+/// force against the map's thrust finds the scale, and the hover thrust
+/// that holds the vehicle is lower by as much.
+#[test]
+fn the_accelerometer_finds_rotors_stronger_than_the_esc_map() {
+    let nominal = Airframe::quad_plus();
+    let mut strong = nominal;
+    strong.esc.a2 *= 1.08;
+    strong.esc.a1 *= 1.08;
+    strong.esc.a0 *= 1.08;
+    strong.rotor_thrust_max_n *= 1.08;
+    let s = Scenario::built_in("chirp-roll").unwrap();
+    let record = fly_model_error(nominal, strong, &s, pole_placement(), 0.0).unwrap().samples;
+    let t = sim::identify::thrust(&nominal, std::slice::from_ref(&record)).unwrap();
+    println!("{t:?}");
+    assert!((t.esc_thrust_scale.value - 1.08).abs() < 0.01, "{t:?}");
+    let want = nominal.mass_kg * nominal.gravity_m_s2 / (1.08 * 4.0 * nominal.rotor_thrust_max_n);
+    assert!((t.hover_thrust.value - want).abs() < 0.01 * want, "{t:?} vs {want}");
+    assert!(t.esc_thrust_scale.low < 1.08 && 1.08 < t.esc_thrust_scale.high, "{t:?}");
+    // The vehicle's map says 8 % less thrust than it makes: on the nominal
+    // hover thrust it climbs: the specific force up is above g.
+    let up = -record.iter().map(|s| s.accel_frd_m_s2[2]).sum::<f64>() / record.len() as f64;
+    assert!(up > 1.05 * nominal.gravity_m_s2, "{up}");
+    // Without the accelerometer's columns there is no thrust model.
+    let blind: Vec<_> =
+        record.iter().map(|s| common::record::RecordSample { accel_frd_m_s2: [f64::NAN; 3], ..*s }).collect();
+    assert!(sim::identify::thrust(&nominal, &[blind]).is_none());
+}
+
 /// The command line as a user runs it: three records flown on a plant
 /// file, identified, written as a `.params` file the vehicle accepts.
 #[test]
@@ -151,7 +180,10 @@ fn the_cli_identifies_records_and_writes_a_params_file() {
     let text = std::fs::read_to_string(&params).unwrap();
     let names: Vec<&str> =
         text.lines().filter(|l| !l.starts_with('#')).map(|l| l.split('\t').nth(2).unwrap()).collect();
-    assert_eq!(names, ["MDL_IXX", "MDL_IYY", "MDL_IZZ", "MDL_TAU_M"]);
+    assert_eq!(names, ["MDL_IXX", "MDL_IYY", "MDL_IZZ", "MDL_TAU_M", "THR_HOVER"]);
+    // The truth's rotors are the model's: the map's thrust holds it.
+    let scale = v["thrust"]["esc_thrust_scale"]["value"].as_f64().unwrap();
+    assert!((scale - 1.0).abs() < 0.02, "{v}");
     // A record that moves no axis is no model: the error names what to fly.
     let level = dir.join("level.csv");
     let out =

@@ -353,3 +353,73 @@ fn a_late_network_duplicate_of_an_older_param_set_does_not_revert_a_newer_value(
     b.run(1, |_| {});
     assert_eq!(b.sim.vehicle.params().f32(param::PP_OMEGA_N), 12.5);
 }
+
+fn motor_test(motor: f32, kind: f32, value: f32, timeout_s: f32) -> m::MavMessage {
+    m::MavMessage::COMMAND_LONG(m::COMMAND_LONG_DATA {
+        param1: motor,
+        param2: kind,
+        param3: value,
+        param4: timeout_s,
+        command: m::MavCmd::MAV_CMD_DO_MOTOR_TEST,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    })
+}
+
+fn rotor_speeds(b: &Bench) -> [f64; 4] {
+    b.sim.plant.state().rotor_speed_rad_s
+}
+
+/// MAV_CMD_DO_MOTOR_TEST spins the one rotor asked for, at the speed its
+/// pulse gives, for its time and no longer; the vehicle stays on the
+/// ground and disarmed; armed, or asked for an unsafe test, nothing spins.
+#[test]
+fn a_motor_test_spins_one_rotor_for_its_time_and_never_while_armed() {
+    let mut b = Bench::new(false);
+    b.run(150, heartbeats);
+    let af = Airframe::quad_plus();
+    // Motor 3 at 30 % for 1.5 s.
+    b.send(&motor_test(3.0, 0.0, 30.0, 1.5));
+    b.run(100, heartbeats);
+    assert_eq!(b.acks(m::MavCmd::MAV_CMD_DO_MOTOR_TEST), [m::MavResult::MAV_RESULT_ACCEPTED]);
+    let w = rotor_speeds(&b);
+    let want = (af.esc.thrust_n(300.0) / af.thrust_coeff_n_s2_rad2).sqrt();
+    assert!((w[2] - want).abs() < 0.02 * want, "rotor 3 at {} rad/s, its pulse gives {want}", w[2]);
+    assert_eq!([w[0], w[1], w[3]], [0.0; 3], "only rotor 3 spins: {w:?}");
+    assert!(!armed(&b) && altitude_m(&b).abs() < 0.01, "on the ground, disarmed");
+    assert_eq!(b.sim.vehicle.core().telemetry().outputs.esc_pulse_us, [1000, 1000, 1300, 1000]);
+    // Past its 1.5 s the rotor runs down to rest.
+    b.run(100, heartbeats);
+    assert!(rotor_speeds(&b)[2] < 0.05 * want, "{:?}", rotor_speeds(&b));
+    // A test at zero throttle stops one in progress.
+    b.send(&motor_test(1.0, 1.0, 1500.0, 5.0));
+    b.run(50, heartbeats);
+    assert!(rotor_speeds(&b)[0] > 0.5 * want);
+    b.send(&motor_test(1.0, 0.0, 0.0, 0.0));
+    b.run(100, heartbeats);
+    assert!(rotor_speeds(&b)[0] < 0.05 * want, "{:?}", rotor_speeds(&b));
+    // Unsafe or malformed: refused, the reason said, nothing spins.
+    let before = b.acks(m::MavCmd::MAV_CMD_DO_MOTOR_TEST).len();
+    for bad in [motor_test(5.0, 0.0, 30.0, 1.0), motor_test(1.0, 0.0, 130.0, 1.0), motor_test(1.0, 0.0, 30.0, 60.0)] {
+        b.send(&bad);
+        b.run(20, heartbeats);
+    }
+    let acks = b.acks(m::MavCmd::MAV_CMD_DO_MOTOR_TEST);
+    assert!(acks[before..].iter().all(|r| *r == m::MavResult::MAV_RESULT_DENIED), "{acks:?}");
+    assert!(b.texts().iter().any(|t| t.contains("motor is 1 to 4")), "{:?}", b.texts());
+    assert!(rotor_speeds(&b).iter().all(|w| *w < 1e-6), "{:?}", rotor_speeds(&b));
+    // Armed: refused; a test running when the vehicle arms ends.
+    b.send(&motor_test(2.0, 0.0, 20.0, 5.0));
+    b.run(20, heartbeats);
+    b.send(&command(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    b.run(1, heartbeats);
+    assert!(armed(&b), "{:?}", b.texts());
+    let pulses = b.sim.vehicle.core().telemetry().outputs.esc_pulse_us;
+    assert!(pulses.iter().all(|p| *p == pulses[0]), "the law's pulses, the same on every rotor at rest: {pulses:?}");
+    // (A request equal to the last is a retry, answered as it was: another.)
+    b.send(&motor_test(2.0, 0.0, 25.0, 5.0));
+    b.run(5, heartbeats);
+    assert_eq!(b.acks(m::MavCmd::MAV_CMD_DO_MOTOR_TEST).last(), Some(&m::MavResult::MAV_RESULT_DENIED));
+    assert!(b.texts().iter().any(|t| t.contains("refused: armed")));
+}

@@ -168,6 +168,38 @@ test('the step test is refused on the ground and shows its metrics in flight', a
   assert.equal(await page.inputValue('[data-testid=controller]'), '0');
 });
 
+test('the identify view fits three chirp records, shows the retune and applies the model', async () => {
+  // Still flying from the step test; one chirp record per axis.
+  for (const axis of ['roll', 'pitch', 'yaw']) {
+    await page.selectOption('[data-testid=excite-axis]', axis);
+    await page.click('[data-testid=excite]');
+    await until('the ' + axis + ' chirp record', async () => new RegExp('Chirp record on ' + axis + ' done').test(await text('message')), 40000);
+  }
+  await until('three ticked records', async () => (await page.$$('[data-testid=identify-use]:checked')).length === 3);
+  await page.click('[data-testid=identify-run]');
+  const rows = await until('the estimates', async () => {
+    const r = await page.$$eval('[data-testid=identify-estimates] tbody tr', (t) => t.map((tr) => [...tr.children].map((c) => c.textContent)));
+    return r.length === 3 ? r : null;
+  }, 60000);
+  // The built-in SITL vehicle is the model it flies: its inertias come back,
+  // each within 5 % of the parameter in force.
+  for (const [axis, value, , inForce] of rows) {
+    assert.ok(Math.abs(Number(value) - Number(inForce)) < 0.05 * Number(inForce), axis + ': ' + value + ' vs ' + inForce);
+  }
+  assert.match(await text('identify-thrust'), /hover thrust 0\.2[67]/);
+  // The fit over each axis and the predicted steps: six plots with their lines.
+  assert.equal(await page.$$eval('[data-testid=identify-fits] canvas', (c) => c.length), 3);
+  assert.equal(await page.$$eval('[data-testid=identify-steps] canvas', (c) => c.length), 3);
+  const gains = await page.$$eval('[data-testid=identify-gains] tbody tr', (t) => t.map((tr) => [...tr.children].map((c) => c.textContent)));
+  assert.deepEqual(gains.map((g) => g[0]), ['roll', 'pitch', 'yaw']);
+  await page.screenshot({ path: join(SHOTS, 'desktop-identify.png'), fullPage: true });
+  await page.click('[data-testid=identify-apply]');
+  await until('applied', async () => /Model applied/.test(await text('message')), 30000);
+  // The vehicle holds the identified roll inertia now.
+  const ixx = await (await fetch(base + '/api/v1/params/MDL_IXX')).json();
+  assert.ok(Math.abs(ixx.value - Number(rows[0][1])) < 1e-4, ixx.value + ' vs ' + rows[0][1]);
+});
+
 test('kill stops the vehicle and the records list shows the step record', async () => {
   await page.click('[data-testid=kill]');
   await until('disarmed', async () => /disarmed/.test(await text('armed-state')), 10000);

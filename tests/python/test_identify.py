@@ -48,6 +48,23 @@ def test_gcs_identifies_the_vehicle_from_three_chirp_records_and_uploads_the_mod
             assert abs(got - NOMINAL[key]) > 0.1 * want, "the model the vehicle flew was off"
         lag = found["motor_time_constant_s"]["value"]
         assert abs(lag - 0.055) < 0.15 * 0.055, found["motor_time_constant_s"]
+        # The truth's rotors are the model's: from SCALED_IMU's specific
+        # force the map's thrust comes out right, and the hover thrust is
+        # the vehicle's THR_HOVER.
+        thrust = found["thrust"]
+        assert abs(thrust["esc_thrust_scale"]["value"] - 1.0) < 0.02, thrust
+        hover = gcs.get("/params/THR_HOVER")["value"]
+        assert abs(found["parameters"]["THR_HOVER"] - hover) < 0.02 * hover, (thrust, hover)
+        # The fit over each axis's own record, and the retune it implies:
+        # the roll gain of pole placement grows with the roll inertia, and
+        # on the truth the gains in force overshoot more than the new ones.
+        assert [f["axis"] for f in found["fits"]] == [0, 1, 2] and all(len(f["time_s"]) > 100 for f in found["fits"])
+        retune = found["retune"]
+        assert retune["parameters_from"] == "vehicle"
+        roll = retune["axes"][0]
+        assert roll["axis"] == "roll" and roll["k_new"][0] > 1.2 * roll["k_now"][0], roll
+        assert roll["predicted_now"]["overshoot_pct"] > roll["predicted_new"]["overshoot_pct"] + 1.0, roll
+        assert abs(roll["predicted_new"]["angle_deg"][-1] - 10.0) < 0.2, "the nose settles at the 10 deg step"
         # The upload: the daemon's own .params text, checked and sent.
         r = gcs.request("POST", "/params/import", found["params_file"])
         assert r.status == 200 and not r.json()["failed"], r

@@ -5,10 +5,12 @@
 //!   gesture;
 //! - [`failsafe`]: RC loss, ground-station heartbeat loss and setpoint loss
 //!   (level, descend, disarm), and the automatic disarms on the ground;
-//! - [`rc`]: RC pulses to sticks.
+//! - [`rc`]: RC pulses to sticks;
+//! - [`motor_test`]: one motor of the disarmed vehicle, for a bounded time.
 
 pub mod arming;
 pub mod failsafe;
+pub mod motor_test;
 pub mod rc;
 
 use crate::control::AttitudeSetpoint;

@@ -45,6 +45,13 @@ pub fn handle(
 ) -> Effect {
     match command {
         cmd::COMPONENT_ARM_DISARM => return arm_disarm(core, now_us, p, from, out),
+        cmd::DO_MOTOR_TEST => match core.motor_test(now_us, p) {
+            Ok(()) => ack(out, command, result::ACCEPTED, from),
+            Err(r) => {
+                ack(out, command, result::DENIED, from);
+                out.push(Outbound::status_text(severity::WARNING, r.text()));
+            }
+        },
         cmd::SET_MESSAGE_INTERVAL => {
             let res = match streams.set_interval(p[0] as u32, p[1]) {
                 Ok(()) => result::ACCEPTED,

@@ -22,6 +22,7 @@ pub enum Outbound {
     AttitudeQuaternion,
     AttitudeTarget,
     ServoOutputRaw,
+    ScaledImu,
     HilActuatorControls,
     ParamValue(ParamId),
     CommandAck {
@@ -207,6 +208,9 @@ impl Writer {
     }
 }
 
+/// One g as SCALED_IMU's milli-g count it (the standard gravity).
+const G_M_S2: f32 = 9.80665;
+
 pub const VERSION: u32 = 0x0001_0000 | 0xFF; // 0.1.0, FIRMWARE_VERSION_TYPE_OFFICIAL
 
 const MODE_CUSTOM: u8 = 1;
@@ -335,6 +339,18 @@ impl Encoder {
                     w.u16(4 + 2 * i, *p);
                 }
                 (m::SERVO_OUTPUT_RAW_DATA::ID, m::SERVO_OUTPUT_RAW_DATA::EXTRA_CRC, 21, 21)
+            }
+            Outbound::ScaledImu => {
+                // mG and mrad/s; FRD, so at rest z reads -1000 mG.
+                let milli = |v: f32, unit: f32| (v / unit * 1000.0).clamp(i16::MIN as f32, i16::MAX as f32) as i16;
+                w.u32(0, boot_ms);
+                for (i, a) in t.accel_frd_m_s2.iter().enumerate() {
+                    w.u16(4 + 2 * i, milli(*a, G_M_S2) as u16);
+                }
+                for (i, r) in t.estimate.rate_frd_rad_s.iter().enumerate() {
+                    w.u16(10 + 2 * i, milli(*r, 1.0) as u16);
+                }
+                (m::SCALED_IMU_DATA::ID, m::SCALED_IMU_DATA::EXTRA_CRC, 22, 24)
             }
             Outbound::HilActuatorControls => {
                 w.u64(0, t.time_us);
@@ -472,7 +488,13 @@ mod tests {
     }
 
     fn telemetry() -> Telemetry {
-        let mut t = Telemetry { time_us: 1_234_000, armed: true, controller: 2, ..Telemetry::default() };
+        let mut t = Telemetry {
+            time_us: 1_234_000,
+            armed: true,
+            controller: 2,
+            accel_frd_m_s2: [0.0, 0.0, -G_M_S2],
+            ..Telemetry::default()
+        };
         t.estimate.euler = common::frame::Euler { roll_rad: 0.1, pitch_rad: -0.2, yaw_rad: 0.3 };
         t.estimate.rate_frd_rad_s = [0.01, 0.02, 0.03];
         t.outputs.esc_pulse_us = [1100, 1200, 1300, 1400];
@@ -495,6 +517,7 @@ mod tests {
             Outbound::AttitudeQuaternion,
             Outbound::AttitudeTarget,
             Outbound::ServoOutputRaw,
+            Outbound::ScaledImu,
             Outbound::ParamValue(param::PP_OMEGA_N),
             Outbound::ParamValue(param::CTRL_TYPE),
             Outbound::CommandAck { command: 400, result: 0, target_system: 255, target_component: 190 },
@@ -531,6 +554,8 @@ mod tests {
                         assert_eq!(a.yawspeed, 0.03);
                     }
                     m::MavMessage::SERVO_OUTPUT_RAW(s) => assert_eq!((s.servo1_raw, s.servo4_raw), (1100, 1400)),
+                    // Hovering: the specific force is one g up, -1000 mG on FRD's z.
+                    m::MavMessage::SCALED_IMU(i) => assert_eq!((i.xacc, i.zacc, i.zgyro), (0, -1000, 30)),
                     m::MavMessage::ATTITUDE_TARGET(a) => assert_eq!(a.thrust, 0.4),
                     m::MavMessage::PARAM_VALUE(p) => {
                         let name = p.param_id.to_str().unwrap();

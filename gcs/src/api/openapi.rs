@@ -336,14 +336,27 @@ pub fn spec() -> Value {
     take["responses"]["503"] = error("no vehicle connected");
     let estimate = json!({ "type": "object", "required": ["value", "low", "high"], "properties": {
         "value": {"type": "number"}, "low": {"type": "number"}, "high": {"type": "number"} } });
+    let nums = json!({"type": "array", "items": {"type": "number"}});
+    let predicted = json!({"type": "object", "properties": {"rise_time_s": {"type": ["number", "null"]},
+        "overshoot_pct": {"type": "number"}, "settling_time_s": {"type": ["number", "null"]}, "angle_deg": nums}});
     let identified = json!({ "type": "object", "required": ["axes", "parameters", "params_file"], "properties": {
         "axes": {"type": "array", "items": {"type": "object", "properties": {
             "axis": {"type": "integer", "description": "0 roll, 1 pitch, 2 yaw"}, "input_gain": estimate,
             "inertia_kg_m2": estimate, "motor_time_constant_s": estimate, "delay_s": {"type": "number"},
             "residual": {"type": "number"}, "samples": {"type": "integer", "minimum": 0}}}},
         "motor_time_constant_s": estimate,
+        "fits": {"type": "array", "description": "per axis, the filtered angular acceleration measured and the model's",
+            "items": {"type": "object", "properties": {"axis": {"type": "integer"},
+            "time_s": nums, "measured_rad_s2": nums, "model_rad_s2": nums}}},
+        "thrust": {"type": ["object", "null"], "description": "from the accelerometer: the thrust over the ESC map's, the hover thrust",
+            "properties": {"esc_thrust_scale": estimate, "hover_thrust": estimate, "samples": {"type": "integer"}}},
+        "retune": {"type": "object", "description": "the gains the vehicle designs on its parameters now and with the identified model, each with its 10 deg step predicted on the identified model",
+            "properties": {"parameters_from": {"type": "string", "enum": ["vehicle", "defaults"]},
+            "step_deg": {"type": "number"}, "sample_time_s": {"type": "number"},
+            "axes": {"type": "array", "items": {"type": "object", "properties": {"axis": {"type": "string"},
+            "k_now": nums, "k_new": nums, "predicted_now": predicted, "predicted_new": predicted}}}}},
         "parameters": {"type": "object", "additionalProperties": {"type": "number"},
-            "description": "MDL_IXX, MDL_IYY, MDL_IZZ, MDL_TAU_M"},
+            "description": "MDL_IXX, MDL_IYY, MDL_IZZ, MDL_TAU_M, and THR_HOVER with the accelerometer"},
         "params_file": {"type": "string", "description": "the parameters as a .params text for POST /api/v1/params/import"},
         "method": {"type": "string"}, "records": {"type": "array", "items": {"type": "string"}} } });
     let mut identify = with_body(

@@ -1,5 +1,6 @@
 //! Flight records: start, cancel, list, get (metadata or a file: .csv,
-//! .json, .tlog, .rrd), delete.
+//! .json, .tlog, .rrd), delete, and the vehicle's model identified from
+//! them with the retune it implies.
 
 use super::{ApiError, ApiResult, AppState, body};
 use crate::records::RecordRequest;
@@ -8,6 +9,7 @@ use axum::body::{Body, Bytes};
 use axum::extract::{Path, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use common::param::ParamSet;
 use serde_json::{Value, json};
 
 pub async fn start(State(st): State<AppState>, raw: Bytes) -> ApiResult<(StatusCode, Json<Value>)> {
@@ -96,14 +98,53 @@ pub async fn identify(State(st): State<AppState>, Path(id): Path<String>, raw: B
             .map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, format!("record '{rec}': {e}")))?;
         records.push(rows);
     }
-    let found = tokio::task::spawn_blocking(move || common::identify::identified(&af, &records))
-        .await
-        .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("identification: {e}")))?
-        .map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e))?;
+    // The parameters in force: the vehicle's as the station holds them,
+    // over the airframe's defaults.
+    let mut now = ParamSet::for_airframe(&af)
+        .map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("the airframe's model: {e}")))?;
+    let cached = st.hub.store.vehicle().await.params.iter().map(|(n, e)| (n.clone(), e.value)).collect::<Vec<_>>();
+    let from_vehicle = !cached.is_empty();
+    for (name, value) in cached {
+        if let Some(id) = common::param::find(&name) {
+            let _ = now.set(id, value);
+        }
+    }
+    let dt = af.sample_time_s;
+    let (found, retune) = tokio::task::spawn_blocking(move || {
+        let found = common::identify::identified(&af, &records)?;
+        let mut new = now.clone();
+        for (name, value) in &found.parameters {
+            let id = common::param::find(name).ok_or_else(|| format!("no parameter {name}"))?;
+            new.set(id, *value as f32).map_err(|e| format!("{name} = {value}: {e}"))?;
+        }
+        let retune = fc::retune::retune(&now, &new, dt)?;
+        Ok::<_, String>((found, retune))
+    })
+    .await
+    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("identification: {e}")))?
+    .map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, e))?;
     let mut v = json!(found);
     v["records"] = json!(std::iter::once(&id).chain(&req.with).collect::<Vec<_>>());
     v["airframe"] = json!(name);
+    v["retune"] = json!({
+        "parameters_from": if from_vehicle { "vehicle" } else { "defaults" },
+        "step_deg": fc::retune::PREDICTED_STEP_RAD.to_degrees(),
+        "sample_time_s": dt,
+        "axes": retune.iter().map(|a| json!({
+            "axis": a.axis.name(), "k_now": a.k_now, "k_new": a.k_new,
+            "predicted_now": prediction(&a.predicted_now), "predicted_new": prediction(&a.predicted_new),
+        })).collect::<Vec<_>>(),
+    });
     Ok(Json(v))
+}
+
+/// A predicted step as the dashboard plots it (degrees at its interface).
+fn prediction(p: &fc::retune::Prediction) -> Value {
+    json!({
+        "rise_time_s": p.metrics.rise_time_s, "overshoot_pct": p.metrics.overshoot_pct,
+        "settling_time_s": p.metrics.settling_time_s,
+        "angle_deg": p.angle_rad.iter().map(|a| a.to_degrees()).collect::<Vec<_>>(),
+    })
 }
 
 pub async fn delete(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Json<Value>> {
