@@ -32,6 +32,7 @@ pub mod frame;
 #[cfg(feature = "std")]
 pub mod identify;
 pub mod matrix;
+pub mod metadata;
 #[cfg(feature = "std")]
 pub mod metrics;
 pub mod mixer;
@@ -41,3 +42,5 @@ pub mod real;
 pub mod record;
 pub mod rng;
 pub mod signing;
+#[cfg(feature = "std")]
+pub mod thrust_stand;

@@ -13,13 +13,14 @@ use crate::link::commands::{self, Sender};
 use crate::link::dedupe::RecentCommands;
 use crate::link::dialect;
 use crate::link::framer::{Decoder, Frame, MAX_FRAME_LEN, RxStats};
+use crate::link::ftp::Ftp;
 use crate::link::inbound::{Inbound, Target, decode};
 use crate::link::outbound::{Context, Encoder, LoopStats, Outbound, severity};
-use crate::link::outbox::Outbox;
+use crate::link::outbox::{OUTBOX_LEN, Outbox};
 use crate::link::params::ParamService;
+use crate::link::ping;
 use crate::link::signing::{LinkSigning, Setup};
 use crate::link::telemetry::Streams;
-use crate::link::{ftp, ping};
 use crate::mixer::Outputs;
 use common::airframe::Airframe;
 use common::frame::Quat;
@@ -42,11 +43,14 @@ pub struct VehicleConfig {
     pub params_per_step: usize,
     /// Hardware in the loop: sensors come as HIL_SENSOR, outputs go as HIL_ACTUATOR_CONTROLS.
     pub hil: bool,
+    /// An FTP burst's pace: one packet (263 bytes on the wire) per this
+    /// long, within what the link carries beside telemetry.
+    pub ftp_burst_interval_us: u64,
 }
 
 impl Default for VehicleConfig {
     fn default() -> Self {
-        Self { system_id: 1, component_id: 1, params_per_step: 10, hil: false }
+        Self { system_id: 1, component_id: 1, params_per_step: 10, hil: false, ftp_burst_interval_us: 10_000 }
     }
 }
 
@@ -112,6 +116,7 @@ pub struct Vehicle {
     signing: LinkSigning,
     /// Commands and parameter writes seen lately (network duplicates dropped).
     recent: RecentCommands,
+    ftp: Ftp,
 }
 
 /// Check `value` for `id` against the parameter set and the armed state,
@@ -153,6 +158,7 @@ impl Vehicle {
             scheduled_report: (None, 0),
             signing: LinkSigning::default(),
             recent: RecentCommands::default(),
+            ftp: Ftp::default(),
         }
     }
 
@@ -334,11 +340,9 @@ impl Vehicle {
             Inbound::MissionRequestList { target, mission_type } if self.for_me(&target) => {
                 self.outbox.push(Outbound::MissionCount { target_system: sys, target_component: comp, mission_type });
             }
-            Inbound::FileTransfer { target, seq, session, opcode }
-                if target.system == 0 || target.system == self.cfg.system_id =>
-            {
-                if let Some(answer) = ftp::answer(seq, session, opcode, sys, comp) {
-                    self.outbox.push(answer);
+            Inbound::FileTransfer { target, request } if self.for_me(&target) => {
+                if let Some(reply) = self.ftp.request(now_us, (sys, comp), &request) {
+                    self.outbox.push(Outbound::Ftp(reply));
                 }
             }
             Inbound::HilSensor { time_usec, accel_frd_m_s2, gyro_frd_rad_s } if self.cfg.hil => {
@@ -415,6 +419,12 @@ impl Vehicle {
             self.outbox.push(Outbound::HilActuatorControls);
         }
         self.param_service.pump(self.cfg.params_per_step, &mut self.outbox);
+        // A burst takes only room telemetry leaves (the queue drops when full).
+        if self.outbox.free() > OUTBOX_LEN / 4
+            && let Some(reply) = self.ftp.pump(input.time_us, self.cfg.ftp_burst_interval_us)
+        {
+            self.outbox.push(Outbound::Ftp(reply));
+        }
         out
     }
 

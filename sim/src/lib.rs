@@ -25,6 +25,7 @@ pub mod fly_tilt;
 pub mod hil_plant;
 pub mod ideal;
 pub mod identify;
+pub mod metadata;
 pub mod mpc;
 pub mod reproduce;
 pub mod run;

@@ -193,3 +193,64 @@ fn the_cli_identifies_records_and_writes_a_params_file() {
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("chirp-roll"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A thrust stand's table of rotors unlike the model's (weaker, more drag,
+/// another thrust coefficient), read with noise: the CLI fits the ESC
+/// curve, d/b, b and d back within their intervals, and writes an airframe
+/// and model parameters the tools and the vehicle accept.
+#[test]
+fn a_thrust_stand_table_gives_the_esc_curve_and_the_rotor_coefficients() {
+    let dir = std::env::temp_dir().join(format!("vetor-stand-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let nominal = Airframe::quad_plus();
+    let (scale, b, d) = (0.93, nominal.thrust_coeff_n_s2_rad2 * 1.1, nominal.thrust_coeff_n_s2_rad2 * 1.1 * 0.025);
+    let mut rng = common::rng::Rng::new(7);
+    let mut table = String::from("pulse_us,thrust_n,torque_n_m,speed_rad_s\n1000,0,0,0\n");
+    for p in (1050..=2000).step_by(50) {
+        let t = scale * nominal.esc.thrust_n((p - 1000) as f64);
+        let w = (t / b).sqrt();
+        // A load cell's noise, 0.02 N and 0.0005 N m; the rotor turns CCW.
+        let (tn, qn) = (t + 0.02 * rng.gaussian(), -(d * w * w) + 0.0005 * rng.gaussian());
+        table += &format!("{p},{tn:.4},{qn:.5},{w:.2}\n");
+    }
+    let csv = dir.join("stand.csv");
+    std::fs::write(&csv, &table).unwrap();
+    let (toml, params) = (dir.join("rotors.toml"), dir.join("rotors.params"));
+    let fc_sitl = env!("CARGO_BIN_EXE_fc-sitl");
+    let out = std::process::Command::new(fc_sitl)
+        .args(["identify", "--json", "--thrust-stand"])
+        .arg(&csv)
+        .arg("--airframe-out")
+        .arg(&toml)
+        .arg("--params-out")
+        .arg(&params)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    println!("{v}");
+    let within = |key: &str, want: f64| {
+        let e = &v[key];
+        let (val, lo, hi) = (e["value"].as_f64().unwrap(), e["low"].as_f64().unwrap(), e["high"].as_f64().unwrap());
+        assert!(lo <= want && want <= hi, "{key}: {e} misses {want}");
+        assert!((val - want).abs() < 0.03 * want.abs(), "{key}: {val} vs {want}");
+    };
+    within("esc_a2_n", scale * nominal.esc.a2);
+    within("esc_a1_n", scale * nominal.esc.a1);
+    within("yaw_per_thrust_m", 0.025);
+    within("thrust_coeff_n_s2_rad2", b);
+    within("drag_coeff_n_m_s2_rad2", d);
+    // The airframe the tools fly, with the weaker rotors' full thrust.
+    let fitted = Airframe::load(toml.to_str().unwrap()).unwrap();
+    let max = scale * nominal.esc.thrust_n(1000.0);
+    assert!((fitted.rotor_thrust_max_n - max).abs() < 0.01 * max, "{fitted:?}");
+    // The model parameters, each a value the vehicle takes.
+    let text = std::fs::read_to_string(&params).unwrap();
+    let kd: f64 = text.lines().find(|l| l.contains("MDL_KD")).unwrap().split('\t').nth(3).unwrap().parse().unwrap();
+    assert!((kd - d).abs() < 0.03 * d, "{text}");
+    // A table with a column the stand cannot have is refused, saying which.
+    std::fs::write(&csv, "pulse_us,thrust_n,torque_n_m,rpm\n").unwrap();
+    let out = std::process::Command::new(fc_sitl).args(["identify", "--thrust-stand"]).arg(&csv).output().unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("unknown column 'rpm'"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -148,3 +148,49 @@ def test_reproduce_flies_the_last_layer_of_realism_on_the_firmware(tmp_path):
     assert abs(firmware["overshoot_pct"] - full["overshoot_pct"]) <= 6.0, (firmware, full)
     assert firmware["overshoot_pct"] > layers[0]["metrics"]["overshoot_pct"], layers
     assert abs(firmware["steady_state_error_deg"]) < 1.0, firmware
+
+
+def test_the_firmware_is_identified_through_gcs_and_flies_the_uploaded_model(tmp_path, start_gcs):
+    """The identify-and-upload loop of test_identify.py, on the firmware:
+    the plant's inertias and motor lag are not the model the firmware was
+    built on; three chirp records through gcs identify them, the model goes
+    up as parameters, and the firmware's own redesign on it overshoots less."""
+    from fil import Fil
+    from test_identify import TRUTH, chirp
+    truth = tmp_path / "truth.toml"
+    truth.write_text('base = "quad-plus"\n' + "".join(f"{k} = {v}\n" for k, v in TRUTH.items()))
+    f = Fil(fc_qemu_path(), fc_sitl_path(), str(tmp_path / "fil"), plant_args=["--plant-airframe", str(truth)]).start()
+    try:
+        gcs = start_gcs(link=f"udp:127.0.0.1:{f.udp_port}", wait_vehicle=False)
+        gcs.wait_until("the firmware's parameters through gcs",
+                       lambda: (lambda p: p["count"] and p["received"] == p["count"])(gcs.get("/vehicle")["params"]), 30)
+        take_off(gcs)
+        wait_vehicle_time(gcs, 1.0)
+        step = {"samples": 300, "period_s": 0.01, "step": {"axis": "roll", "deg": 10}}
+        before = take_record(gcs, step)["metrics"]
+        ids = [take_record(gcs, {"samples": 1000, "period_s": 0.01, "excitation": chirp(a)})["id"]
+               for a in ("roll", "pitch", "yaw")]
+        r = gcs.request("POST", f"/records/{ids[0]}/identify", {"with": ids[1:]}, timeout=120)
+        assert r.status == 200, r
+        found = r.json()
+        print(found["axes"], found["motor_time_constant_s"], found["thrust"])
+        for a, key in zip(found["axes"], ("inertia_xx_kg_m2", "inertia_yy_kg_m2", "inertia_zz_kg_m2")):
+            got, want = a["inertia_kg_m2"]["value"], TRUTH[key]
+            assert abs(got - want) < 0.05 * want, (key, got, want)
+        assert abs(found["motor_time_constant_s"]["value"] - 0.055) < 0.15 * 0.055, found["motor_time_constant_s"]
+        r = gcs.request("POST", "/params/import", found["params_file"])
+        assert r.status == 200 and not r.json()["failed"], r
+        wait_vehicle_time(gcs, 1.0)
+        after = take_record(gcs, step)["metrics"]
+        print("roll step before", before, "after", after)
+        # 30 % more roll inertia than designed for: the gains in force
+        # overshoot; redesigned on board on the identified model, less.
+        predicted = found["retune"]["axes"][0]
+        assert predicted["predicted_now"]["overshoot_pct"] > predicted["predicted_new"]["overshoot_pct"] + 1.0
+        assert after["overshoot_pct"] < before["overshoot_pct"] - 1.0, (before, after)
+        r = gcs.request("POST", "/kill")
+        assert r.status == 200, r
+    finally:
+        state = f.state()
+        f.stop()
+        print(f"firmware in the loop was {state} at teardown:\n{f.log_tail()}")

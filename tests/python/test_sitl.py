@@ -270,6 +270,29 @@ def test_request_message_148_is_accepted_and_sends_autopilot_version(mav):
     mav.wait("AUTOPILOT_VERSION", since=mark)
 
 
+def test_a_motor_test_from_pymavlink_drives_one_esc_for_its_time_and_is_refused_armed(mav):
+    """MAV_CMD_DO_MOTOR_TEST as QGroundControl's motor test sends it: motor
+    2 at 20 % for 1 s. SERVO_OUTPUT_RAW shows that ESC alone at 1200 us, on
+    the vehicle's clock for 1 s, then all at rest; armed, it is refused."""
+    mark = mav.mark()
+    ack = mav.command(mavlink.MAV_CMD_DO_MOTOR_TEST, 2, mavlink.MOTOR_TEST_THROTTLE_PERCENT, 20, 1.0, 0, 0)
+    assert ack.result == ACCEPTED
+    mav.pump(1.6)
+    outs = [(s.time_usec, (s.servo1_raw, s.servo2_raw, s.servo3_raw, s.servo4_raw))
+            for s in mav.messages("SERVO_OUTPUT_RAW", since=mark)]
+    driven = [t for t, p in outs if p == (1000, 1200, 1000, 1000)]
+    assert driven, outs
+    assert all(p in ((1000, 1200, 1000, 1000), (1000, 1000, 1000, 1000)) for _, p in outs), outs
+    span_s = (driven[-1] - driven[0]) / 1e6
+    assert 0.8 <= span_s <= 1.0, f"ESC 2 driven for {span_s} s of the vehicle's clock"
+    assert outs[-1][1] == (1000, 1000, 1000, 1000), "at rest after its time"
+    mav.arm()
+    mark = mav.mark()
+    ack = mav.command(mavlink.MAV_CMD_DO_MOTOR_TEST, 1, mavlink.MOTOR_TEST_THROTTLE_PERCENT, 10, 1.0, 0, 0)
+    assert ack.result == mavlink.MAV_RESULT_DENIED
+    mav.wait("STATUSTEXT", lambda t: "refused: armed" in t.text, since=mark)
+
+
 # --- flight -----------------------------------------------------------------
 
 def test_positive_roll_setpoint_of_10_deg_is_reached_within_1_s_and_held_within_1_deg(mav):

@@ -89,6 +89,8 @@ fn requested(id: u32, param2: f32) -> Option<Outbound> {
     match id {
         dialect::AUTOPILOT_VERSION => Some(Outbound::AutopilotVersion),
         dialect::PROTOCOL_VERSION => Some(Outbound::ProtocolVersion),
+        dialect::COMPONENT_METADATA => Some(Outbound::ComponentMetadata),
+        dialect::COMPONENT_INFORMATION => Some(Outbound::ComponentInformation),
         dialect::PARAM_VALUE if param2 >= 0.0 && (param2 as usize) < PARAMS.len() => {
             Some(Outbound::ParamValue(ParamId(param2 as usize)))
         }

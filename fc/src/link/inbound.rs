@@ -60,9 +60,7 @@ pub enum Inbound {
     },
     FileTransfer {
         target: Target,
-        seq: u16,
-        session: u8,
-        opcode: u8,
+        request: super::ftp::Request,
     },
     Ping {
         target: Target,
@@ -176,7 +174,17 @@ pub fn decode(frame: &Frame<'_>) -> Inbound {
         }
         m::MISSION_REQUEST_LIST_DATA::ID => Inbound::MissionRequestList { target: r.target(0), mission_type: r.u8(2) },
         m::FILE_TRANSFER_PROTOCOL_DATA::ID => {
-            Inbound::FileTransfer { target: r.target(1), seq: r.u16(3), session: r.u8(5), opcode: r.u8(6) }
+            // The payload from byte 3: seq, session, opcode, size, req_opcode,
+            // burst_complete, padding, offset, data.
+            let request = super::ftp::Request {
+                seq: r.u16(3),
+                session: r.u8(5),
+                opcode: r.u8(6),
+                size: r.u8(7),
+                offset: r.u32(11),
+                path: core::array::from_fn(|i| r.u8(15 + i)),
+            };
+            Inbound::FileTransfer { target: r.target(1), request }
         }
         m::PING_DATA::ID => Inbound::Ping { target: r.target(12), time_usec: r.u64(0), seq: r.u32(8) },
         m::TIMESYNC_DATA::ID => Inbound::Timesync { tc1: r.u64(0) as i64, ts1: r.u64(8) as i64 },

@@ -42,13 +42,11 @@ pub enum Outbound {
         target_component: u8,
         mission_type: u8,
     },
-    FtpNak {
-        target_system: u8,
-        target_component: u8,
-        seq: u16,
-        session: u8,
-        req_opcode: u8,
-    },
+    Ftp(super::ftp::Reply),
+    /// COMPONENT_METADATA: where the general metadata file is.
+    ComponentMetadata,
+    /// COMPONENT_INFORMATION, the same for ground stations before COMPONENT_METADATA.
+    ComponentInformation,
     Ping {
         target_system: u8,
         target_component: u8,
@@ -211,7 +209,32 @@ impl Writer {
 /// One g as SCALED_IMU's milli-g count it (the standard gravity).
 const G_M_S2: f32 = 9.80665;
 
-pub const VERSION: u32 = 0x0001_0000 | 0xFF; // 0.1.0, FIRMWARE_VERSION_TYPE_OFFICIAL
+/// AUTOPILOT_VERSION's flight_sw_version: the crate's version as
+/// `major << 24 | minor << 16 | patch << 8`, FIRMWARE_VERSION_TYPE_OFFICIAL.
+pub const VERSION: u32 = {
+    let v = env!("CARGO_PKG_VERSION").as_bytes();
+    let (mut parts, mut part, mut i) = ([0u32; 3], 0, 0);
+    while i < v.len() && part < 3 {
+        match v[i] {
+            b'.' => part += 1,
+            b'0'..=b'9' => parts[part] = parts[part] * 10 + (v[i] - b'0') as u32,
+            _ => break,
+        }
+        i += 1;
+    }
+    parts[0] << 24 | parts[1] << 16 | parts[2] << 8 | 0xFF
+};
+
+/// MAV_PROTOCOL_CAPABILITY bits that are true of this vehicle.
+pub const CAPABILITIES: u64 = {
+    const PARAM_FLOAT: u64 = 0x2;
+    const COMMAND_INT: u64 = 0x8;
+    const FTP: u64 = 0x20;
+    const SET_ATTITUDE_TARGET: u64 = 0x40;
+    const MAVLINK2: u64 = 0x2000;
+    const PARAM_ENCODE_C_CAST: u64 = 0x2_0000;
+    PARAM_FLOAT | COMMAND_INT | FTP | SET_ATTITUDE_TARGET | MAVLINK2 | PARAM_ENCODE_C_CAST
+};
 
 const MODE_CUSTOM: u8 = 1;
 const MODE_HIL: u8 = 32;
@@ -386,8 +409,7 @@ impl Encoder {
                 (m::STATUSTEXT_DATA::ID, m::STATUSTEXT_DATA::EXTRA_CRC, 51, 51)
             }
             Outbound::AutopilotVersion => {
-                // MAVLINK2 | PARAM_ENCODE_C_CAST | SET_ATTITUDE_TARGET | COMMAND_INT
-                w.u64(0, 0x2000 | 0x2_0000 | 0x40 | 0x8);
+                w.u64(0, CAPABILITIES);
                 w.u64(8, 0x5645_544F_5200_0000 | ctx.system_id as u64);
                 w.u32(16, VERSION);
                 w.u16(32, 0x1209); // pid.codes open-source vendor id
@@ -406,16 +428,33 @@ impl Encoder {
                 w.u8(4, mission_type);
                 (m::MISSION_COUNT_DATA::ID, m::MISSION_COUNT_DATA::EXTRA_CRC, 4, 9)
             }
-            Outbound::FtpNak { target_system, target_component, seq, session, req_opcode } => {
-                w.u8(1, target_system);
-                w.u8(2, target_component);
-                w.u16(3, seq.wrapping_add(1));
-                w.u8(5, session);
-                w.u8(6, 129); // Nack
-                w.u8(7, 1); // size: one error byte
-                w.u8(8, req_opcode);
-                w.u8(15, 10); // ERR_FileNotFound: the client falls back at once
+            Outbound::Ftp(r) => {
+                // target_network 0, then the payload from byte 3.
+                w.u8(1, r.to.0);
+                w.u8(2, r.to.1);
+                w.u16(3, r.seq);
+                w.u8(5, r.session);
+                w.u8(6, r.opcode());
+                let mut data = [0u8; super::ftp::DATA_MAX];
+                let n = r.data(&mut data);
+                w.u8(7, n as u8);
+                w.u8(8, r.req_opcode);
+                w.u8(9, r.burst_complete as u8);
+                w.u32(11, r.offset);
+                w.bytes(15, &data[..n]);
                 (m::FILE_TRANSFER_PROTOCOL_DATA::ID, m::FILE_TRANSFER_PROTOCOL_DATA::EXTRA_CRC, 254, 254)
+            }
+            Outbound::ComponentMetadata => {
+                w.u32(0, boot_ms);
+                w.u32(4, super::ftp::FILE_CRCS[0]);
+                w.bytes(8, common::metadata::GENERAL_URI.as_bytes());
+                (m::COMPONENT_METADATA_DATA::ID, m::COMPONENT_METADATA_DATA::EXTRA_CRC, 108, 108)
+            }
+            Outbound::ComponentInformation => {
+                w.u32(0, boot_ms);
+                w.u32(4, super::ftp::FILE_CRCS[0]);
+                w.bytes(12, common::metadata::GENERAL_URI.as_bytes());
+                (m::COMPONENT_INFORMATION_DATA::ID, m::COMPONENT_INFORMATION_DATA::EXTRA_CRC, 212, 212)
             }
             Outbound::Ping { target_system, target_component, time_usec, seq } => {
                 w.u64(0, time_usec);
@@ -524,7 +563,15 @@ mod tests {
             Outbound::status_text(severity::INFO, "hello"),
             Outbound::AutopilotVersion,
             Outbound::MissionCount { target_system: 255, target_component: 0, mission_type: 0 },
-            Outbound::FtpNak { target_system: 255, target_component: 230, seq: 7, session: 3, req_opcode: 4 },
+            Outbound::Ftp(crate::link::ftp::Reply {
+                to: (255, 230),
+                seq: 8,
+                session: 3,
+                req_opcode: 4,
+                burst_complete: false,
+                offset: 0,
+                body: crate::link::ftp::Body::Nak(10),
+            }),
             Outbound::Ping { target_system: 255, target_component: 0, time_usec: 99, seq: 5 },
             Outbound::Timesync { tc1: 5, ts1: 7 },
             Outbound::MessageInterval { message_id: 30, interval_us: 10_000 },
@@ -585,9 +632,20 @@ mod tests {
                         assert_eq!(&f.payload[..9], &[8, 0, 3, 129, 1, 4, 0, 0, 0]);
                         assert_eq!(f.payload[12], 10);
                     }
-                    m::MavMessage::AUTOPILOT_VERSION(a) => assert!(
-                        a.capabilities.contains(m::MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
-                    ),
+                    m::MavMessage::AUTOPILOT_VERSION(a) => {
+                        use m::MavProtocolCapability as C;
+                        for c in [
+                            C::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST,
+                            C::MAV_PROTOCOL_CAPABILITY_MAVLINK2,
+                            C::MAV_PROTOCOL_CAPABILITY_FTP,
+                        ] {
+                            assert!(a.capabilities.contains(c), "{c:?}");
+                        }
+                        // The crate's version, 0.1.0 today.
+                        let v = env!("CARGO_PKG_VERSION");
+                        let sw = a.flight_sw_version;
+                        assert_eq!(format!("{}.{}.{}", sw >> 24, (sw >> 16) & 0xff, (sw >> 8) & 0xff), v);
+                    }
                     _ => {}
                 }
             }
@@ -605,6 +663,22 @@ mod tests {
         match &decode_all(&out[..n])[0].1 {
             m::MavMessage::PROTOCOL_VERSION(p) => assert_eq!(p.version, 200),
             other => panic!("{other:?}"),
+        }
+        // Where the component metadata is: the general file over FTP, its CRC.
+        for msg in [Outbound::ComponentMetadata, Outbound::ComponentInformation] {
+            assert!(Encoder::new(MavlinkVersion::V1).encode(&msg, &ctx, &mut out).is_none());
+            let n = Encoder::new(MavlinkVersion::V2).encode(&msg, &ctx, &mut out).unwrap();
+            match &decode_all(&out[..n])[0].1 {
+                m::MavMessage::COMPONENT_METADATA(c) => {
+                    assert_eq!(c.uri.to_str().unwrap(), "mftp://general.json");
+                    assert_eq!(c.file_crc, crate::link::ftp::FILE_CRCS[0]);
+                }
+                m::MavMessage::COMPONENT_INFORMATION(c) => {
+                    assert_eq!(c.general_metadata_uri.to_str().unwrap(), "mftp://general.json");
+                    assert_eq!(c.general_metadata_file_crc, crate::link::ftp::FILE_CRCS[0]);
+                }
+                other => panic!("{other:?}"),
+            }
         }
     }
 

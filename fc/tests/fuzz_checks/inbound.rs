@@ -164,12 +164,15 @@ fn against_mavlink(version: MavlinkVersion, id: u32, payload: &[u8], got: &Inbou
                 );
             }
         }
-        (m::FILE_TRANSFER_PROTOCOL_DATA::ID, Inbound::FileTransfer { target: t, seq, session, opcode }) => {
+        (m::FILE_TRANSFER_PROTOCOL_DATA::ID, Inbound::FileTransfer { target: t, request: r }) => {
             if let Some(d) = parse::<m::FILE_TRANSFER_PROTOCOL_DATA>(version, payload) {
-                // The FTP header inside the payload: seq u16, session, opcode.
+                // The FTP header inside the payload: seq u16, session, opcode,
+                // size, req_opcode, burst_complete, padding, offset u32, data.
                 let p = &d.payload;
                 assert_eq!(t, target(d.target_system, d.target_component));
-                assert_eq!((seq, session, opcode), (u16::from_le_bytes([p[0], p[1]]), p[2], p[3]));
+                assert_eq!((r.seq, r.session, r.opcode, r.size), (u16::from_le_bytes([p[0], p[1]]), p[2], p[3], p[4]));
+                assert_eq!(r.offset, u32::from_le_bytes([p[8], p[9], p[10], p[11]]));
+                assert_eq!(&r.path[..], &p[12..12 + r.path.len()]);
             }
         }
         (m::PING_DATA::ID, Inbound::Ping { target: t, time_usec, seq }) => {

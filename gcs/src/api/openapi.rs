@@ -89,6 +89,10 @@ fn schemas() -> Value {
         "params": { "type": "object", "properties": { "received": int, "count": {"type": ["integer", "null"], "minimum": 0} } },
         "status_texts": { "type": "array", "description": "the last 10, newest first", "items": { "type": "object", "properties": {
             "time": {"type": "number"}, "severity": {"type": "integer", "minimum": 0, "maximum": 7}, "text": {"type": "string"} } } },
+        "autopilot_version": {"type": ["object", "null"], "description": "the vehicle's AUTOPILOT_VERSION, once it answered", "properties": {
+            "firmware_version": {"type": "string"}, "capabilities": {"type": "array", "items": {"type": "string"},
+            "description": "MAV_PROTOCOL_CAPABILITY names without their prefix"}, "capability_bits": int, "uid": int,
+            "vendor_id": int, "product_id": int } },
         "link": {"type": "string"},
         "other_systems": { "type": "array", "maxItems": 32, "items": other } } });
     let message = json!({ "type": "object", "required": ["name", "id", "system_id", "component_id", "count", "latest"], "properties": {

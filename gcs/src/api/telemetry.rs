@@ -32,6 +32,15 @@ pub async fn vehicle(State(st): State<AppState>) -> Json<Value> {
         .take(10)
         .map(|(t, sev, text)| json!({"time": crate::clock::unix_s(*t), "severity": sev, "text": text}))
         .collect();
+    let version = s.version.as_ref().map(|v| {
+        let sw = v.flight_sw_version;
+        json!({
+            "firmware_version": format!("{}.{}.{}", sw >> 24, (sw >> 16) & 0xff, (sw >> 8) & 0xff),
+            "capabilities": v.capabilities.iter_names()
+                .map(|(n, _)| n.trim_start_matches("MAV_PROTOCOL_CAPABILITY_")).collect::<Vec<_>>(),
+            "capability_bits": v.capabilities.bits(), "uid": v.uid, "vendor_id": v.vendor_id, "product_id": v.product_id,
+        })
+    });
     Json(json!({
         // Connected while heartbeats keep coming (MAVLink's link-loss rule of thumb: 3 s).
         "connected": s.heartbeat.as_ref().is_some_and(|h| h.at.elapsed().as_secs_f64() < 3.0),
@@ -41,6 +50,7 @@ pub async fn vehicle(State(st): State<AppState>) -> Json<Value> {
         "controller": ctrl.and_then(|i| common::param::controller::NAMES.get(i)),
         "params": { "received": s.params.len(), "count": s.param_count },
         "status_texts": texts,
+        "autopilot_version": version,
         "link": st.link.as_str(),
         // Everything else that sent a heartbeat: listed, never the vehicle.
         "other_systems": s.others.iter().map(|(sys, o)| json!({

@@ -184,14 +184,29 @@ pub fn parse_params_file(text: &str) -> Result<Vec<(String, f32)>, Vec<String>> 
     if errors.is_empty() { Ok(out) } else { Err(errors) }
 }
 
-/// Keep the cache complete: request the list, then any index still missing.
+/// Keep the cache complete: request the list, then any index still
+/// missing; and ask once for what the vehicle is (AUTOPILOT_VERSION, again
+/// every 3 s until it comes).
 pub fn spawn_fetcher(hub: Hub) {
     tokio::spawn(async move {
         let mut tick = tokio::time::interval(Duration::from_millis(1000));
         let mut last_list: Option<tokio::time::Instant> = None;
+        let mut last_version: Option<tokio::time::Instant> = None;
         loop {
             tick.tick().await;
             let Some((sys, comp)) = hub.vehicle_id().await else { continue };
+            let Some(known) = hub.store.ask(|st| st.version.is_some()).await else { return };
+            if !known && last_version.is_none_or(|t| t.elapsed() > Duration::from_secs(3)) {
+                hub.send(m::MavMessage::COMMAND_LONG(m::COMMAND_LONG_DATA {
+                    param1: <m::AUTOPILOT_VERSION_DATA as mavlink::MessageData>::ID as f32,
+                    command: m::MavCmd::MAV_CMD_REQUEST_MESSAGE,
+                    target_system: sys,
+                    target_component: comp,
+                    ..Default::default()
+                }))
+                .await;
+                last_version = Some(hub.clock.now());
+            }
             let wall = hub.clock.wall();
             let cache = hub.store.ask(move |st| {
                 let have: std::collections::HashSet<u16> = st.params.values().map(|e| e.index).collect();

@@ -54,6 +54,8 @@ pub struct VehicleState {
     pub params: BTreeMap<String, ParamEntry>,
     pub param_count: Option<u16>,
     pub status_texts: VecDeque<(SystemTime, u8, String)>,
+    /// Its AUTOPILOT_VERSION (capabilities, firmware version), once asked.
+    pub version: Option<m::AUTOPILOT_VERSION_DATA>,
 }
 
 impl VehicleState {
@@ -68,7 +70,8 @@ impl VehicleState {
     /// Take what `f` tells of the vehicle, at `clock`'s time.
     pub fn update(&mut self, f: &Frame, clock: &Clock) {
         // Only these are decoded: every other frame passes untouched.
-        const KEPT: [u32; 3] = [m::HEARTBEAT_DATA::ID, m::PARAM_VALUE_DATA::ID, m::STATUSTEXT_DATA::ID];
+        const KEPT: [u32; 4] =
+            [m::HEARTBEAT_DATA::ID, m::PARAM_VALUE_DATA::ID, m::STATUSTEXT_DATA::ID, m::AUTOPILOT_VERSION_DATA::ID];
         if !KEPT.contains(&f.message_id) {
             return;
         }
@@ -98,6 +101,7 @@ impl VehicleState {
                 let text = s.text.to_str().unwrap_or("").to_string();
                 self.status_texts.push_back((clock.wall(), s.severity as u8, text));
             }
+            m::MavMessage::AUTOPILOT_VERSION(v) if self.is_vehicle(f) => self.version = Some(v.clone()),
             _ => {}
         }
     }

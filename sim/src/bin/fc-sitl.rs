@@ -18,6 +18,7 @@ use sim::design::{self, DesignArgs};
 use sim::fly::{self, FlyArgs};
 use sim::hil_plant::{self, HilPlantArgs};
 use sim::identify::{self, IdentifyArgs};
+use sim::metadata::{self, MetadataArgs};
 use sim::reproduce::{self, ReproduceArgs};
 use sim::run::{self, RunArgs};
 use sim::sweep::{self, SweepArgs};
@@ -47,6 +48,8 @@ enum Command {
     Identify(IdentifyArgs),
     /// The documents' figures as PNG with their metrics and corrections, and a roll step through the layers of realism.
     Reproduce(ReproduceArgs),
+    /// Write the component metadata files the vehicle serves over MAVLink FTP (from the parameter table).
+    Metadata(MetadataArgs),
     /// Print the parameter table.
     Params {
         /// As JSON (the only format).
@@ -66,6 +69,7 @@ fn main() {
         Command::Sweep(args) => sweep::run(args),
         Command::Reproduce(args) => reproduce::run(args),
         Command::Identify(args) => identify::run(args),
+        Command::Metadata(args) => metadata::run(args),
         Command::Params { .. } => Ok(sim::params_json()),
     };
     match result {
