@@ -408,6 +408,8 @@ pub struct Identified {
     /// [`params_file`]'s text.
     pub params_file: String,
     pub method: &'static str,
+    /// What the parameters hold that the estimates do not (a bound met).
+    pub notes: Vec<String>,
 }
 
 /// [`identify`] and what follows from it.
@@ -423,6 +425,7 @@ pub fn identified(af: &Airframe, records: &[Vec<RecordSample>]) -> Result<Identi
         parameters: parameters.iter().map(|(n, v)| (n.to_string(), *v)).collect(),
         params_file: params_file(&parameters)?,
         method: METHOD,
+        notes: rigid_body(axes.map(|a| a.inertia_kg_m2.value)).1.into_iter().collect(),
     })
 }
 
@@ -436,16 +439,34 @@ pub const METHOD: &str = "equation error on the sampled model (exact ZOH of a fi
 /// allocates over the acceleration it makes), the motor lag and, with the
 /// accelerometer, the hover thrust.
 pub fn model_parameters(axes: &[AxisModel; 3], thrust: Option<&ThrustModel>) -> Vec<(&'static str, f64)> {
-    let mut out = vec![
-        ("MDL_IXX", axes[0].inertia_kg_m2.value),
-        ("MDL_IYY", axes[1].inertia_kg_m2.value),
-        ("MDL_IZZ", axes[2].inertia_kg_m2.value),
-        ("MDL_TAU_M", motor_time_constant(axes).value),
-    ];
+    let (i, _) = rigid_body(axes.map(|a| a.inertia_kg_m2.value));
+    let mut out =
+        vec![("MDL_IXX", i[0]), ("MDL_IYY", i[1]), ("MDL_IZZ", i[2]), ("MDL_TAU_M", motor_time_constant(axes).value)];
     if let Some(t) = thrust {
         out.push(("THR_HOVER", t.hover_thrust.value));
     }
     out
+}
+
+/// The closest inertias a rigid body can have: each at most the sum of the
+/// other two. A flat frame's Izz is close to Ixx + Iyy, and the estimate of
+/// Izz (about 2 % high: what the model leaves out on yaw) may pass it; it
+/// is then held just inside the bound, and the note says so.
+pub fn rigid_body(mut i: [f64; 3]) -> ([f64; 3], Option<String>) {
+    const INSIDE: f64 = 1.0 - 1e-4;
+    let names = ["Ixx", "Iyy", "Izz"];
+    for k in 0..3 {
+        let others = i[(k + 1) % 3] + i[(k + 2) % 3];
+        if i[k] > others * INSIDE {
+            let note = format!(
+                "{} {:.6} is past a rigid body's bound (the sum of the other two, {:.6}): held at it",
+                names[k], i[k], others
+            );
+            i[k] = others * INSIDE;
+            return (i, Some(note));
+        }
+    }
+    (i, None)
 }
 
 /// The `.params` text of `parameters`, each value checked as the vehicle
@@ -503,6 +524,11 @@ mod tests {
         assert!((a.motor_time_constant_s.value - tau).abs() < 1e-9 && a.delay_s == dt, "{a:?}");
         assert!((a.inertia_kg_m2.value - 0.29 / g).abs() < 1e-9);
         assert!(a.residual < 1e-6);
+        // Inertias past a rigid body's bound are held at it, and said so.
+        let (i, note) = rigid_body([0.0175, 0.0182, 0.0364]);
+        assert!(i[2] <= i[0] + i[1] && (i[2] - 0.0357).abs() < 1e-5, "{i:?}");
+        assert!(note.unwrap().contains("Izz 0.036400"));
+        assert_eq!(rigid_body([0.02, 0.02, 0.03]), ([0.02, 0.02, 0.03], None));
         // A record that does not move the axis identifies nothing, and says so.
         let e = identify_axis(1, &[], dt, 0.29).unwrap_err();
         assert!(e.contains("chirp-pitch"), "{e}");

@@ -584,7 +584,7 @@ function renderIdentified(r) {
   const t = r.thrust;
   $('identify-thrust').textContent = 'Motor time constant over the axes: ' + f(r.motor_time_constant_s.value * 1e3, 1) + ' ms. ' + (t
     ? 'Thrust over the ESC map\'s: ' + f(t.esc_thrust_scale.value, 3) + ' (' + f(t.esc_thrust_scale.low, 3) + ' … ' + f(t.esc_thrust_scale.high, 3) + '); hover thrust ' + f(t.hover_thrust.value, 4) + '.'
-    : 'No record carries the accelerometer: no thrust model.');
+    : 'No record carries the accelerometer: no thrust model.') + (r.notes && r.notes.length ? ' ' + r.notes.join(' ') + '.' : '');
   $('identify-fits').replaceChildren();
   for (const fit of r.fits) {
     const p = makePlot($('identify-fits'), AXES[fit.axis] + ': angular acceleration, filtered [rad/s²]',

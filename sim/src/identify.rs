@@ -93,6 +93,9 @@ pub fn run(args: &IdentifyArgs) -> Result<String, String> {
         }
         None => text += "thrust: no record carries both the ESC pulses and the accelerometer\n",
     }
+    for note in &found.notes {
+        text += &format!("note: {note}\n");
+    }
     Ok(text)
 }
 

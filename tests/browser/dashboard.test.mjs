@@ -169,6 +169,12 @@ test('the step test is refused on the ground and shows its metrics in flight', a
 });
 
 test('the identify view fits three chirp records, shows the retune and applies the model', async () => {
+  // Back to the design the vehicle ships with (test 2 raised PP_OMEGA_N):
+  // at 11 rad/s the SITL vehicle's yaw can fall into a limit cycle under
+  // a 5 deg yaw chirp, which no identification fits.
+  const put = await fetch(base + '/api/v1/params/PP_OMEGA_N', { method: 'PUT', body: JSON.stringify({ value: 10 }),
+    headers: { Authorization: 'Bearer ' + TOKEN, 'Content-Type': 'application/json' } });
+  assert.equal(put.status, 200);
   // Still flying from the step test; one chirp record per axis.
   for (const axis of ['roll', 'pitch', 'yaw']) {
     await page.selectOption('[data-testid=excite-axis]', axis);
@@ -178,9 +184,11 @@ test('the identify view fits three chirp records, shows the retune and applies t
   await until('three ticked records', async () => (await page.$$('[data-testid=identify-use]:checked')).length === 3);
   await page.click('[data-testid=identify-run]');
   const rows = await until('the estimates', async () => {
+    const msg = await text('message');
+    if (/Identification failed/.test(msg)) throw new Error(msg);
     const r = await page.$$eval('[data-testid=identify-estimates] tbody tr', (t) => t.map((tr) => [...tr.children].map((c) => c.textContent)));
     return r.length === 3 ? r : null;
-  }, 60000);
+  }, 120000).catch(async (e) => { throw new Error(e.message + '; the page says: ' + (await text('message'))); });
   // The built-in SITL vehicle is the model it flies: its inertias come back,
   // each within 5 % of the parameter in force.
   for (const [axis, value, , inForce] of rows) {

@@ -362,7 +362,8 @@ pub fn spec() -> Value {
         "parameters": {"type": "object", "additionalProperties": {"type": "number"},
             "description": "MDL_IXX, MDL_IYY, MDL_IZZ, MDL_TAU_M, and THR_HOVER with the accelerometer"},
         "params_file": {"type": "string", "description": "the parameters as a .params text for POST /api/v1/params/import"},
-        "method": {"type": "string"}, "records": {"type": "array", "items": {"type": "string"}} } });
+        "method": {"type": "string"}, "records": {"type": "array", "items": {"type": "string"}},
+        "notes": {"type": "array", "items": {"type": "string"}, "description": "what the parameters hold that the estimates do not (a rigid body's bound met)"} } });
     let mut identify = with_body(
         op(
             "Identify the vehicle's model (inertias, motor lag, delay, with 95 % intervals) from this record and others",
