@@ -274,6 +274,8 @@ params! {
     MDL_KD: Real32 = 3.8e-7, [1e-10, 1e-4], "N m/(rad/s)^2", "model", "Rotor drag coefficient d (assumed 3.8e-7): the yaw torque per thrust, d/b, in the mixer.";
     MDL_JR: Real32 = 1.0e-4, [0.0, 1e-2], "kg m^2", "model", "Rotor inertia (assumed 1.0e-4): the time-varying LQR's gyroscopic terms.";
     MDL_TAU_M: Real32 = 0.03, [0.001, 0.5], "s", "model", "Motor time constant (assumed 0.03): the robust LQR's motor model.";
+    RC_MAP_KILL: Int32 = 0.0, [0.0, 6.0], "", "rc", "RC channel of the kill switch (0: none). Upper position, above 75 % of the RC range: the vehicle disarms at once, in flight too, and arming is refused while it stays there.";
+    RC_MAP_CTRL: Int32 = 0.0, [0.0, 6.0], "", "rc", "RC channel of the controller switch (0: none). Low third: pole placement; middle: LQR; high: robust LQR. Takes effect only while disarmed.";
 }
 
 /// Whether a parameter is locked while armed: what decides how the vehicle
@@ -293,9 +295,17 @@ pub const RC_MIN_TRAVEL_US: f32 = 100.0;
 
 /// Checks across parameters that a range per parameter cannot express.
 pub fn check_consistency(ps: &ParamSet) -> Result<(), ParamError> {
-    let map = [ps.i32(RC_MAP_ROLL), ps.i32(RC_MAP_PITCH), ps.i32(RC_MAP_THR), ps.i32(RC_MAP_YAW)];
-    for i in 0..4 {
-        if map[i + 1..].contains(&map[i]) {
+    // The switches (0: none) on channels of their own too.
+    let map = [
+        ps.i32(RC_MAP_ROLL),
+        ps.i32(RC_MAP_PITCH),
+        ps.i32(RC_MAP_THR),
+        ps.i32(RC_MAP_YAW),
+        ps.i32(RC_MAP_KILL),
+        ps.i32(RC_MAP_CTRL),
+    ];
+    for i in 0..map.len() {
+        if map[i] != 0 && map[i + 1..].contains(&map[i]) {
             return Err(ParamError::Inconsistent("two RC functions on one channel"));
         }
     }
@@ -579,6 +589,8 @@ mod tests {
         "MDL_KD",
         "MDL_JR",
         "MDL_TAU_M",
+        "RC_MAP_KILL",
+        "RC_MAP_CTRL",
     ];
 
     #[test]

@@ -151,6 +151,11 @@ impl FlightCore {
         Ok(())
     }
 
+    /// The RC controller switch's position (0 low, 1 middle, 2 high), once read.
+    pub fn controller_switch(&self) -> Option<u8> {
+        self.commander.controller_switch()
+    }
+
     /// MAV_CMD_DO_MOTOR_TEST's parameters: start (or, at zero throttle,
     /// stop) a test of one motor; see [`crate::commander::motor_test`].
     pub fn motor_test(&mut self, now_us: u64, p: [f32; 7]) -> Result<(), MotorTestRefusal> {

@@ -35,6 +35,10 @@ pub struct Tuning {
     pub disarm_preflight_s: f32,
     pub disarm_land_s: f32,
     pub rc_map: [usize; 4],
+    /// The kill switch's channel (RC_MAP_KILL), 0-based.
+    pub kill_channel: Option<usize>,
+    /// The controller switch's channel (RC_MAP_CTRL), 0-based.
+    pub controller_channel: Option<usize>,
     pub rc: RcCalibration,
     pub est_kp: f32,
     pub est_kp_ground: f32,
@@ -45,6 +49,7 @@ pub struct Tuning {
 impl Tuning {
     pub fn from_params(ps: &ParamSet) -> Self {
         let ch = |id| (ps.i32(id).clamp(1, 6) - 1) as usize;
+        let switch = |id| (ps.i32(id) > 0).then(|| ch(id));
         Self {
             angle_max_rad: ps.f32(p::ATT_ANG_MAX) * DEG,
             rate_max_rad_s: ps.f32(p::ATT_RATE_MAX) * DEG,
@@ -60,6 +65,8 @@ impl Tuning {
             disarm_preflight_s: ps.f32(p::COM_DISARM_PRFLT),
             disarm_land_s: ps.f32(p::COM_DISARM_LAND),
             rc_map: [ch(p::RC_MAP_ROLL), ch(p::RC_MAP_PITCH), ch(p::RC_MAP_THR), ch(p::RC_MAP_YAW)],
+            kill_channel: switch(p::RC_MAP_KILL),
+            controller_channel: switch(p::RC_MAP_CTRL),
             rc: RcCalibration {
                 min_us: ps.f32(p::RC_MIN_US),
                 max_us: ps.f32(p::RC_MAX_US),

@@ -24,7 +24,7 @@ use crate::link::telemetry::Streams;
 use crate::mixer::Outputs;
 use common::airframe::Airframe;
 use common::frame::Quat;
-use common::param::{ParamError, ParamId, ParamSet, locked_while_armed};
+use common::param::{CTRL_TYPE, ParamError, ParamId, ParamSet, controller, locked_while_armed};
 use common::signing::{self, SigningKey};
 use mavlink::MavlinkVersion;
 
@@ -117,6 +117,8 @@ pub struct Vehicle {
     /// Commands and parameter writes seen lately (network duplicates dropped).
     recent: RecentCommands,
     ftp: Ftp,
+    /// The controller switch's position last acted on.
+    controller_switch: Option<u8>,
 }
 
 /// Check `value` for `id` against the parameter set and the armed state,
@@ -159,6 +161,7 @@ impl Vehicle {
             signing: LinkSigning::default(),
             recent: RecentCommands::default(),
             ftp: Ftp::default(),
+            controller_switch: None,
         }
     }
 
@@ -370,6 +373,30 @@ impl Vehicle {
         Ok(())
     }
 
+    /// RC_MAP_CTRL: a new position of the controller switch sets CTRL_TYPE
+    /// as a PARAM_SET would (checked, stored, echoed), only while disarmed;
+    /// moved in flight, it takes effect at the disarm.
+    fn follow_controller_switch(&mut self) {
+        const BY_POSITION: [i32; 3] = [controller::POLE_PLACEMENT, controller::LQR, controller::ROBUST_LQR];
+        let Some(pos) = self.core.controller_switch() else { return };
+        if self.core.armed() || self.controller_switch == Some(pos) {
+            return;
+        }
+        self.controller_switch = Some(pos);
+        let want = BY_POSITION[pos as usize];
+        if self.params.i32(CTRL_TYPE) == want {
+            return;
+        }
+        match self.set_param(CTRL_TYPE, want as f32) {
+            Ok(()) => {
+                self.outbox.push(Outbound::ParamValue(CTRL_TYPE));
+                let name = controller::NAMES[want as usize];
+                self.outbox.status(severity::INFO, format_args!("Controller switch: {name}"));
+            }
+            Err(e) => self.outbox.status(severity::WARNING, format_args!("Controller switch refused: {e}")),
+        }
+    }
+
     /// Queue a message of the board's own (a boot warning, say).
     pub fn notify(&mut self, msg: Outbound) {
         self.outbox.push(msg);
@@ -403,6 +430,7 @@ impl Vehicle {
         self.signing.tick(input.time_us);
         let out = self.core.step(input);
         self.flush_events();
+        self.follow_controller_switch();
         // The scheduled LQR's active set as NAMED_VALUE_INT SCHED_SET
         // (1-based, Table 1's numbering): at every change and once a second.
         let set = self.core.telemetry().scheduled_set;

@@ -423,3 +423,66 @@ fn a_motor_test_spins_one_rotor_for_its_time_and_never_while_armed() {
     assert_eq!(b.acks(m::MavCmd::MAV_CMD_DO_MOTOR_TEST).last(), Some(&m::MavResult::MAV_RESULT_DENIED));
     assert!(b.texts().iter().any(|t| t.contains("refused: armed")));
 }
+
+fn rc6(throttle: u16, yaw: u16, ch5: u16, ch6: u16) -> m::MavMessage {
+    match rc(1500, 1500, throttle, yaw) {
+        m::MavMessage::RC_CHANNELS_OVERRIDE(mut d) => {
+            (d.chan5_raw, d.chan6_raw) = (ch5, ch6);
+            m::MavMessage::RC_CHANNELS_OVERRIDE(d)
+        }
+        _ => unreachable!(),
+    }
+}
+
+/// RC_MAP_KILL on channel 5: up in flight, the vehicle disarms at once and
+/// falls (the rotors stop); while it stays up the stick gesture does not
+/// arm; down again, it does. RC_MAP_CTRL on channel 6: its thirds pick
+/// pole placement, LQR, robust LQR, only while disarmed.
+#[test]
+fn the_kill_switch_stops_the_rotors_in_flight_and_the_controller_switch_waits_for_the_ground() {
+    let mut b = Bench::new(false);
+    b.run(150, heartbeats);
+    param_set(&mut b, "RC_MAP_KILL", 5.0);
+    param_set(&mut b, "RC_MAP_CTRL", 6.0);
+    let ctrl = |b: &Bench| b.sim.vehicle.params().i32(param::CTRL_TYPE);
+    // Disarmed: the switch's high third sets the robust LQR at once.
+    b.run(5, |b| b.send(&rc6(1000, 1500, 1000, 1900)));
+    assert_eq!(ctrl(&b), param::controller::ROBUST_LQR);
+    assert_eq!(b.last_param("CTRL_TYPE"), Some(param::controller::ROBUST_LQR as f32), "echoed as PARAM_VALUE");
+    b.run(5, |b| b.send(&rc6(1000, 1500, 1000, 1500)));
+    assert_eq!(ctrl(&b), param::controller::LQR);
+    // Kill up: the gesture does not arm, and says why; down, it arms.
+    b.run(150, |b| b.send(&rc6(1000, 2000, 1950, 1500)));
+    assert!(!armed(&b));
+    assert!(b.texts().iter().any(|t| t == "Arming denied: kill switch on"), "{:?}", b.texts());
+    b.run(20, |b| b.send(&rc6(1000, 1500, 1000, 1500)));
+    run_until(&mut b, 200, |b| b.send(&rc6(1000, 2000, 1000, 1500)), armed).expect("the gesture arms");
+    b.run(150, |b| b.send(&rc6(1600, 1500, 1000, 1500)));
+    assert!(altitude_m(&b) > 0.5, "climbed: {}", altitude_m(&b));
+    // The controller switch moved in flight: nothing changes until the disarm.
+    b.run(20, |b| b.send(&rc6(1600, 1500, 1000, 1100)));
+    assert_eq!(ctrl(&b), param::controller::LQR);
+    // Kill: disarmed in the same sample, the rotors run down, and it is in
+    // free fall: its downward speed grows at nearly g.
+    let v_down = |b: &Bench| b.sim.plant.state().velocity_ned_m_s[2];
+    let before = v_down(&b);
+    b.run(1, |b| b.send(&rc6(1600, 1500, 1950, 1100)));
+    assert!(!armed(&b), "{:?}", b.texts());
+    assert!(b.texts().iter().any(|t| t == "Disarmed: kill switch"), "{:?}", b.texts());
+    b.run(50, |b| b.send(&rc6(1000, 1500, 1950, 1100)));
+    assert!(rotor_speeds(&b).iter().all(|w| *w < 50.0), "{:?}", rotor_speeds(&b));
+    let gained = v_down(&b) - before;
+    assert!(gained > 0.8 * 9.81 * 0.51, "falling: {gained} m/s gained downward in 0.51 s");
+    // Disarmed now: the controller switch's low third takes effect.
+    assert_eq!(ctrl(&b), param::controller::POLE_PLACEMENT);
+    // A switch on a stick's channel is refused.
+    b.send(&m::MavMessage::PARAM_SET(m::PARAM_SET_DATA {
+        param_value: 3.0,
+        target_system: 1,
+        target_component: 1,
+        param_id: "RC_MAP_KILL".into(),
+        param_type: m::MavParamType::MAV_PARAM_TYPE_INT32,
+    }));
+    b.run(2, |_| {});
+    assert_eq!(b.sim.vehicle.params().i32(param::RC_MAP_KILL), 5);
+}

@@ -11,6 +11,7 @@ pub enum ArmRefusal {
     ThrottleHigh,
     NoLink,
     InFailsafe,
+    KillSwitch,
     AlreadyArmed,
 }
 
@@ -23,6 +24,7 @@ impl fmt::Display for ArmRefusal {
             ArmRefusal::ThrottleHigh => "Arming denied: throttle not low",
             ArmRefusal::NoLink => "Arming denied: no ground station or RC link",
             ArmRefusal::InFailsafe => "Arming denied: failsafe active",
+            ArmRefusal::KillSwitch => "Arming denied: kill switch on",
             ArmRefusal::AlreadyArmed => "Already armed",
         })
     }
@@ -46,6 +48,8 @@ pub struct ArmInputs {
     pub max_thrust: f32,
     pub link_up: bool,
     pub failsafe: bool,
+    /// The RC kill switch is in its upper position.
+    pub kill_switch: bool,
 }
 
 /// Run the checks in order; the first failure is reported.
@@ -67,6 +71,9 @@ pub fn check(i: &ArmInputs) -> Result<(), ArmRefusal> {
     }
     if i.failsafe {
         return Err(ArmRefusal::InFailsafe);
+    }
+    if i.kill_switch {
+        return Err(ArmRefusal::KillSwitch);
     }
     Ok(())
 }
@@ -151,6 +158,7 @@ mod tests {
             max_thrust: 0.1,
             link_up: true,
             failsafe: false,
+            kill_switch: false,
         }
     }
 
@@ -169,6 +177,7 @@ mod tests {
         assert_eq!(in_failsafe, Err(ArmRefusal::InFailsafe));
         assert_eq!(std::format!("{}", ArmRefusal::InFailsafe), "Arming denied: failsafe active");
         assert!(!ArmRefusal::InFailsafe.is_temporary(), "DENIED, not TEMPORARILY_REJECTED");
+        assert_eq!(check(&ArmInputs { kill_switch: true, ..ok() }), Err(ArmRefusal::KillSwitch));
     }
 
     const GAP: u64 = 500_000;

@@ -40,6 +40,8 @@ pub enum AutoDisarm {
     FailsafeOnGround,
     /// The failsafe descent time (FS_DESC_TIME) ran out.
     DescentOver,
+    /// The RC kill switch went to its upper position.
+    KillSwitch,
 }
 
 impl fmt::Display for AutoDisarm {
@@ -49,6 +51,7 @@ impl fmt::Display for AutoDisarm {
             AutoDisarm::Landed => "Disarmed: landed (COM_DISARM_LAND)",
             AutoDisarm::FailsafeOnGround => "Disarmed: failsafe on the ground",
             AutoDisarm::DescentOver => "Disarmed: failsafe descent over",
+            AutoDisarm::KillSwitch => "Disarmed: kill switch",
         })
     }
 }

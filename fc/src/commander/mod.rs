@@ -22,6 +22,10 @@ use common::frame::{Euler, Quat, wrap_pi};
 use failsafe::{AutoDisarm, Failsafe, FailsafeReason, age_s};
 use rc::VALID_PULSE_US;
 
+/// The kill switch is on above this fraction of the RC range (PX4's
+/// RC_KILLSWITCH_TH).
+pub const KILL_SWITCH_ON: f32 = 0.75;
+
 /// Where the attitude setpoint comes from.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Source {
@@ -94,6 +98,10 @@ pub struct Commander {
     last_rc_us: Option<u64>,
     last_gcs_heartbeat_us: Option<u64>,
     rc_gesture: StickGesture,
+    /// The RC kill switch's last position read: on (upper) or not.
+    kill_switch: bool,
+    /// The RC controller switch's last position: 0 low, 1 middle, 2 high.
+    controller_switch: Option<u8>,
     /// The newest RC_CHANNELS_OVERRIDE frame, taken at the next sample.
     rc_override: Option<RcFrame>,
     armed: bool,
@@ -119,6 +127,8 @@ impl Commander {
             last_rc_us: None,
             last_gcs_heartbeat_us: None,
             rc_gesture: StickGesture::default(),
+            kill_switch: false,
+            controller_switch: None,
             rc_override: None,
             armed: false,
             armed_us: 0,
@@ -194,6 +204,7 @@ impl Commander {
             max_thrust: self.tuning.arm_thrust_max,
             link_up: self.link_up(now_us),
             failsafe: self.failsafe.is_some(),
+            kill_switch: self.kill_switch,
         };
         if let Err(r) = arming::check(&inputs) {
             self.push_event(CoreEvent::ArmRefused(r));
@@ -316,6 +327,7 @@ impl Commander {
         let Some(frame) = receiver.or(override_frame) else { return false };
         let Some(sticks) = self.sticks(&frame) else { return false };
         self.last_rc_us = Some(now_us);
+        self.read_switches(&frame);
         let max_gap_us = (self.tuning.fs_rc_timeout_s * 1e6) as u64;
         let mut armed = false;
         if let Some(g) = self.rc_gesture.update(sticks[2], sticks[3], now_us, max_gap_us) {
@@ -329,6 +341,37 @@ impl Commander {
         self.stick_setpoint(sticks[0], sticks[1], sticks[2], sticks[3]);
         self.take_source(Source::Rc, now_us);
         armed
+    }
+
+    /// The switches of an RC frame, each as a fraction of the RC range
+    /// (a pulse outside the valid range leaves its last position): the
+    /// kill switch disarms at once, in flight too, and holds arming off.
+    fn read_switches(&mut self, frame: &RcFrame) {
+        let t = self.tuning;
+        let position = |ch: Option<usize>| {
+            let pulse = frame.pulses_us[ch?] as f32;
+            VALID_PULSE_US.contains(&pulse).then(|| t.rc.throttle(pulse))
+        };
+        if let Some(x) = position(t.kill_channel) {
+            self.kill_switch = x > KILL_SWITCH_ON;
+            if self.kill_switch && self.armed {
+                self.auto_disarm(AutoDisarm::KillSwitch);
+            }
+        }
+        if let Some(x) = position(t.controller_channel) {
+            self.controller_switch = Some(if x < 1.0 / 3.0 {
+                0
+            } else if x < 2.0 / 3.0 {
+                1
+            } else {
+                2
+            });
+        }
+    }
+
+    /// The controller switch's position (0 low, 1 middle, 2 high), once read.
+    pub fn controller_switch(&self) -> Option<u8> {
+        self.controller_switch
     }
 
     /// This sample's IMU read: whether it gave a usable reading. Ten failed
