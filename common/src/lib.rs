@@ -19,6 +19,7 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 
 pub mod airframe;
+pub mod battery;
 #[cfg(feature = "std")]
 pub mod bench;
 #[cfg(feature = "std")]

@@ -42,6 +42,9 @@ pub struct ParamMeta {
     pub max: f32,
     pub unit: &'static str,
     pub group: &'static str,
+    /// The description, on the host only: the firmware serves it from the
+    /// compressed metadata file ([`crate::metadata`]) instead of flash.
+    #[cfg(feature = "std")]
     pub doc: &'static str,
 }
 
@@ -179,7 +182,7 @@ macro_rules! params {
         params!(@ids 0usize, $($id,)*);
         /// Every parameter; the position is the MAVLink param_index.
         pub const PARAMS: &[ParamMeta] = &[
-            $( ParamMeta { name: stringify!($id), ty: ParamType::$ty, default: $def, min: $min, max: $max, unit: $unit, group: $group, doc: $doc }, )*
+            $( ParamMeta { name: stringify!($id), ty: ParamType::$ty, default: $def, min: $min, max: $max, unit: $unit, group: $group, #[cfg(feature = "std")] doc: $doc }, )*
         ];
     };
     (@ids $n:expr, $id:ident, $($rest:ident,)*) => {
@@ -276,6 +279,12 @@ params! {
     MDL_TAU_M: Real32 = 0.03, [0.001, 0.5], "s", "model", "Motor time constant (assumed 0.03): the robust LQR's motor model.";
     RC_MAP_KILL: Int32 = 0.0, [0.0, 6.0], "", "rc", "RC channel of the kill switch (0: none). Upper position, above 75 % of the RC range: the vehicle disarms at once, in flight too, and arming is refused while it stays there.";
     RC_MAP_CTRL: Int32 = 0.0, [0.0, 6.0], "", "rc", "RC channel of the controller switch (0: none). Low third: pole placement; middle: LQR; high: robust LQR. Takes effect only while disarmed.";
+    BAT_N_CELLS: Int32 = 4.0, [1.0, 12.0], "", "battery", "Cells in series (the thesis's quad: 4S).";
+    BAT_LOW_V: Real32 = 14.0, [0.0, 60.0], "V", "battery", "Pack voltage (filtered, 2 s) below which the vehicle warns (0: never).";
+    BAT_CRIT_V: Real32 = 13.2, [0.0, 60.0], "V", "battery", "Pack voltage (filtered, 2 s) below which the failsafe levels, descends and disarms, and arming is refused (0: never).";
+    BAT_V_DIV: Real32 = 6.1, [1.0, 30.0], "", "battery", "Pack voltage per ADC pin voltage: the divider's (R1 + R2) / R2 (51k over 10k: 6.1).";
+    BAT_R_INT: Real32 = 0.06, [0.0, 1.0], "ohm", "battery", "Pack resistance, for the charge left under load.";
+    BAT_I_K: Real32 = 0.35, [0.0, 10.0], "A/N^1.5", "battery", "Current per rotor thrust to the 3/2 (no current sensor): 0.35 for 11 inch rotors on 4S, about 9 A in hover.";
 }
 
 /// Whether a parameter is locked while armed: what decides how the vehicle
@@ -284,7 +293,7 @@ params! {
 /// TV-LQR starts. Gains and
 /// setpoint limits stay tunable in flight.
 pub fn locked_while_armed(id: ParamId) -> bool {
-    id == CTRL_TYPE || id == TVLQR_INIT || matches!(PARAMS[id.0].group, "rc" | "failsafe" | "commander")
+    id == CTRL_TYPE || id == TVLQR_INIT || matches!(PARAMS[id.0].group, "rc" | "failsafe" | "commander" | "battery")
 }
 
 /// The range of MDL_KD / MDL_KT, the rotors' drag torque per thrust [m].
@@ -312,6 +321,11 @@ pub fn check_consistency(ps: &ParamSet) -> Result<(), ParamError> {
     let half_travel = 0.5 * (ps.f32(RC_MAX_US) - ps.f32(RC_MIN_US)) - ps.f32(RC_DZ_US);
     if !(half_travel >= RC_MIN_TRAVEL_US) {
         return Err(ParamError::Inconsistent("RC (MAX-MIN)/2 - DZ must be >= 100 us"));
+    }
+    // The warning before the failsafe.
+    let (low, crit) = (ps.f32(BAT_LOW_V), ps.f32(BAT_CRIT_V));
+    if low > 0.0 && crit > 0.0 && !(crit < low) {
+        return Err(ParamError::Inconsistent("BAT_CRIT_V must be below BAT_LOW_V"));
     }
     // A propeller's drag per thrust, d/b: centimetres (the thesis's 0.019 m).
     let yaw_per_thrust = ps.f32(MDL_KD) / ps.f32(MDL_KT);
@@ -591,6 +605,12 @@ mod tests {
         "MDL_TAU_M",
         "RC_MAP_KILL",
         "RC_MAP_CTRL",
+        "BAT_N_CELLS",
+        "BAT_LOW_V",
+        "BAT_CRIT_V",
+        "BAT_V_DIV",
+        "BAT_R_INT",
+        "BAT_I_K",
     ];
 
     #[test]
@@ -602,7 +622,9 @@ mod tests {
                 assert_ne!(p.name, q.name);
             }
             assert!(p.min <= p.default && p.default <= p.max, "{} default out of range", p.name);
-            assert!(!p.doc.is_empty() && !p.group.is_empty());
+            #[cfg(feature = "std")]
+            assert!(!p.doc.is_empty());
+            assert!(!p.group.is_empty());
             if p.ty == ParamType::Int32 {
                 assert_eq!(p.default.fract(), 0.0);
             }

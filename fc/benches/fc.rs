@@ -24,7 +24,7 @@ fn main() {
             t += 10_000;
             core.set_setpoint(t, sp);
             let imu = ImuReading { gyro_frd_rad_s: [0.01, -0.02, 0.005], accel_frd_m_s2: [0.0, 0.0, -9.81] };
-            black_box(core.step(&StepInput { time_us: t, imu: Ok(imu), rc: None }));
+            black_box(core.step(&StepInput { time_us: t, imu: Ok(imu), rc: None, battery_pin_v: None }));
         });
         println!("FlightCore::step, {name:<15} median {ns:>8.1} ns");
     }

@@ -35,6 +35,8 @@ pub struct StepInput {
     pub imu: Result<ImuReading, SensorFault>,
     /// A new RC frame, if one arrived.
     pub rc: Option<RcFrame>,
+    /// The battery divider's ADC pin [V] (`None`: the board measures none).
+    pub battery_pin_v: Option<f32>,
 }
 
 /// What the vehicle reports about itself.
@@ -55,6 +57,7 @@ pub struct Telemetry {
     /// The last good accelerometer reading (specific force, FRD; the
     /// previous one while the IMU fails).
     pub accel_frd_m_s2: [f32; 3],
+    pub battery: crate::commander::battery::BatteryState,
     /// The scheduled LQR's active gain set, 1-based as in Table 1.
     pub scheduled_set: Option<u8>,
 }
@@ -206,6 +209,8 @@ impl FlightCore {
             self.estimator.update(r.gyro_frd_rad_s, r.accel_frd_m_s2, dt, self.commander.armed());
         }
         self.commander.imu_read(reading.is_some());
+        // The current follows the thrust the rotors made last sample.
+        self.commander.battery_input(now, input.battery_pin_v, &self.telemetry.outputs.rotor_thrust_n);
         let setpoint = self.commander.supervise(now, &input.imu);
         let estimate = *self.estimator.estimate();
         let armed = self.commander.armed();
@@ -238,6 +243,7 @@ impl FlightCore {
             source: self.commander.source(),
             imu_faults: self.commander.imu_faults(),
             accel_frd_m_s2: reading.map_or(self.telemetry.accel_frd_m_s2, |r| r.accel_frd_m_s2),
+            battery: *self.commander.battery(),
             scheduled_set: out.scheduled_set,
         };
         out.outputs

@@ -26,7 +26,7 @@
 //!     fw.receive(t_us, &buf[..n]);
 //!     if tick() {
 //!         t_us += 10_000;
-//!         let _pulses = fw.sample(&fc::core::StepInput { time_us: t_us, imu: imu.read(), rc: None });
+//!         let _pulses = fw.sample(&fc::core::StepInput { time_us: t_us, imu: imu.read(), rc: None, battery_pin_v: None });
 //!     }
 //!     fw.transmit(&mut link);
 //! }
@@ -347,6 +347,7 @@ mod tests {
             time_us: 0,
             imu: Ok(ImuReading { gyro_frd_rad_s: [0.0; 3], accel_frd_m_s2: [0.0, 0.0, -9.81] }),
             rc: None,
+            battery_pin_v: None,
         }
     }
 

@@ -39,6 +39,7 @@ pub struct Tuning {
     pub kill_channel: Option<usize>,
     /// The controller switch's channel (RC_MAP_CTRL), 0-based.
     pub controller_channel: Option<usize>,
+    pub battery: crate::commander::battery::BatteryConfig,
     pub rc: RcCalibration,
     pub est_kp: f32,
     pub est_kp_ground: f32,
@@ -67,6 +68,14 @@ impl Tuning {
             rc_map: [ch(p::RC_MAP_ROLL), ch(p::RC_MAP_PITCH), ch(p::RC_MAP_THR), ch(p::RC_MAP_YAW)],
             kill_channel: switch(p::RC_MAP_KILL),
             controller_channel: switch(p::RC_MAP_CTRL),
+            battery: crate::commander::battery::BatteryConfig {
+                cells: ps.i32(p::BAT_N_CELLS) as u8,
+                low_v: ps.f32(p::BAT_LOW_V),
+                critical_v: ps.f32(p::BAT_CRIT_V),
+                divider: ps.f32(p::BAT_V_DIV),
+                resistance_ohm: ps.f32(p::BAT_R_INT),
+                current_per_thrust: ps.f32(p::BAT_I_K),
+            },
             rc: RcCalibration {
                 min_us: ps.f32(p::RC_MIN_US),
                 max_us: ps.f32(p::RC_MAX_US),

@@ -417,6 +417,7 @@ impl Vehicle {
                 CoreEvent::Disarmed => out.push(Outbound::status_text(severity::INFO, "Disarmed")),
                 CoreEvent::FailsafeEntered(r) => out.status(severity::CRITICAL, format_args!("{r}")),
                 CoreEvent::FailsafeCleared => out.push(Outbound::status_text(severity::INFO, "Failsafe cleared")),
+                CoreEvent::BatteryLow => out.push(Outbound::status_text(severity::WARNING, "Battery low")),
                 CoreEvent::AutoDisarmed(why) => out.status(severity::WARNING, format_args!("{why}")),
                 CoreEvent::ImuFault => out.push(Outbound::status_text(severity::CRITICAL, "IMU fault")),
                 CoreEvent::ArmRefused(r) => out.status(severity::WARNING, format_args!("{r}")),

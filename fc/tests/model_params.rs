@@ -20,7 +20,7 @@ fn roll_input(ps: &ParamSet) -> f32 {
         AttitudeSetpoint { euler_rad: [0.1745, 0.0, 0.0], rate_frd_rad_s: [0.0; 3], thrust: 0.28 },
     );
     let imu = ImuReading { gyro_frd_rad_s: [0.0; 3], accel_frd_m_s2: [0.0, 0.0, -9.81] };
-    core.step(&StepInput { time_us: 10_000, imu: Ok(imu), rc: None });
+    core.step(&StepInput { time_us: 10_000, imu: Ok(imu), rc: None, battery_pin_v: None });
     core.telemetry().control[0]
 }
 

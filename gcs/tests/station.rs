@@ -45,7 +45,7 @@ async fn fly(vehicle: Arc<Mutex<Vehicle>>, wiring: Wiring, mut from_station: mps
                 let mut bytes = Vec::new();
                 {
                     let mut v = vehicle.lock().unwrap();
-                    v.step(&StepInput { time_us, imu: Ok(level), rc: None });
+                    v.step(&StepInput { time_us, imu: Ok(level), rc: None, battery_pin_v: None });
                     let mut buf = [0u8; MAX_FRAME_LEN];
                     while let Some(msg) = v.pop() {
                         if let Some(n) = v.encode(&msg, &mut encoder, &mut buf) {

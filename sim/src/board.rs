@@ -6,7 +6,7 @@
 //! pulses to its plant, with a ground to take off from.
 
 use common::airframe::Airframe;
-use common::param::ParamSet;
+use common::param::{self, ParamSet};
 use common::plant::disturbance::Disturbance;
 use common::plant::sensor::{ImuSample, Mpu6050};
 use common::plant::tiltrotor::{TILT_ROTORS, TiltAirframe, TiltPlant, TiltState};
@@ -154,7 +154,10 @@ impl Board for Sim {
             }
             _ => now,
         };
-        StepInput { time_us: self.time_us, imu: Ok(imu), rc: None }
+        // The pack through the vehicle's divider, as the Due's ADC pin sees it.
+        let divider = self.vehicle.params().f32(param::BAT_V_DIV) as f64;
+        let battery_pin_v = Some((self.plant.battery_voltage_v() / divider) as f32);
+        StepInput { time_us: self.time_us, imu: Ok(imu), rc: None, battery_pin_v }
     }
 
     fn actuate(&mut self, out: &Outputs) {
@@ -225,7 +228,7 @@ impl Board for TiltSim {
         let truth = self.plant.state();
         self.imu.update(self.plant.time_s(), truth.rate_frd_rad_s, self.plant.specific_force_frd_m_s2());
         let imu = reading_of(&self.imu.read());
-        StepInput { time_us: self.time_us, imu: Ok(imu), rc: None }
+        StepInput { time_us: self.time_us, imu: Ok(imu), rc: None, battery_pin_v: None }
     }
 
     fn actuate(&mut self, out: &Outputs) {
@@ -294,7 +297,12 @@ mod tests {
         core.start_in_flight(0, Euler::default(), [0.0; 3], hover);
         let mut out = Outputs::default();
         for k in 0..50u64 {
-            out = core.step(&StepInput { time_us: k * 10_000, imu: Err(SensorFault::Timeout), rc: None });
+            out = core.step(&StepInput {
+                time_us: k * 10_000,
+                imu: Err(SensorFault::Timeout),
+                rc: None,
+                battery_pin_v: None,
+            });
         }
         let t = core.telemetry();
         assert!(!t.imu_healthy && t.failsafe.is_some() && t.armed, "{t:?}");

@@ -15,7 +15,7 @@ use crate::board::{Board, Sim, TiltSim};
 use common::airframe::{Airframe, AirframeKind};
 use common::frame::Euler;
 use common::param::{self, ParamSet};
-use common::plant::{DisturbanceSpec, GustSpec, ImuSpec, PlantConfig};
+use common::plant::{DisturbanceSpec, GustSpec, ImuSpec, PackSpec, PlantConfig};
 use fc::core::StepInput;
 use fc::firmware::{self, Cycle, Links, ParamOrigin};
 use fc::link::framer::{Decoder, MAX_FRAME_LEN};
@@ -54,6 +54,12 @@ pub struct PlantArgs {
     /// error for identification to find.
     #[arg(long)]
     pub plant_airframe: Option<String>,
+    /// The 4S pack's charge at the start (0..1).
+    #[arg(long, default_value_t = 1.0)]
+    pub battery_charge: f64,
+    /// The pack's capacity [mAh] (small for a test that runs it down).
+    #[arg(long, default_value_t = 3000.0)]
+    pub battery_capacity_mah: f64,
 }
 
 impl PlantArgs {
@@ -94,6 +100,12 @@ impl PlantArgs {
             },
             imu: ImuSpec { noisy: !self.no_noise, ..ImuSpec::default() },
             seed: self.seed,
+            battery: {
+                if !(0.0..=1.0).contains(&self.battery_charge) || !(self.battery_capacity_mah > 0.0) {
+                    return Err("--battery-charge within 0..1, --battery-capacity-mah above 0".into());
+                }
+                PackSpec { charge: self.battery_charge, capacity_mah: self.battery_capacity_mah, ..PackSpec::default() }
+            },
         })
     }
 }
@@ -259,7 +271,12 @@ impl Mode {
     fn sense(&mut self) -> Option<StepInput> {
         match self {
             Mode::Sim(s) => Some(s.sense()),
-            Mode::Hil(v) => v.take_hil_sensor().map(|(t, imu)| StepInput { time_us: t, imu: Ok(imu), rc: None }),
+            Mode::Hil(v) => v.take_hil_sensor().map(|(t, imu)| StepInput {
+                time_us: t,
+                imu: Ok(imu),
+                rc: None,
+                battery_pin_v: None,
+            }),
         }
     }
 

@@ -288,7 +288,7 @@ fn a_mavlink1_frame_does_not_downgrade_a_mavlink2_link() {
     let t = std::cell::Cell::new(0);
     let sample = |fw: &mut Firmware, uart: &mut Uart| {
         t.set(t.get() + SAMPLE_US);
-        fw.sample(&StepInput { time_us: t.get(), imu: Ok(level), rc: None });
+        fw.sample(&StepInput { time_us: t.get(), imu: Ok(level), rc: None, battery_pin_v: None });
         fw.transmit(uart);
     };
     fw.receive(0, &frame(&heartbeat(), MavlinkVersion::V2));
@@ -485,4 +485,62 @@ fn the_kill_switch_stops_the_rotors_in_flight_and_the_controller_switch_waits_fo
     }));
     b.run(2, |_| {});
     assert_eq!(b.sim.vehicle.params().i32(param::RC_MAP_KILL), 5);
+}
+
+/// A 4S pack near its end, run down by the hover current: the vehicle
+/// warns at BAT_LOW_V, then at BAT_CRIT_V levels, descends and disarms, as
+/// the other failsafes do; SYS_STATUS and BATTERY_STATUS carry the pack's
+/// voltage, current and charge all along; disarmed, arming is refused.
+#[test]
+fn a_battery_run_down_in_flight_warns_then_levels_descends_and_disarms() {
+    // 16 % of 300 mAh: about 19 s of hover left.
+    let pack = common::plant::PackSpec { charge: 0.16, capacity_mah: 300.0, ..common::plant::PackSpec::default() };
+    let mut b = Bench::with_battery(false, pack);
+    b.take_off();
+    let hover = |b: &mut Bench| {
+        b.send(&attitude_target(5.0, 0.0, HOVER));
+        heartbeats(b);
+    };
+    let low = run_until(&mut b, 6000, hover, |b| b.texts().iter().any(|t| t == "Battery low")).expect("a warning");
+    assert!(armed(&b), "a warning only");
+    let v_low = b.sim.plant.battery_voltage_v();
+    assert!(v_low < 14.1, "the pack at {v_low} V when it warned");
+    let failsafe = run_until(&mut b, 6000, hover, |b| failsafe_since_us(b).is_some()).expect("the failsafe");
+    assert!(failsafe > low);
+    assert!(b.texts().iter().any(|t| t.contains("battery critical")), "{:?}", b.texts());
+    // Level (the 5 deg roll setpoint is dropped) and below hover thrust:
+    // the climb it had stops and it comes down.
+    b.run(150, hover);
+    assert!(b.roll_true_deg().abs() < 1.0, "levels: roll {} deg", b.roll_true_deg());
+    assert!(b.sim.vehicle.core().telemetry().setpoint.thrust < HOVER);
+    let peak = std::cell::Cell::new(altitude_m(&b));
+    let track = |b: &mut Bench| {
+        hover(b);
+        peak.set(peak.get().max(altitude_m(b)));
+    };
+    run_until(&mut b, 2000, track, |b| !armed(b)).expect("disarms");
+    assert!(altitude_m(&b) < peak.get() - 1.0, "came down from {} m to {} m", peak.get(), altitude_m(&b));
+    // The messages carried it: voltage in mV, current in cA, charge in %.
+    let sys: Vec<_> = b
+        .received
+        .iter()
+        .filter_map(|m| match m {
+            m::MavMessage::SYS_STATUS(s) => Some((s.voltage_battery, s.current_battery, s.battery_remaining)),
+            _ => None,
+        })
+        .collect();
+    assert!(sys.iter().all(|(v, _, r)| *v != u16::MAX && *r >= 0), "{sys:?}");
+    assert!(sys.iter().any(|(_, i, _)| (700..1200).contains(i)), "about 9 A in hover: {sys:?}");
+    let status = b.received.iter().rev().find_map(|m| match m {
+        m::MavMessage::BATTERY_STATUS(s) => Some(s.clone()),
+        _ => None,
+    });
+    let status = status.expect("BATTERY_STATUS streams");
+    assert!(status.current_consumed > 0 && status.voltages[0] < 13_500, "{status:?}");
+    // On the ground, critical: arming is refused, and says why.
+    b.run(50, heartbeats);
+    b.send(&command(m::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 0.0));
+    b.run(2, heartbeats);
+    assert!(!armed(&b));
+    assert!(b.texts().iter().any(|t| t == "Arming denied: battery critical"), "{:?}", b.texts());
 }

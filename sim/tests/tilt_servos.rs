@@ -159,7 +159,7 @@ fn held_at_each_design_attitude_each_tilt_servo_is_at_its_table_2_tilt() {
             let t = k * 10_000;
             core.gcs_heartbeat(t);
             assert!(core.offboard_setpoint(t, sp));
-            out = core.step(&StepInput { time_us: t, imu: Ok(imu), rc: None });
+            out = core.step(&StepInput { time_us: t, imu: Ok(imu), rc: None, battery_pin_v: None });
         }
         let tel = core.telemetry();
         assert!(tel.armed && tel.failsafe.is_none(), "set {j}: {tel:?}");

@@ -111,9 +111,15 @@ def test_attitude_streams_at_100_hz_in_simulated_real_time_and_heartbeat_and_sys
     # Pacing is the one wall-clock property here: loose, for a busy machine.
     pace = vehicle_s / (att[-1]._timestamp - att[0]._timestamp)
     assert abs(pace - 1) < 0.2, f"simulated time runs at {pace:.3f}x real time"
-    for type in ("HEARTBEAT", "SYS_STATUS"):
+    for type in ("HEARTBEAT", "SYS_STATUS", "BATTERY_STATUS"):
         n = len(mav.messages(type, since=mark))
         assert vehicle_s - 1.5 <= n <= vehicle_s + 1.5, f"{n} {type} in {vehicle_s:.2f} s of vehicle time"
+    # The SITL's full 4S pack, disarmed (no current): about 16.8 V, 100 %.
+    s = mav.messages("SYS_STATUS", since=mark)[-1]
+    assert 16_000 <= s.voltage_battery <= 16_900 and s.battery_remaining >= 95, s
+    b = mav.messages("BATTERY_STATUS", since=mark)[-1]
+    assert b.voltages[0] == s.voltage_battery or abs(b.voltages[0] - s.voltage_battery) < 50, b
+    assert b.type == mavlink.MAV_BATTERY_TYPE_LIPO and b.charge_state == mavlink.MAV_BATTERY_CHARGE_STATE_OK, b
 
 
 def test_attitude_quaternion_attitude_target_and_servo_output_raw_are_streamed(mav):

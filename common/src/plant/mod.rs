@@ -41,6 +41,27 @@ pub struct PlantConfig {
     pub disturbance: DisturbanceSpec,
     pub imu: ImuSpec,
     pub seed: u64,
+    pub battery: PackSpec,
+}
+
+/// The battery pack the rotors draw from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PackSpec {
+    pub cells: u8,
+    pub capacity_mah: f64,
+    /// The charge left at the start (0..1).
+    pub charge: f64,
+    /// The pack's internal resistance [ohm].
+    pub resistance_ohm: f64,
+    /// Current per rotor thrust to the 3/2 [A/N^1.5] ([`crate::battery::rotor_current_a`]).
+    pub current_per_thrust: f64,
+}
+
+impl Default for PackSpec {
+    /// A 4S 3000 mAh LiPo, full; 11 inch rotors (about 9 A in hover).
+    fn default() -> Self {
+        Self { cells: 4, capacity_mah: 3000.0, charge: 1.0, resistance_ohm: 0.06, current_per_thrust: 0.35 }
+    }
 }
 
 impl Default for PlantConfig {
@@ -54,6 +75,7 @@ impl Default for PlantConfig {
             disturbance: DisturbanceSpec::default(),
             imu: ImuSpec::default(),
             seed: 0,
+            battery: PackSpec::default(),
         }
     }
 }
@@ -97,6 +119,9 @@ pub struct Plant {
     time_s: f64,
     steps: u64,
     on_ground: bool,
+    battery: PackSpec,
+    /// The current the rotors drew in the last step [A].
+    battery_current_a: f64,
 }
 
 impl Plant {
@@ -119,6 +144,8 @@ impl Plant {
             time_s: 0.0,
             steps: 0,
             on_ground: config.position_ned_m[2] >= 0.0,
+            battery: config.battery,
+            battery_current_a: 0.0,
         };
         if config.rotors_at_hover {
             let x = airframe.esc.command_for_thrust(airframe.hover_thrust_per_rotor_n());
@@ -130,6 +157,19 @@ impl Plant {
 
     pub fn airframe(&self) -> &Airframe {
         &self.airframe
+    }
+
+    /// The pack's terminal voltage [V]: its cells' open-circuit voltage at
+    /// the charge left, less the sag of the current through its resistance.
+    pub fn battery_voltage_v(&self) -> f64 {
+        let b = &self.battery;
+        b.cells as f64 * crate::battery::cell_voltage(b.charge as f32) as f64
+            - self.battery_current_a * b.resistance_ohm
+    }
+
+    /// The charge left (0..1) and the current drawn [A].
+    pub fn battery_state(&self) -> (f64, f64) {
+        (self.battery.charge, self.battery_current_a)
     }
 
     pub fn state(&self) -> &RigidBodyState {
@@ -210,6 +250,12 @@ impl Plant {
             &mut next.attitude,
         );
         self.state = next;
+        // The pack discharges with the current the rotors draw for their thrust.
+        let thrust = self.state.rotor_speed_rad_s.map(|w| (self.airframe.thrust_coeff_n_s2_rad2 * w * w) as f32);
+        self.battery_current_a =
+            crate::battery::rotor_current_a(self.battery.current_per_thrust as f32, &thrust) as f64;
+        let used = self.battery_current_a * PLANT_STEP_S / 3600.0 * 1000.0 / self.battery.capacity_mah;
+        self.battery.charge = (self.battery.charge - used).max(0.0);
         self.steps += 1;
         self.time_s = self.steps as f64 * PLANT_STEP_S;
         self.sample_imu();

@@ -242,7 +242,7 @@ pub fn run() -> ! {
         if let Some((t_us, imu)) = fw.vehicle_mut().take_hil_sensor() {
             now_us = t_us;
             let t0 = timer.now();
-            fw.sample(&StepInput { time_us: t_us, imu: Ok(imu), rc: None });
+            fw.sample(&StepInput { time_us: t_us, imu: Ok(imu), rc: None, battery_pin_v: None });
             // Steps follow HIL_SENSOR, so a late sample is the plant's delay, not an overrun.
             fw.end_cycle(timer.elapsed_ns(t0), 0);
         }

@@ -12,6 +12,7 @@ pub enum ArmRefusal {
     NoLink,
     InFailsafe,
     KillSwitch,
+    BatteryCritical,
     AlreadyArmed,
 }
 
@@ -25,6 +26,7 @@ impl fmt::Display for ArmRefusal {
             ArmRefusal::NoLink => "Arming denied: no ground station or RC link",
             ArmRefusal::InFailsafe => "Arming denied: failsafe active",
             ArmRefusal::KillSwitch => "Arming denied: kill switch on",
+            ArmRefusal::BatteryCritical => "Arming denied: battery critical",
             ArmRefusal::AlreadyArmed => "Already armed",
         })
     }
@@ -50,6 +52,7 @@ pub struct ArmInputs {
     pub failsafe: bool,
     /// The RC kill switch is in its upper position.
     pub kill_switch: bool,
+    pub battery_critical: bool,
 }
 
 /// Run the checks in order; the first failure is reported.
@@ -74,6 +77,9 @@ pub fn check(i: &ArmInputs) -> Result<(), ArmRefusal> {
     }
     if i.kill_switch {
         return Err(ArmRefusal::KillSwitch);
+    }
+    if i.battery_critical {
+        return Err(ArmRefusal::BatteryCritical);
     }
     Ok(())
 }
@@ -159,6 +165,7 @@ mod tests {
             link_up: true,
             failsafe: false,
             kill_switch: false,
+            battery_critical: false,
         }
     }
 

@@ -16,6 +16,8 @@ pub enum FailsafeReason {
     /// stopped, whether or not heartbeats continue.
     OffboardLoss,
     ImuFault,
+    /// The pack below BAT_CRIT_V.
+    BatteryCritical,
 }
 
 impl fmt::Display for FailsafeReason {
@@ -25,6 +27,7 @@ impl fmt::Display for FailsafeReason {
             FailsafeReason::GcsLoss => "Failsafe: ground station lost; level, descend",
             FailsafeReason::OffboardLoss => "Failsafe: setpoints lost; level, descend",
             FailsafeReason::ImuFault => "Failsafe: IMU fault, descending",
+            FailsafeReason::BatteryCritical => "Failsafe: battery critical; level, descend",
         })
     }
 }

@@ -6,9 +6,11 @@
 //! - [`failsafe`]: RC loss, ground-station heartbeat loss and setpoint loss
 //!   (level, descend, disarm), and the automatic disarms on the ground;
 //! - [`rc`]: RC pulses to sticks;
-//! - [`motor_test`]: one motor of the disarmed vehicle, for a bounded time.
+//! - [`motor_test`]: one motor of the disarmed vehicle, for a bounded time;
+//! - [`battery`]: the pack's voltage, current and charge, and its two levels.
 
 pub mod arming;
+pub mod battery;
 pub mod failsafe;
 pub mod motor_test;
 pub mod rc;
@@ -18,6 +20,7 @@ use crate::hal::{ImuReading, RcFrame, SensorFault};
 use crate::params::Tuning;
 use crate::ring::Ring;
 use arming::{ArmInputs, ArmRefusal, Gesture, StickGesture};
+use battery::{Battery, BatteryState, Level};
 use common::frame::{Euler, Quat, wrap_pi};
 use failsafe::{AutoDisarm, Failsafe, FailsafeReason, age_s};
 use rc::VALID_PULSE_US;
@@ -68,6 +71,7 @@ pub enum CoreEvent {
     AutoDisarmed(AutoDisarm),
     ImuFault,
     ArmRefused(ArmRefusal),
+    BatteryLow,
 }
 
 /// Why a disarm was refused.
@@ -102,6 +106,7 @@ pub struct Commander {
     kill_switch: bool,
     /// The RC controller switch's last position: 0 low, 1 middle, 2 high.
     controller_switch: Option<u8>,
+    battery: Battery,
     /// The newest RC_CHANNELS_OVERRIDE frame, taken at the next sample.
     rc_override: Option<RcFrame>,
     armed: bool,
@@ -129,6 +134,7 @@ impl Commander {
             rc_gesture: StickGesture::default(),
             kill_switch: false,
             controller_switch: None,
+            battery: Battery::default(),
             rc_override: None,
             armed: false,
             armed_us: 0,
@@ -205,6 +211,7 @@ impl Commander {
             link_up: self.link_up(now_us),
             failsafe: self.failsafe.is_some(),
             kill_switch: self.kill_switch,
+            battery_critical: self.battery.state().level == Level::Critical,
         };
         if let Err(r) = arming::check(&inputs) {
             self.push_event(CoreEvent::ArmRefused(r));
@@ -369,6 +376,20 @@ impl Commander {
         }
     }
 
+    /// This sample's battery reading (`pin_v`: the ADC pin's voltage) and
+    /// the rotor thrusts of the last sample; a worse level is an event (the
+    /// critical one acts in [`Self::supervise`]).
+    pub fn battery_input(&mut self, now_us: u64, pin_v: Option<f32>, rotor_thrust_n: &[f32; 4]) {
+        let (cfg, dt, armed) = (self.tuning.battery, self.sample_time_s, self.armed);
+        if self.battery.update(&cfg, now_us, dt, pin_v, rotor_thrust_n, armed) == Some(Level::Low) {
+            self.push_event(CoreEvent::BatteryLow);
+        }
+    }
+
+    pub fn battery(&self) -> &BatteryState {
+        self.battery.state()
+    }
+
     /// The controller switch's position (0 low, 1 middle, 2 high), once read.
     pub fn controller_switch(&self) -> Option<u8> {
         self.controller_switch
@@ -453,6 +474,9 @@ impl Commander {
             _ => None,
         };
         let lost = if self.imu_ok() { lost } else { Some(FailsafeReason::ImuFault) };
+        // A critical battery does not come back: it stays the reason.
+        let lost =
+            if self.battery.state().level == Level::Critical { Some(FailsafeReason::BatteryCritical) } else { lost };
         match (self.failsafe, lost) {
             (None, Some(reason)) => {
                 self.failsafe = Some(Failsafe { reason, since_us: now_us });

@@ -43,6 +43,7 @@ pub enum Outbound {
         mission_type: u8,
     },
     Ftp(super::ftp::Reply),
+    BatteryStatus,
     /// COMPONENT_METADATA: where the general metadata file is.
     ComponentMetadata,
     /// COMPONENT_INFORMATION, the same for ground stations before COMPONENT_METADATA.
@@ -206,6 +207,11 @@ impl Writer {
     }
 }
 
+/// The charge left as MAVLink has it: percent, -1 (0xFF) unknown.
+fn remaining_pct(b: &crate::commander::battery::BatteryState) -> u8 {
+    b.remaining.map_or(0xFF, |r| (r * 100.0).clamp(0.0, 100.0) as u8)
+}
+
 /// One g as SCALED_IMU's milli-g count it (the standard gravity).
 const G_M_S2: f32 = 9.80665;
 
@@ -308,8 +314,15 @@ impl Encoder {
                 const MOTORS: u32 = 0x8000;
                 const AHRS: u32 = 0x20_0000;
                 const PREARM: u32 = 0x1000_0000;
-                let present = GYRO | ACCEL | RATE | ATTITUDE | MOTORS | AHRS | PREARM;
+                const BATTERY: u32 = 0x200_0000;
+                let mut present = GYRO | ACCEL | RATE | ATTITUDE | MOTORS | AHRS | PREARM;
                 let mut health = RATE | ATTITUDE | MOTORS;
+                if t.battery.voltage_v.is_some() {
+                    present |= BATTERY;
+                    if t.battery.level != crate::commander::battery::Level::Critical {
+                        health |= BATTERY;
+                    }
+                }
                 if t.imu_healthy {
                     health |= GYRO | ACCEL;
                 }
@@ -320,13 +333,14 @@ impl Encoder {
                 w.u32(4, present);
                 w.u32(8, health);
                 w.u16(12, ctx.loop_stats.load_per_mille());
-                w.u16(14, u16::MAX); // battery voltage unknown
-                w.u16(16, u16::MAX); // current unknown (-1)
+                let b = &t.battery;
+                w.u16(14, b.voltage_v.map_or(u16::MAX, |v| (v * 1000.0).clamp(0.0, 65534.0) as u16));
+                w.u16(16, b.voltage_v.map_or(-1, |_| (b.current_a * 100.0).clamp(0.0, 32767.0) as i16) as u16);
                 w.u16(20, ctx.rx.crc_errors.min(u16::MAX as u32) as u16);
                 w.u16(22, ctx.loop_stats.overruns.min(u16::MAX as u32) as u16);
                 w.u16(24, t.imu_faults.min(u16::MAX as u32) as u16);
                 w.u16(26, ctx.signing_refused.min(u16::MAX as u32) as u16);
-                w.u8(30, 0xFF); // battery remaining unknown (-1)
+                w.u8(30, remaining_pct(b));
                 (m::SYS_STATUS_DATA::ID, m::SYS_STATUS_DATA::EXTRA_CRC, 31, 31)
             }
             Outbound::Attitude => {
@@ -444,6 +458,28 @@ impl Encoder {
                 w.bytes(15, &data[..n]);
                 (m::FILE_TRANSFER_PROTOCOL_DATA::ID, m::FILE_TRANSFER_PROTOCOL_DATA::EXTRA_CRC, 254, 254)
             }
+            Outbound::BatteryStatus => {
+                let b = &t.battery;
+                w.u32(0, b.consumed_mah as i32 as u32);
+                w.u32(4, -1i32 as u32); // energy consumed unknown
+                w.u16(8, i16::MAX as u16); // temperature unknown
+                // Cells not measured one by one: the pack in the first.
+                for i in 0..10 {
+                    w.u16(10 + 2 * i, u16::MAX);
+                }
+                w.u16(10, b.voltage_v.map_or(u16::MAX, |v| (v * 1000.0).clamp(0.0, 65534.0) as u16));
+                w.u16(30, (b.current_a * 100.0).clamp(0.0, 32767.0) as i16 as u16);
+                w.u8(33, 1); // MAV_BATTERY_FUNCTION_ALL
+                w.u8(34, 1); // MAV_BATTERY_TYPE_LIPO
+                w.u8(35, remaining_pct(b));
+                let state = match b.level {
+                    crate::commander::battery::Level::Normal => 1, // MAV_BATTERY_CHARGE_STATE_OK
+                    crate::commander::battery::Level::Low => 2,    // LOW
+                    crate::commander::battery::Level::Critical => 3, // CRITICAL
+                };
+                w.u8(40, state);
+                (m::BATTERY_STATUS_DATA::ID, m::BATTERY_STATUS_DATA::EXTRA_CRC, 36, 54)
+            }
             Outbound::ComponentMetadata => {
                 w.u32(0, boot_ms);
                 w.u32(4, super::ftp::FILE_CRCS[0]);
@@ -538,6 +574,13 @@ mod tests {
         t.estimate.rate_frd_rad_s = [0.01, 0.02, 0.03];
         t.outputs.esc_pulse_us = [1100, 1200, 1300, 1400];
         t.setpoint.thrust = 0.4;
+        t.battery = crate::commander::battery::BatteryState {
+            voltage_v: Some(15.2),
+            current_a: 9.1,
+            consumed_mah: 120.4,
+            remaining: Some(0.62),
+            level: crate::commander::battery::Level::Normal,
+        };
         t
     }
 
@@ -557,6 +600,7 @@ mod tests {
             Outbound::AttitudeTarget,
             Outbound::ServoOutputRaw,
             Outbound::ScaledImu,
+            Outbound::BatteryStatus,
             Outbound::ParamValue(param::PP_OMEGA_N),
             Outbound::ParamValue(param::CTRL_TYPE),
             Outbound::CommandAck { command: 400, result: 0, target_system: 255, target_component: 190 },
@@ -623,6 +667,12 @@ mod tests {
                     m::MavMessage::SYS_STATUS(s) => {
                         // 1.5 ms of a 10 ms period is 150 per mille; overruns in errors_count1.
                         assert_eq!((s.load, s.errors_count1), (150, 3));
+                        assert_eq!((s.voltage_battery, s.current_battery, s.battery_remaining), (15_200, 910, 62));
+                    }
+                    m::MavMessage::BATTERY_STATUS(b) => {
+                        assert_eq!((b.voltages[0], b.voltages[1], b.current_battery), (15_200, u16::MAX, 910));
+                        assert_eq!((b.battery_remaining, b.current_consumed), (62, 120));
+                        assert_eq!(b.mavtype, m::MavBatteryType::MAV_BATTERY_TYPE_LIPO);
                     }
                     m::MavMessage::NAMED_VALUE_INT(n) => {
                         assert_eq!((n.name.to_str().unwrap(), n.value, n.time_boot_ms), ("LOOP_MAX", 1_500_000, 1234));

@@ -21,8 +21,9 @@ pub struct NotStreamable;
 
 /// Default rates: HEARTBEAT and SYS_STATUS 1 Hz, ATTITUDE 100 Hz,
 /// ATTITUDE_QUATERNION and ATTITUDE_TARGET 50 Hz, SERVO_OUTPUT_RAW 20 Hz,
-/// SCALED_IMU (the accelerometer: the thrust the rotors make) 10 Hz.
-pub const DEFAULT_INTERVALS_US: [(u32, Outbound, u32); 7] = [
+/// SCALED_IMU (the accelerometer: the thrust the rotors make) 10 Hz,
+/// BATTERY_STATUS 1 Hz.
+pub const DEFAULT_INTERVALS_US: [(u32, Outbound, u32); 8] = [
     (m::HEARTBEAT_DATA::ID, Outbound::Heartbeat, 1_000_000),
     (m::SYS_STATUS_DATA::ID, Outbound::SysStatus, 1_000_000),
     (m::ATTITUDE_DATA::ID, Outbound::Attitude, 10_000),
@@ -30,17 +31,18 @@ pub const DEFAULT_INTERVALS_US: [(u32, Outbound, u32); 7] = [
     (m::ATTITUDE_TARGET_DATA::ID, Outbound::AttitudeTarget, 20_000),
     (m::SERVO_OUTPUT_RAW_DATA::ID, Outbound::ServoOutputRaw, 50_000),
     (m::SCALED_IMU_DATA::ID, Outbound::ScaledImu, 100_000),
+    (m::BATTERY_STATUS_DATA::ID, Outbound::BatteryStatus, 1_000_000),
 ];
 
 /// Where each default stream falls in its period, in control samples: the
 /// slower streams take turns instead of all coming due in the same sample,
 /// which evens the cost of the cycles (and the bursts on a slow link).
-const PHASE_SAMPLES: [u64; 7] = [1, 3, 0, 0, 1, 2, 4];
+const PHASE_SAMPLES: [u64; 8] = [1, 3, 0, 0, 1, 2, 4, 5];
 
 /// The stream table.
 #[derive(Clone, Debug)]
 pub struct Streams {
-    streams: [Stream; 7],
+    streams: [Stream; 8],
     /// Nothing can be sent faster than the control loop produces it.
     min_interval_us: u32,
 }

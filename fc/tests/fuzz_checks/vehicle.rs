@@ -78,7 +78,7 @@ fn prototype(aligned: bool) -> (Vehicle, u64) {
             let mut v = fresh.clone();
             let mut t = 0;
             for _ in 0..150 {
-                v.step(&StepInput { time_us: t, imu: Ok(LEVEL), rc: None });
+                v.step(&StepInput { time_us: t, imu: Ok(LEVEL), rc: None, battery_pin_v: None });
                 t += STEP_US;
             }
             while v.pop().is_some() {}
@@ -115,7 +115,7 @@ fn booted(b: &mut Bytes<'_>, aligned: bool) -> (Vehicle, u64) {
     let mut t = 0;
     if aligned {
         for _ in 0..150 {
-            v.step(&StepInput { time_us: t, imu: Ok(LEVEL), rc: None });
+            v.step(&StepInput { time_us: t, imu: Ok(LEVEL), rc: None, battery_pin_v: None });
             t += STEP_US;
         }
         while v.pop().is_some() {}
@@ -333,7 +333,7 @@ impl Run {
                 return;
             }
             self.steps += 1;
-            let input = StepInput { time_us: self.now_us, imu: imu(k), rc: rc(k) };
+            let input = StepInput { time_us: self.now_us, imu: imu(k), rc: rc(k), battery_pin_v: None };
             if input.rc.is_some() && self.first_rc_us.is_none() {
                 self.first_rc_us = Some(self.now_us);
             }

@@ -71,7 +71,13 @@ pub struct Bench {
 
 impl Bench {
     pub fn new(noisy: bool) -> Self {
-        let plant = PlantConfig { imu: ImuSpec { noisy, ..ImuSpec::default() }, seed: 3, ..PlantConfig::default() };
+        Self::with_battery(noisy, common::plant::PackSpec::default())
+    }
+
+    /// The same with the pack `battery`.
+    pub fn with_battery(noisy: bool, battery: common::plant::PackSpec) -> Self {
+        let plant =
+            PlantConfig { imu: ImuSpec { noisy, ..ImuSpec::default() }, seed: 3, battery, ..PlantConfig::default() };
         let sim = Sim::new(Airframe::quad_plus(), plant, ParamSet::default(), VehicleConfig::default()).unwrap();
         Self {
             sim,

@@ -110,7 +110,7 @@ impl Rig {
         }
         let rc = f.rc.or(f.rc_throttle_us.map(|thr| RcFrame { pulses_us: [1500, 1500, thr, 1500, 1500, 1500] }));
         let imu = if f.imu_fails { Err(SensorFault::Timeout) } else { Ok(f.imu.unwrap_or(LEVEL)) };
-        self.core.step(&StepInput { time_us: t, imu, rc });
+        self.core.step(&StepInput { time_us: t, imu, rc, battery_pin_v: None });
     }
 
     /// Armed by command, then flown on `feed` for a second (thrust above

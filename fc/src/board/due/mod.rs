@@ -13,6 +13,7 @@
 //! exact; the UART next (one byte of holding register, 87 us per byte); the
 //! 100 Hz control tick (TC0) last, since it only counts.
 
+pub mod adc;
 pub mod clock;
 pub mod flash;
 pub mod pwm;
@@ -90,6 +91,7 @@ pub fn run() -> ! {
 
     timer::start(&dp.TC0, &dp.PMC);
     let mut rc = rc::RcCapture::new(dp.PIOC, &dp.PMC);
+    let mut battery = adc::BatteryAdc::new(dp.ADC, &dp.PMC);
     let mut watchdog = watchdog::Watchdog::start(dp.WDT);
 
     // SAFETY: the handlers share data with the main loop only through the
@@ -125,7 +127,7 @@ pub fn run() -> ! {
                 Ok(dev) => dev.read(),
                 Err(fault) => Err(*fault),
             };
-            let out = fw.sample(&StepInput { time_us, imu: reading, rc: rc.read() });
+            let out = fw.sample(&StepInput { time_us, imu: reading, rc: rc.read(), battery_pin_v: battery.read() });
             motors.write_pulses_us(out.esc_pulse_us);
             watchdog.feed();
             let cycle_ns = timer::cycles_to_ns(DWT::cycle_count().wrapping_sub(start));
