@@ -79,6 +79,12 @@ pub enum ParamError {
     Locked(&'static str),
     /// The value is in range but the design it feeds has no solution.
     DesignFailed,
+    /// Raw gains whose closed loop on the model is not stable with the
+    /// margin: the slowest pole's magnitude per sample, and the state it moves most.
+    Unstable {
+        magnitude: f32,
+        state: &'static str,
+    },
     /// The value is in range but contradicts another parameter (which).
     Inconsistent(&'static str),
 }
@@ -129,6 +135,7 @@ impl ParamError {
             | ParamError::OutOfRange { .. }
             | ParamError::NotAnInteger
             | ParamError::DesignFailed
+            | ParamError::Unstable { .. }
             | ParamError::Inconsistent(_) => Refusal::ValueOutOfRange,
         }
     }
@@ -144,6 +151,9 @@ impl core::fmt::Display for ParamError {
             ParamError::WrongType => write!(f, "wrong parameter type"),
             ParamError::Locked(why) => write!(f, "{why}"),
             ParamError::DesignFailed => write!(f, "no controller design for this value"),
+            ParamError::Unstable { magnitude, state } => {
+                write!(f, "unstable: pole |z| {magnitude:.3} > {RAW_POLE_MAX} ({state})")
+            }
             ParamError::Inconsistent(why) => write!(f, "{why}"),
         }
     }
@@ -204,8 +214,10 @@ pub mod controller {
     /// optional prescribed degree of stability (LQR_DECAY): the thesis's
     /// future work.
     pub const ROBUST_LQR: i32 = 5;
+    /// State feedback with the gains given as parameters (RAW_K*), checked.
+    pub const RAW: i32 = 6;
     /// Indexed by CTRL_TYPE.
-    pub const NAMES: [&str; 6] = ["pole-placement", "lqr", "tvlqr", "pid", "scheduled-lqr", "robust-lqr"];
+    pub const NAMES: [&str; 7] = ["pole-placement", "lqr", "tvlqr", "pid", "scheduled-lqr", "robust-lqr", "raw-gains"];
     /// The laws of the fixed-rotor "+" quad.
     pub const FIXED_ROTOR: [&str; 5] = ["pole-placement", "lqr", "tvlqr", "pid", "robust-lqr"];
 
@@ -217,7 +229,7 @@ pub mod controller {
 
 // Bryson defaults of document 000: 1/3.14^2, 1/13.96^2, 1/20^2.
 params! {
-    CTRL_TYPE: Int32 = 0.0, [0.0, 5.0], "", "control", "Attitude controller: 0 pole placement (thesis), 1 steady-state LQR, 2 time-varying LQR, 3 cascaded PID, 5 robust LQR, designed with the motor lag (the + quad); 4 gain-scheduled LQR (the thrust-vectoring quad). Changes only while disarmed.";
+    CTRL_TYPE: Int32 = 0.0, [0.0, 6.0], "", "control", "Attitude controller: 0 pole placement (thesis), 1 steady-state LQR, 2 time-varying LQR, 3 cascaded PID, 5 robust LQR, designed with the motor lag (the + quad); 4 gain-scheduled LQR (the thrust-vectoring quad); 6 the gains RAW_K* as given, checked for stability on the model. Changes only while disarmed.";
     CTRL_INT_EN: Int32 = 0.0, [0.0, 1.0], "", "control", "Integral action on the state-feedback laws (0 reproduces the document's laws exactly).";
     CTRL_INT_RATE: Real32 = 1.0, [0.0, 5.0], "1/s", "control", "Integral rate of the state-feedback laws: the angle gain times this acts on the integrated angle error.";
     CTRL_INT_MAX: Real32 = 1.0, [0.0, 10.0], "N", "control", "Largest control input the integral term may contribute (U_yaw in N m).";
@@ -285,6 +297,24 @@ params! {
     BAT_V_DIV: Real32 = 6.1, [1.0, 30.0], "", "battery", "Pack voltage per ADC pin voltage: the divider's (R1 + R2) / R2 (51k over 10k: 6.1).";
     BAT_R_INT: Real32 = 0.06, [0.0, 1.0], "ohm", "battery", "Pack resistance, for the charge left under load.";
     BAT_I_K: Real32 = 0.35, [0.0, 10.0], "A/N^1.5", "battery", "Current per rotor thrust to the 3/2 (no current sensor): 0.35 for 11 inch rotors on 4S, about 9 A in hover.";
+    RAW_K11: Real32 = 5.565, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_roll per roll angle error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K12: Real32 = 0.9189, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_roll per roll rate error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K13: Real32 = 0.0, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_roll per pitch angle error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K14: Real32 = 0.0, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_roll per pitch rate error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K15: Real32 = 0.0, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_roll per yaw angle error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K16: Real32 = 0.0, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_roll per yaw rate error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K21: Real32 = 0.0, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_pitch per roll angle error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K22: Real32 = 0.0, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_pitch per roll rate error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K23: Real32 = 5.791, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_pitch per pitch angle error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K24: Real32 = 0.9562, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_pitch per pitch rate error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K25: Real32 = 0.0, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_pitch per yaw angle error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K26: Real32 = 0.0, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_pitch per yaw rate error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K31: Real32 = 0.0, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_yaw per roll angle error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K32: Real32 = 0.0, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_yaw per roll rate error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K33: Real32 = 0.0, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_yaw per pitch angle error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K34: Real32 = 0.0, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_yaw per pitch rate error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K35: Real32 = 3.184, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_yaw per yaw angle error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    RAW_K36: Real32 = 0.5257, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_yaw per yaw rate error (CTRL_TYPE 6; u = -K x over the thesis's state).";
 }
 
 /// Whether a parameter is locked while armed: what decides how the vehicle
@@ -295,6 +325,10 @@ params! {
 pub fn locked_while_armed(id: ParamId) -> bool {
     id == CTRL_TYPE || id == TVLQR_INIT || matches!(PARAMS[id.0].group, "rc" | "failsafe" | "commander" | "battery")
 }
+
+/// The largest pole magnitude per sample raw gains may give the closed loop
+/// on the model: its slowest mode decays within 2 s (e^(-0.01 / 2)).
+pub const RAW_POLE_MAX: f32 = 0.995;
 
 /// The range of MDL_KD / MDL_KT, the rotors' drag torque per thrust [m].
 pub const YAW_PER_THRUST_M: (f32, f32) = (0.001, 0.5);
@@ -611,6 +645,24 @@ mod tests {
         "BAT_V_DIV",
         "BAT_R_INT",
         "BAT_I_K",
+        "RAW_K11",
+        "RAW_K12",
+        "RAW_K13",
+        "RAW_K14",
+        "RAW_K15",
+        "RAW_K16",
+        "RAW_K21",
+        "RAW_K22",
+        "RAW_K23",
+        "RAW_K24",
+        "RAW_K25",
+        "RAW_K26",
+        "RAW_K31",
+        "RAW_K32",
+        "RAW_K33",
+        "RAW_K34",
+        "RAW_K35",
+        "RAW_K36",
     ];
 
     #[test]

@@ -10,11 +10,12 @@ use crate::commander::rc::RcCalibration;
 use crate::control::pid::{AxisPid, PidConfig};
 use crate::control::scheduled::Switching;
 use crate::control::state_feedback::{
-    Gains, IntegralAction, lqr_gains, pole_placement_gains, robust_lqr_gains, tvlqr_gains,
+    Gains, IntegralAction, lqr_gains, pole_placement_gains, raw_gains, robust_lqr_gains, tvlqr_gains,
 };
 use common::design::attitude::{AttitudeParams, LqrWeights, TvStart};
 use common::design::sylvester::SecondOrder;
-use common::param::{self as p, ParamError, ParamSet, controller};
+use common::matrix::Mat;
+use common::param::{self as p, ParamError, ParamId, ParamSet, controller};
 
 const DEG: f32 = core::f32::consts::PI / 180.0;
 
@@ -130,6 +131,10 @@ pub fn plus_law(ps: &ParamSet, ap: &AttitudeParams<f32>) -> Result<PlusLaw, Para
         r_yaw: ps.f32(p::LQR_R_YAW),
     };
     let poles = SecondOrder { omega_n_rad_s: ps.f32(p::PP_OMEGA_N) as f64, zeta: ps.f32(p::PP_ZETA) as f64 };
+    if ctrl_type == controller::RAW {
+        let k = Mat::from_rows(core::array::from_fn(|i| core::array::from_fn(|j| ps.f32(RAW_K[i][j]))));
+        return Ok(PlusLaw::StateFeedback(raw_gains(ap, k)?, integral(ps)));
+    }
     let gains = match ctrl_type {
         controller::LQR => lqr_gains(ap, w),
         controller::ROBUST_LQR => robust_lqr_gains(ap, w, ps.f32(p::LQR_DECAY)),
@@ -140,12 +145,22 @@ pub fn plus_law(ps: &ParamSet, ap: &AttitudeParams<f32>) -> Result<PlusLaw, Para
         _ => pole_placement_gains(ap, poles),
     }
     .map_err(|_| ParamError::DesignFailed)?;
-    let integral = IntegralAction {
+    Ok(PlusLaw::StateFeedback(gains, integral(ps)))
+}
+
+/// RAW_K11 .. RAW_K36 by row (input) and column (state).
+const RAW_K: [[ParamId; 6]; 3] = [
+    [p::RAW_K11, p::RAW_K12, p::RAW_K13, p::RAW_K14, p::RAW_K15, p::RAW_K16],
+    [p::RAW_K21, p::RAW_K22, p::RAW_K23, p::RAW_K24, p::RAW_K25, p::RAW_K26],
+    [p::RAW_K31, p::RAW_K32, p::RAW_K33, p::RAW_K34, p::RAW_K35, p::RAW_K36],
+];
+
+fn integral(ps: &ParamSet) -> IntegralAction {
+    IntegralAction {
         enabled: ps.i32(p::CTRL_INT_EN) != 0,
         rate_per_s: ps.f32(p::CTRL_INT_RATE),
         max: ps.f32(p::CTRL_INT_MAX),
-    };
-    Ok(PlusLaw::StateFeedback(gains, integral))
+    }
 }
 
 /// The thrust-vectoring quad's switching rule (its gains are the table's).

@@ -28,6 +28,10 @@ pub fn axis_laws(law: &PlusLaw) -> [Law; 3] {
             core::array::from_fn(|i| Law::StateFeedback { k: [k[(i, 2 * i)] as f64, k[(i, 2 * i + 1)] as f64] })
         }
         PlusLaw::StateFeedback(Gains::Actuated(g), _) => g.k.map(|k| Law::Actuated { k: k.map(f64::from) }),
+        // Raw gains: each axis's own entries (the prediction is per axis).
+        PlusLaw::StateFeedback(Gains::Full(k), _) => {
+            core::array::from_fn(|i| Law::StateFeedback { k: [k[(i, 2 * i)] as f64, k[(i, 2 * i + 1)] as f64] })
+        }
         PlusLaw::Pid(c) => core::array::from_fn(|i| {
             let a = c.axes[i];
             Law::CascadedPid {

@@ -5,8 +5,8 @@
 const API = '/api/v1';
 const $ = (id) => document.getElementById(id);
 const DEG = 180 / Math.PI;
-const TUNING_GROUPS = ['control', 'pole placement', 'lqr', 'pid', 'scheduled lqr', 'estimator'];
-const CONTROLLERS = ['pole-placement', 'lqr', 'tvlqr', 'pid', 'scheduled-lqr', 'robust-lqr'];
+const TUNING_GROUPS = ['control', 'pole placement', 'lqr', 'pid', 'scheduled lqr', 'raw gains', 'estimator'];
+const CONTROLLERS = ['pole-placement', 'lqr', 'tvlqr', 'pid', 'scheduled-lqr', 'robust-lqr', 'raw-gains'];
 
 const ui = {
   token: localStorage.getItem('vetor-token') || '',

@@ -544,3 +544,37 @@ fn a_battery_run_down_in_flight_warns_then_levels_descends_and_disarms() {
     assert!(!armed(&b));
     assert!(b.texts().iter().any(|t| t == "Arming denied: battery critical"), "{:?}", b.texts());
 }
+
+/// Raw gains (CTRL_TYPE 6): the thesis's way of flying gains designed
+/// elsewhere. The pole-placement gains given as RAW_K* fly a 10 deg roll
+/// step; a gain whose closed loop on the model is unstable is refused in
+/// flight, naming its pole, and the vehicle flies on with the old gains.
+#[test]
+fn raw_gains_fly_and_an_unstable_upload_is_refused_with_the_old_gains_in_force() {
+    let mut b = Bench::new(false);
+    b.run(150, heartbeats);
+    param_set(&mut b, "CTRL_TYPE", param::controller::RAW as f32);
+    assert_eq!(b.sim.vehicle.params().i32(param::CTRL_TYPE), param::controller::RAW, "{:?}", b.texts());
+    b.take_off();
+    let roll_right = |b: &mut Bench| {
+        b.send(&attitude_target(10.0, 0.0, HOVER));
+        heartbeats(b);
+    };
+    b.run(150, roll_right);
+    assert!((b.roll_true_deg() - 10.0).abs() < 1.0, "rolled right to 10 deg: {}", b.roll_true_deg());
+    // The pitch angle gain of the wrong sign: refused, the pole named.
+    let before = b.sim.vehicle.params().f32(param::RAW_K23);
+    param_set(&mut b, "RAW_K23", -5.0);
+    assert_eq!(b.sim.vehicle.params().f32(param::RAW_K23), before);
+    let why = b.texts().into_iter().find(|t| t.contains("unstable")).expect("a STATUSTEXT says why");
+    assert!(why.contains("RAW_K23") && why.contains("pitch"), "{why}");
+    assert!(b.raw.iter().any(|(id, _)| *id == 345), "PARAM_ERROR");
+    // Still on the old gains: it holds 10 deg of roll and level pitch.
+    b.run(200, roll_right);
+    assert!((b.roll_true_deg() - 10.0).abs() < 1.0, "{}", b.roll_true_deg());
+    let pitch = b.sim.plant.state().attitude.to_euler().pitch_rad.to_degrees();
+    assert!(pitch.abs() < 1.0, "pitch {pitch} deg");
+    // A stable change is taken in flight: a softer roll rate gain.
+    param_set(&mut b, "RAW_K12", 0.7);
+    assert_eq!(b.sim.vehicle.params().f32(param::RAW_K12), 0.7);
+}

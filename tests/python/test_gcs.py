@@ -203,7 +203,7 @@ BAD_PUTS = [
     ("below_min", "PP_OMEGA_N", 0.5, 422, r"out of range \[1, 40\]"),
     ("beyond_float32", "PP_OMEGA_N", 1e300, 422, r"out of range"),
     ("int32_not_an_integer", "CTRL_TYPE", 1.5, 422, r"integer"),
-    ("int32_above_max", "CTRL_TYPE", 6, 422, r"out of range \[0, 5\]"),
+    ("int32_above_max", "CTRL_TYPE", 7, 422, r"out of range \[0, 6\]"),
     ("unknown_name", "NO_SUCH_PARAM", 1, 404, r"unknown parameter 'NO_SUCH_PARAM'"),
     ("string", "PP_OMEGA_N", "12", 422, r"must be a number, got a string"),
     ("boolean", "PP_OMEGA_N", True, 422, r"must be a number, got a boolean"),

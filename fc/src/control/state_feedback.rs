@@ -13,11 +13,13 @@
 use super::{AttitudeSetpoint, AttitudeState, ControlInputs, angle_error, axis_saturated};
 use common::design::DesignError;
 use common::design::attitude::{
-    AttitudeParams, LqrWeights, TvLqr, TvStart, lqr_design, pole_placement, robust_lqr_design,
+    AttitudeParams, Axis, LqrWeights, TvLqr, TvStart, lagged_axis_zoh, lqr_design, pole_placement, robust_lqr_design,
+    spectral_radius,
 };
 use common::design::sylvester::SecondOrder;
 use common::matrix::Mat;
 use common::mixer::Saturation;
+use common::param::{ParamError, RAW_POLE_MAX};
 
 /// Where the gain comes from.
 // The core cannot box: both variants live in place (no heap on the vehicle).
@@ -30,6 +32,8 @@ pub enum Gains {
     TimeVarying(TvLqr<f32>),
     /// The robust LQR on `[angle, rate, applied input]` per axis.
     Actuated(ActuatedGains),
+    /// A fixed 3x6 `K` on `[roll p pitch q yaw r]` (raw gains, checked).
+    Full(Mat<f32, 3, 6>),
 }
 
 /// The robust LQR's gains and its estimate of the applied inputs.
@@ -64,6 +68,72 @@ pub struct StateFeedback {
     integral: IntegralAction,
     /// `u_i` per axis.
     integrator: [f32; 3],
+}
+
+/// `u = -K e` over `e = [roll, p, pitch, q, yaw, r]` errors.
+fn full_feedback(k: &Mat<f32, 3, 6>, e_angle: &[f32; 3], e_rate: &[f32; 3]) -> [f32; 3] {
+    let err =
+        Mat::<f32, 6, 1>::from_rows([[e_angle[0]], [e_rate[0]], [e_angle[1]], [e_rate[1]], [e_angle[2]], [e_rate[2]]]);
+    let ku = *k * err;
+    [-ku[(0, 0)], -ku[(1, 0)], -ku[(2, 0)]]
+}
+
+/// The states of the raw-gain check, in its matrix's order.
+const RAW_STATES: [&str; 9] = [
+    "roll angle",
+    "roll rate",
+    "roll input",
+    "pitch angle",
+    "pitch rate",
+    "pitch input",
+    "yaw angle",
+    "yaw rate",
+    "yaw input",
+];
+
+/// Raw gains `k` (3x6 on `[roll p pitch q yaw r]`), accepted only if the
+/// closed loop on the model (each axis's double integrator behind the
+/// motors' lag, held over the sample) has every pole within
+/// [`RAW_POLE_MAX`] per sample; else the slowest pole's magnitude and the
+/// state it moves most (the dominant direction of its powers) say why.
+pub fn raw_gains(params: &AttitudeParams<f32>, k: Mat<f32, 3, 6>) -> Result<Gains, ParamError> {
+    let mut a = Mat::<f32, 9, 9>::zeros();
+    let mut b = Mat::<f32, 9, 3>::zeros();
+    for axis in Axis::ALL {
+        let i = axis.index();
+        let (ad, bd) = lagged_axis_zoh(params.input_gain(axis), params.motor_time_constant_s, params.sample_time_s);
+        for r in 0..3 {
+            for c in 0..3 {
+                a[(3 * i + r, 3 * i + c)] = ad[(r, c)];
+            }
+            b[(3 * i + r, i)] = bd[(r, 0)];
+        }
+    }
+    // u = -K over the angle and rate of each axis (not the applied input).
+    let mut k9 = Mat::<f32, 3, 9>::zeros();
+    for row in 0..3 {
+        for axis in 0..3 {
+            k9[(row, 3 * axis)] = k[(row, 2 * axis)];
+            k9[(row, 3 * axis + 1)] = k[(row, 2 * axis + 1)];
+        }
+    }
+    let closed = a - b * k9;
+    let rho = spectral_radius(&closed);
+    if rho <= RAW_POLE_MAX {
+        return Ok(Gains::Full(k));
+    }
+    // The slowest mode: where repeated steps of the closed loop end up.
+    let mut x = Mat::<f32, 9, 1>::from_rows(core::array::from_fn(|i| [1.0 + 0.1 * i as f32]));
+    for _ in 0..200 {
+        x = closed * x;
+        let s = x.max_abs();
+        if !(s > 0.0) {
+            break;
+        }
+        x = x.scale(1.0 / s);
+    }
+    let state = (0..9).max_by(|&i, &j| x[(i, 0)].abs().total_cmp(&x[(j, 0)].abs())).unwrap_or(0);
+    Err(ParamError::Unstable { magnitude: rho, state: RAW_STATES[state] })
 }
 
 /// Pole-placement gains on the ZOH pair (discrete, as the vehicle runs it).
@@ -115,7 +185,7 @@ impl StateFeedback {
         match &mut self.gains {
             Gains::TimeVarying(tv) => tv.restart(),
             Gains::Actuated(g) => g.applied = [0.0; 3],
-            Gains::PerAxis(_) => {}
+            Gains::PerAxis(_) | Gains::Full(_) => {}
         }
     }
 
@@ -132,6 +202,7 @@ impl StateFeedback {
             Gains::PerAxis(k) => k[axis][0],
             Gains::TimeVarying(tv) => tv.k()[(axis, 2 * axis)],
             Gains::Actuated(g) => g.k[axis][0],
+            Gains::Full(k) => k[(axis, 2 * axis)],
         }
     }
 
@@ -151,19 +222,9 @@ impl StateFeedback {
             Gains::TimeVarying(tv) => {
                 // A failed update (non-finite rates) keeps the previous gain.
                 let _ = tv.update(x.rate_frd_rad_s, x.rotor_momentum_z);
-                let err = Mat::<f32, 6, 1>::from_rows([
-                    [e_angle[0]],
-                    [e_rate[0]],
-                    [e_angle[1]],
-                    [e_rate[1]],
-                    [e_angle[2]],
-                    [e_rate[2]],
-                ]);
-                let ku = *tv.k() * err;
-                for i in 0..3 {
-                    u[i] = -ku[(i, 0)];
-                }
+                u = full_feedback(tv.k(), &e_angle, &e_rate);
             }
+            Gains::Full(k) => u = full_feedback(k, &e_angle, &e_rate),
             Gains::Actuated(g) => {
                 for i in 0..3 {
                     u[i] = -(g.k[i][0] * e_angle[i] + g.k[i][1] * e_rate[i] + g.k[i][2] * g.applied[i]);
@@ -306,5 +367,36 @@ mod tests {
         // Arming again starts the recursion again.
         fwd.reset();
         assert!((fwd.step(&sp, &x, &sat, 0.01)[0] - first).abs() < 1e-6);
+    }
+
+    #[test]
+    fn raw_gains_fly_when_the_model_closes_stable_and_are_refused_naming_the_pole_else() {
+        let ap = AttitudeParams::<f32>::from_airframe(&common::airframe::Airframe::quad_plus());
+        // The pole-placement gains as raw gains: stable, and they fly as given.
+        let mut k = Mat::<f32, 3, 6>::zeros();
+        for (i, [ka, kr]) in [[5.565, 0.9189], [5.791, 0.9562], [3.184, 0.5257]].into_iter().enumerate() {
+            k[(i, 2 * i)] = ka;
+            k[(i, 2 * i + 1)] = kr;
+        }
+        let gains = raw_gains(&ap, k).unwrap();
+        let mut c = StateFeedback::new(gains, IntegralAction::OFF);
+        let x = AttitudeState { euler_rad: [0.1, 0.0, 0.0], ..AttitudeState::default() };
+        let u = c.step(&AttitudeSetpoint::default(), &x, &Saturation::default(), 0.01);
+        assert!((u[0] + 0.5565).abs() < 1e-4 && u[1] == 0.0, "rolled right: roll input to the left {u:?}");
+        // A pitch gain of the wrong sign: the pitch angle runs away.
+        let mut bad = k;
+        bad[(1, 2)] = -5.0;
+        match raw_gains(&ap, bad) {
+            Err(ParamError::Unstable { magnitude, state }) => {
+                assert!(magnitude > 1.0 && state.starts_with("pitch"), "{magnitude} {state}")
+            }
+            other => panic!("{other:?}"),
+        }
+        // A rate gain so high the sampled loop rings: refused too.
+        let mut ringing = k;
+        ringing[(2, 5)] = 20.0;
+        assert!(matches!(raw_gains(&ap, ringing), Err(ParamError::Unstable { state, .. }) if state.starts_with("yaw")));
+        // No gains at all: the double integrator is not stable with a margin.
+        assert!(raw_gains(&ap, Mat::zeros()).is_err());
     }
 }

@@ -14,8 +14,10 @@ use crate::hal::{FlashError, FlashPages, ParamStorage};
 use common::param::Crc32;
 
 /// Pages per bank. The parameter table only grows (append-only indices):
-/// 8 pages of 256 B leave room for about twice today's table.
-pub const BANK_PAGES: usize = 8;
+/// 16 pages of 256 B (the Due's region is 32) leave room for about twice
+/// today's table. (At 8 pages a bank held 90 parameters; a vehicle whose
+/// newest image was in the old second bank boots on the first's.)
+pub const BANK_PAGES: usize = 16;
 const HEADER_LEN: usize = 16;
 /// Largest page this store handles (its page buffers live on the stack).
 const MAX_PAGE_SIZE: usize = 256;

@@ -117,10 +117,10 @@ pub fn check(data: &[u8]) {
     let mut b = Bytes::new(data);
     let geometry = b.u8();
     match geometry & 3 {
-        0 => run::<256, 16>(geometry, &mut b),
-        1 => run::<224, 16>(geometry, &mut b),
-        2 => run::<256, 20>(geometry, &mut b),
-        _ => run::<224, 20>(geometry, &mut b),
+        0 => run::<256, 32>(geometry, &mut b),
+        1 => run::<224, 32>(geometry, &mut b),
+        2 => run::<256, 40>(geometry, &mut b),
+        _ => run::<224, 40>(geometry, &mut b),
     }
 }
 
