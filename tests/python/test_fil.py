@@ -194,3 +194,17 @@ def test_the_firmware_is_identified_through_gcs_and_flies_the_uploaded_model(tmp
         state = f.state()
         f.stop()
         print(f"firmware in the loop was {state} at teardown:\n{f.log_tail()}")
+
+
+def test_the_firmware_serves_its_parameter_metadata_over_mavlink_ftp(fil, param_table, tmp_path):
+    """The same FTP server and files on the firmware as in SITL: pymavlink's
+    mavftp reads the metadata through the firmware's UART."""
+    import json
+    import lzma
+    from test_ftp import check_every_parameter, ftp_crc, mavftp_get
+    general, params = tmp_path / "general.json", tmp_path / "parameters.json.xz"
+    mavftp_get(fil.udp_port, "/general.json", general)
+    mavftp_get(fil.udp_port, "/parameters.json.xz", params)
+    meta = json.loads(general.read_bytes())
+    assert meta["metadataTypes"][0]["fileCrc"] == ftp_crc(params.read_bytes())
+    check_every_parameter(json.loads(lzma.decompress(params.read_bytes())), param_table)
