@@ -18,6 +18,13 @@ fn truth() -> Airframe {
     af
 }
 
+/// `fc-sitl ARGS` succeeds, and its output is JSON.
+fn fc_sitl_json(args: &[std::ffi::OsString]) -> serde_json::Value {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_fc-sitl")).args(args).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 fn pole_placement() -> ParamSet {
     let mut ps = ParamSet::default();
     ps.set(param::CTRL_TYPE, controller_index("pole-placement").unwrap() as f32).unwrap();
@@ -165,16 +172,10 @@ fn the_cli_identifies_records_and_writes_a_params_file() {
         records.push(csv);
     }
     let params = dir.join("model.params");
-    let out = std::process::Command::new(fc_sitl)
-        .arg("identify")
-        .args(&records)
-        .arg("--json")
-        .arg("--params-out")
-        .arg(&params)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mut args: Vec<std::ffi::OsString> = vec!["identify".into(), "--json".into()];
+    args.extend(records.iter().map(|r| r.clone().into_os_string()));
+    args.extend(["--params-out".into(), params.clone().into_os_string()]);
+    let v = fc_sitl_json(&args);
     let ixx = v["parameters"]["MDL_IXX"].as_f64().unwrap();
     assert!((ixx - t.inertia_kg_m2[0]).abs() < 0.05 * t.inertia_kg_m2[0], "{v}");
     let text = std::fs::read_to_string(&params).unwrap();
@@ -217,17 +218,16 @@ fn a_thrust_stand_table_gives_the_esc_curve_and_the_rotor_coefficients() {
     std::fs::write(&csv, &table).unwrap();
     let (toml, params) = (dir.join("rotors.toml"), dir.join("rotors.params"));
     let fc_sitl = env!("CARGO_BIN_EXE_fc-sitl");
-    let out = std::process::Command::new(fc_sitl)
-        .args(["identify", "--json", "--thrust-stand"])
-        .arg(&csv)
-        .arg("--airframe-out")
-        .arg(&toml)
-        .arg("--params-out")
-        .arg(&params)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = fc_sitl_json(&[
+        "identify".into(),
+        "--json".into(),
+        "--thrust-stand".into(),
+        csv.clone().into_os_string(),
+        "--airframe-out".into(),
+        toml.clone().into_os_string(),
+        "--params-out".into(),
+        params.clone().into_os_string(),
+    ]);
     println!("{v}");
     let within = |key: &str, want: f64| {
         let e = &v[key];
