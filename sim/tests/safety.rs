@@ -529,7 +529,8 @@ fn a_battery_run_down_in_flight_warns_then_levels_descends_and_disarms() {
             _ => None,
         })
         .collect();
-    assert!(sys.iter().all(|(v, _, r)| *v != u16::MAX && *r >= 0), "{sys:?}");
+    // Unknown only until the first reading (the monitor runs at 10 Hz).
+    assert!(sys.iter().skip(1).all(|(v, _, r)| *v != u16::MAX && *r >= 0), "{sys:?}");
     assert!(sys.iter().any(|(_, i, _)| (700..1200).contains(i)), "about 9 A in hover: {sys:?}");
     let status = b.received.iter().rev().find_map(|m| match m {
         m::MavMessage::BATTERY_STATUS(s) => Some(s.clone()),

@@ -25,6 +25,9 @@ use common::frame::{Euler, Quat, wrap_pi};
 use failsafe::{AutoDisarm, Failsafe, FailsafeReason, age_s};
 use rc::VALID_PULSE_US;
 
+/// The battery is estimated every this many samples.
+const BATTERY_EVERY: u32 = 10;
+
 /// The kill switch is on above this fraction of the RC range (PX4's
 /// RC_KILLSWITCH_TH).
 pub const KILL_SWITCH_ON: f32 = 0.75;
@@ -107,6 +110,7 @@ pub struct Commander {
     /// The RC controller switch's last position: 0 low, 1 middle, 2 high.
     controller_switch: Option<u8>,
     battery: Battery,
+    battery_samples: u32,
     /// The newest RC_CHANNELS_OVERRIDE frame, taken at the next sample.
     rc_override: Option<RcFrame>,
     armed: bool,
@@ -135,6 +139,7 @@ impl Commander {
             kill_switch: false,
             controller_switch: None,
             battery: Battery::default(),
+            battery_samples: 0,
             rc_override: None,
             armed: false,
             armed_us: 0,
@@ -380,7 +385,14 @@ impl Commander {
     /// the rotor thrusts of the last sample; a worse level is an event (the
     /// critical one acts in [`Self::supervise`]).
     pub fn battery_input(&mut self, now_us: u64, pin_v: Option<f32>, rotor_thrust_n: &[f32; 4]) {
-        let (cfg, dt, armed) = (self.tuning.battery, self.sample_time_s, self.armed);
+        // 10 Hz is plenty for a pack, and a board that measures none
+        // (QEMU) spends nothing on it: the estimate costs a sample's
+        // control law in soft floats.
+        self.battery_samples = self.battery_samples.wrapping_add(1);
+        if pin_v.is_none() || !self.battery_samples.is_multiple_of(BATTERY_EVERY) {
+            return;
+        }
+        let (cfg, dt, armed) = (self.tuning.battery, self.sample_time_s * BATTERY_EVERY as f32, self.armed);
         if self.battery.update(&cfg, now_us, dt, pin_v, rotor_thrust_n, armed) == Some(Level::Low) {
             self.push_event(CoreEvent::BatteryLow);
         }
