@@ -132,8 +132,9 @@ impl Reply {
             }
             Body::File { file, len } => {
                 let bytes = FILES[file as usize].1;
-                let from = self.offset as usize;
-                let n = (len as usize).min(bytes.len().saturating_sub(from));
+                // Never past the end, whatever the reply says.
+                let from = (self.offset as usize).min(bytes.len());
+                let n = (len as usize).min(bytes.len() - from);
                 out[..n].copy_from_slice(&bytes[from..from + n]);
                 n
             }
