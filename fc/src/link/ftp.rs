@@ -464,6 +464,17 @@ mod tests {
             ftp.request(0, ME, &req(52, 0, op::LIST_DIRECTORY, 0, "/logs", 0)).unwrap().body,
             Body::Nak(err::FILE_NOT_FOUND)
         );
+        // A reply past its file's end carries nothing rather than panicking.
+        let past = Reply {
+            to: ME,
+            seq: 1,
+            session: 0,
+            req_opcode: op::READ_FILE,
+            burst_complete: false,
+            offset: u32::MAX,
+            body: Body::File { file: 1, len: 200 },
+        };
+        assert!(data(&past).is_empty());
         // Answers are never answered.
         assert_eq!(ftp.request(0, ME, &req(53, 0, op::ACK, 0, "", 0)), None);
     }
