@@ -156,7 +156,7 @@ def test_params_json_lists_a_consistent_table_with_pp_omega_n_and_ctrl_type(para
     assert (omega["type"], omega["default"], omega["unit"]) == ("REAL32", 10, "rad/s")
     assert 1 <= omega["min"] < omega["max"] <= 40
     ctrl = param_table["CTRL_TYPE"]
-    assert (ctrl["type"], ctrl["min"], ctrl["max"]) == ("INT32", 0, 5)
+    assert (ctrl["type"], ctrl["min"], ctrl["max"]) == ("INT32", 0, 6)
 
 
 def test_param_request_list_streams_every_parameter_once_with_the_table_count(mav, param_table):
