@@ -4,7 +4,7 @@ use common::airframe::{Airframe, AirframeKind};
 use common::design::attitude::{
     AttitudeParams, Axis, AxisDesign, LqrWeights, TvLqr, lqr_design, pole_placement, robust_lqr_design, spectral_radius,
 };
-use common::design::margins::{LoopLaw, Margins, margins};
+use common::design::margins::{Margins, margins};
 use common::design::predict::{AxisPlant, Law, StepMetrics, step_metrics, step_response};
 use common::design::sylvester::SecondOrder;
 use common::design::{Complex, eig2};
@@ -23,6 +23,8 @@ pub enum DesignKind {
     /// The robust LQR: designed with the motor lag (`--decay` adds a
     /// prescribed degree of stability).
     RobustLqr,
+    /// The cascaded PID (angle P, rate PID) with the vehicle's gains.
+    Pid,
 }
 
 /// Options of `fc-sitl design`.
@@ -118,27 +120,38 @@ fn axis_plant(af: &Airframe, axis: usize) -> AxisPlant {
 
 /// The margins of one axis's loop under gains `k`, with the airframe's
 /// motor lag and one sample of computation delay.
-pub fn axis_margins(af: &Airframe, axis: usize, law: impl Into<LoopLaw>) -> Result<Margins, String> {
+pub fn axis_margins(af: &Airframe, axis: usize, law: impl Into<Law>) -> Result<Margins, String> {
     margins(axis_plant(af, axis), law).map_err(|e| format!("margins: {e}"))
 }
 
-fn margins_json(m: &Margins) -> Value {
+pub(crate) fn margins_json(m: &Margins, includes: &str) -> Value {
     json!({"gain_margin_db": m.gain_margin_db, "phase_crossover_rad_s": m.phase_crossover_rad_s,
+        "gain_reduction_margin_db": m.gain_reduction_margin_db,
         "phase_margin_deg": m.phase_margin_deg, "gain_crossover_rad_s": m.gain_crossover_rad_s,
-        "delay_margin_s": m.delay_margin_s,
-        "includes": "motor lag and one sample of computation delay"})
+        "delay_margin_s": m.delay_margin_s, "includes": includes})
 }
 
-fn margins_text(m: &Margins) -> String {
+/// What the "+" quad's margins include.
+const AXIS_LOOP: &str = "motor lag and one sample of computation delay";
+
+/// One line of margins: gain (and, for a loop that needs a minimum gain,
+/// the gain reduction), phase and delay.
+pub(crate) fn margins_line(m: &Margins) -> String {
     let f = |v: Option<f64>, unit: &str, k: f64| v.map_or("none".into(), |v| format!("{:.1}{unit}", v * k));
+    let reduction =
+        m.gain_reduction_margin_db.map_or(String::new(), |v| format!(" (and {v:.1} dB, where the gain falls)"));
     format!(
-        "       margins (motor lag, one sample of delay): gain {} at {}, phase {} at {}, delay {}\n",
+        "gain {} at {}{reduction}, phase {} at {}, delay {}",
         f(m.gain_margin_db, " dB", 1.0),
         f(m.phase_crossover_rad_s, " rad/s", 1.0),
         f(m.phase_margin_deg, " deg", 1.0),
         f(m.gain_crossover_rad_s, " rad/s", 1.0),
         f(m.delay_margin_s, " ms", 1e3),
     )
+}
+
+fn margins_text(m: &Margins) -> String {
+    format!("       margins (motor lag, one sample of delay): {}\n", margins_line(m))
 }
 
 pub(crate) fn prediction_json(m: &StepMetrics) -> Value {
@@ -158,7 +171,7 @@ fn prediction_text(m: &StepMetrics) -> String {
 fn axis_json(d: &AxisDesign<f64>, (predicted, margins): &(StepMetrics, Margins)) -> Value {
     let mut v = json!({
         "predicted_step": prediction_json(predicted),
-        "margins": margins_json(margins),
+        "margins": margins_json(margins, AXIS_LOOP),
         "axis": d.axis.name(),
         "k_continuous": mat_json(&d.k_continuous),
         "k_discrete": mat_json(&d.k_discrete),
@@ -290,7 +303,7 @@ pub fn run(args: &DesignArgs) -> Result<String, String> {
             );
             let mut rows = Vec::new();
             for (i, d) in axes.iter().enumerate() {
-                let law = LoopLaw { k: d.k, model: d.model };
+                let law = Law::Actuated { k: d.k };
                 let radius = spectral_radius(&d.closed_loop());
                 let predicted = predicted_step_of(&af, i, Law::Actuated { k: d.k })?;
                 let margins = axis_margins(&af, i, law)?;
@@ -308,11 +321,42 @@ pub fn run(args: &DesignArgs) -> Result<String, String> {
                 text += &margins_text(&margins);
                 rows.push(json!({"axis": d.axis.name(), "k_discrete": d.k, "motor_model": d.model,
                     "spectral_radius": radius, "riccati": mat_json(&d.riccati),
-                    "predicted_step": prediction_json(&predicted), "margins": margins_json(&margins)}));
+                    "predicted_step": prediction_json(&predicted), "margins": margins_json(&margins, AXIS_LOOP)}));
             }
             out_json["axes"] = json!(rows);
         }
         DesignKind::ScheduledLqr => unreachable!("answered above for quad-tilt"),
+        DesignKind::Pid => {
+            // The vehicle's own gains, on the model of this airframe.
+            let ps = ParamSet::for_airframe(&af).map_err(|e| format!("the airframe's model: {e}"))?;
+            let cfg = fc::params::pid_config(&ps, &fc::params::model(&ps, af.sample_time_s as f32));
+            out_json["controller"] = json!("pid");
+            out_json["state"] = json!(["angle_error", "rate_error"]);
+            text += "cascaded PID: angle P to a rate setpoint, rate PID (derivative on the measured rate) to an \
+                     angular acceleration, times I / l (roll, pitch) or I (yaw)\n";
+            let mut rows = Vec::new();
+            for (i, a) in cfg.axes.iter().enumerate() {
+                let law = Law::CascadedPid {
+                    angle_p: a.angle_p as f64,
+                    rate_p: a.rate_p as f64,
+                    rate_i: a.rate_i as f64,
+                    rate_d: a.rate_d as f64,
+                    input_per_accel: cfg.input_per_accel[i] as f64,
+                };
+                let (predicted, margins) = (predicted_step_of(&af, i, law)?, axis_margins(&af, i, law)?);
+                let name = Axis::ALL[i].name();
+                text += &format!(
+                    "{name:<5}  angle P {:.3} 1/s, rate P {:.3} 1/s, I {:.3} 1/s^2, D {:.4}, input per accel {:.5}\n",
+                    a.angle_p, a.rate_p, a.rate_i, a.rate_d, cfg.input_per_accel[i]
+                );
+                text += &prediction_text(&predicted);
+                text += &margins_text(&margins);
+                rows.push(json!({"axis": name, "angle_p": a.angle_p, "rate_p": a.rate_p, "rate_i": a.rate_i,
+                    "rate_d": a.rate_d, "input_per_accel": cfg.input_per_accel[i],
+                    "predicted_step": prediction_json(&predicted), "margins": margins_json(&margins, AXIS_LOOP)}));
+            }
+            out_json["axes"] = json!(rows);
+        }
         DesignKind::Tvlqr => {
             let mut tv = TvLqr::new(params, w).map_err(|e| format!("time-varying LQR: {e}"))?;
             let k = *tv.k();
@@ -342,7 +386,7 @@ pub fn run(args: &DesignArgs) -> Result<String, String> {
                 text += &prediction_text(&predicted);
                 text += &margins_text(&margins);
                 axes.push(json!({"axis": name, "k_discrete": ki, "poles_discrete": poles_json(&z),
-                    "predicted_step": prediction_json(&predicted), "margins": margins_json(&margins)}));
+                    "predicted_step": prediction_json(&predicted), "margins": margins_json(&margins, AXIS_LOOP)}));
             }
             out_json["axes"] = json!(axes);
             text += "K (3x6):\n";
@@ -403,6 +447,7 @@ fn design_params(mut ps: ParamSet, args: &DesignArgs, w: LqrWeights<f64>) -> Res
         DesignKind::Lqr => param::controller::LQR,
         DesignKind::Tvlqr => param::controller::TVLQR,
         DesignKind::RobustLqr => param::controller::ROBUST_LQR,
+        DesignKind::Pid => param::controller::PID,
         DesignKind::ScheduledLqr => unreachable!("answered before for quad-tilt"),
     };
     let decay = args.decay.unwrap_or(ParamSet::default().f32(param::LQR_DECAY) as f64);

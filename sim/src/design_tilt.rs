@@ -2,8 +2,9 @@
 //! equilibria of document 001's Table 1, their discrete LQR gains, and the
 //! 10 deg steps of phi and theta each predicts from its equilibrium.
 
-use super::design::prediction_json;
+use super::design::{margins_json, margins_line, prediction_json};
 use super::fly_tilt::TiltWeights;
+use common::design::margins::{Margins, channel_margins};
 use common::design::predict::{StepMetrics, state_feedback_step, step_metrics};
 use common::design::scheduled::{BRYSON_SPANS, DesignPoint, ScheduledGain, Weights, design4, design5};
 use common::design::trim::{RHO1, table_1};
@@ -34,6 +35,23 @@ fn predicted_steps<const N: usize>(g: &ScheduledGain<N>, ts: f64) -> [StepMetric
         let y: Vec<f64> = x.iter().map(|x| x[(i, 0)]).collect();
         step_metrics(&y, ts, step)
     })
+}
+
+/// What the tilt quad's margins include: its rotors follow their command
+/// at once (the document's quasi-static rotors).
+const ROTOR_LOOP: &str =
+    "one sample of computation delay; loop at a time at one rotor's command, the other three closed";
+
+/// Each rotor's loop-at-a-time margins of design `g`.
+fn rotor_margins<const N: usize>(g: &ScheduledGain<N>, ts: f64) -> Result<[Margins; 4], String> {
+    channel_margins(&g.ad, &g.bd, &g.k, ts).map_err(|e| format!("margins: {e}"))
+}
+
+/// The rotor whose loop has the least gain margin, and its margins.
+fn worst(m: &[Margins; 4]) -> (usize, Margins) {
+    let gm = |j: usize| m[j].gain_margin_db.unwrap_or(f64::INFINITY);
+    let j = (0..4).min_by(|&a, &b| gm(a).total_cmp(&gm(b))).expect("four rotors");
+    (j, m[j])
 }
 
 fn step_text(m: &StepMetrics) -> String {
@@ -90,13 +108,14 @@ pub fn run(json_out: bool, five_state: bool, weights: TiltWeights) -> Result<Str
     );
     for (j, t) in trims.iter().enumerate() {
         let gain = |k: Value, ad: Value, bd: Value| json!({"k": k, "ad": ad, "bd": bd});
-        let (g, k_text, steps) = if five_state {
+        let (g, k_text, steps, margins) = if five_state {
             let g: ScheduledGain<5> =
                 design5(&af, DesignPoint::from(t), &w).map_err(|e| format!("LQR {}: {e}", j + 1))?;
             (
                 gain(mat_json(&g.k), mat_json(&g.ad), mat_json(&g.bd)),
                 format!("{:.3?}", g.k.to_rows()),
                 predicted_steps(&g, ts),
+                rotor_margins(&g, ts)?,
             )
         } else {
             let g: ScheduledGain<4> =
@@ -105,8 +124,10 @@ pub fn run(json_out: bool, five_state: bool, weights: TiltWeights) -> Result<Str
                 gain(mat_json(&g.k), mat_json(&g.ad), mat_json(&g.bd)),
                 format!("{:.3?}", g.k.to_rows()),
                 predicted_steps(&g, ts),
+                rotor_margins(&g, ts)?,
             )
         };
+        let (least, least_m) = worst(&margins);
         rows.push(json!({
             "index": j + 1,
             "theta0_deg": t.theta0_rad.to_degrees(),
@@ -117,10 +138,14 @@ pub fn run(json_out: bool, five_state: bool, weights: TiltWeights) -> Result<Str
             "balance_residual": t.residual,
             "lqr": g,
             "predicted_step": {"phi": prediction_json(&steps[0]), "theta": prediction_json(&steps[1])},
+            "margins": margins.iter().enumerate()
+                .map(|(i, m)| json!({"rotor": i + 1, "margins": margins_json(m, ROTOR_LOOP)}))
+                .collect::<Vec<_>>(),
         }));
         text += &format!(
             "{}: theta0 {:>4.0} phi0 {:>4.0}  Omega0 [{}] rad/s  alpha0 [{}] deg  J = {:.5e}\n   K = {k_text}\n   \
-             10 deg step predicted (design model): phi {}, theta {}\n",
+             10 deg step predicted (design model): phi {}, theta {}\n   \
+             margins (one sample of delay, loop at a time), rotor {} (the least gain margin): {}\n",
             j + 1,
             t.theta0_rad.to_degrees(),
             t.phi0_rad.to_degrees(),
@@ -129,6 +154,8 @@ pub fn run(json_out: bool, five_state: bool, weights: TiltWeights) -> Result<Str
             t.cost,
             step_text(&steps[0]),
             step_text(&steps[1]),
+            least + 1,
+            margins_line(&least_m),
         );
     }
     if !json_out {

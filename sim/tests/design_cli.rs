@@ -113,6 +113,21 @@ fn quad_tilt_prints_the_nine_equilibria_of_table_1_and_their_lqr_gains() {
     assert!(sets[1]["r_diag"][0].as_f64().unwrap() > 0.0 && sets[1]["spans"]["angle_rad"].as_f64().is_some());
     let bryson = json(&["--airframe", "quad-tilt", "--controller", "scheduled-lqr", "--yaw", "--json"]);
     assert_eq!(bryson["weights"], "bryson", "the vehicle's set is the default");
+    // Each equilibrium's margins, loop at a time at each rotor, for both designs.
+    for (design, v) in [("document, four states", &v), ("bryson, five states", &bryson)] {
+        for row in v["equilibria"].as_array().unwrap() {
+            let rotors = row["margins"].as_array().unwrap();
+            assert_eq!(rotors.len(), 4, "{row}");
+            for (i, r) in rotors.iter().enumerate() {
+                assert_eq!(r["rotor"], i + 1);
+                let m = &r["margins"];
+                assert!(m["gain_margin_db"].as_f64().is_some_and(|g| g > 2.0), "{design} {}: {m}", row["index"]);
+                assert!(m["includes"].as_str().unwrap().contains("loop at a time"));
+            }
+        }
+    }
+    let text = String::from_utf8(design(&["--airframe", "quad-tilt", "--controller", "scheduled-lqr"]).stdout).unwrap();
+    assert_eq!(text.matches("margins (one sample of delay, loop at a time)").count(), 9, "{text}");
     // Every parameter is tagged document or assumed.
     let params = v["parameters"].as_array().unwrap();
     assert!(params.iter().all(|p| p["source"].get("document").is_some() || p["source"].get("assumed").is_some()));
@@ -123,7 +138,7 @@ fn quad_tilt_prints_the_nine_equilibria_of_table_1_and_their_lqr_gains() {
 
 #[test]
 fn every_design_prints_its_margins_and_a_faster_loop_has_less() {
-    for c in ["pole-placement", "lqr", "tvlqr"] {
+    for c in ["pole-placement", "lqr", "tvlqr", "robust-lqr", "pid"] {
         let v = json(&["--controller", c, "--json"]);
         for axis in v["axes"].as_array().unwrap() {
             let m = &axis["margins"];
@@ -142,6 +157,14 @@ fn every_design_prints_its_margins_and_a_faster_loop_has_less() {
     assert!(f["delay_margin_s"].as_f64() < s["delay_margin_s"].as_f64(), "{s} {f}");
     let text = String::from_utf8(design(&["--controller", "pole-placement"]).stdout).unwrap();
     assert!(text.contains("margins (motor lag, one sample of delay): gain 11.4 dB"), "{text}");
+    // The PID's integrator on the rate: it needs a least gain too, and only it.
+    let pid = json(&["--controller", "pid", "--json"]);
+    for axis in pid["axes"].as_array().unwrap() {
+        let down = axis["margins"]["gain_reduction_margin_db"].as_f64();
+        assert!(down.is_some_and(|d| d < -10.0), "{axis}");
+    }
+    let pp = json(&["--controller", "pole-placement", "--json"]);
+    assert!(pp["axes"][0]["margins"]["gain_reduction_margin_db"].is_null());
 }
 
 #[test]
