@@ -79,10 +79,12 @@ pub enum ParamError {
     Locked(&'static str),
     /// The value is in range but the design it feeds has no solution.
     DesignFailed,
-    /// Raw gains whose closed loop on the model is not stable with the
-    /// margin: the slowest pole's magnitude per sample, and the state it moves most.
+    /// A law whose closed loop on the model is not stable with the margin:
+    /// the slowest pole's magnitude per sample, the largest allowed, and the
+    /// state (raw gains) or axis it moves most.
     Unstable {
         magnitude: f32,
+        limit: f32,
         state: &'static str,
     },
     /// The value is in range but contradicts another parameter (which).
@@ -151,8 +153,8 @@ impl core::fmt::Display for ParamError {
             ParamError::WrongType => write!(f, "wrong parameter type"),
             ParamError::Locked(why) => write!(f, "{why}"),
             ParamError::DesignFailed => write!(f, "no controller design for this value"),
-            ParamError::Unstable { magnitude, state } => {
-                write!(f, "unstable: pole |z| {magnitude:.3} > {RAW_POLE_MAX} ({state})")
+            ParamError::Unstable { magnitude, limit, state } => {
+                write!(f, "unstable: pole |z| {magnitude:.3} > {limit} ({state})")
             }
             ParamError::Inconsistent(why) => write!(f, "{why}"),
         }
@@ -287,7 +289,7 @@ params! {
     MDL_ARM: Real32 = 0.29, [0.05, 2.0], "m", "model", "Arm length: roll and pitch torque per unit input (thesis: 0.29).";
     MDL_KT: Real32 = 2.0e-5, [1e-7, 1e-3], "N/(rad/s)^2", "model", "Rotor thrust coefficient b (assumed 2.0e-5): rotor speed from thrust, for the rotor momentum.";
     MDL_KD: Real32 = 3.8e-7, [1e-10, 1e-4], "N m/(rad/s)^2", "model", "Rotor drag coefficient d (assumed 3.8e-7): the yaw torque per thrust, d/b, in the mixer.";
-    MDL_JR: Real32 = 1.0e-4, [0.0, 1e-2], "kg m^2", "model", "Rotor inertia (assumed 1.0e-4): the time-varying LQR's gyroscopic terms.";
+    MDL_JR: Real32 = 1.0e-4, [0.0, 1e-2], "kg m^2", "model", "Rotor inertia (assumed 1.0e-4): the time-varying LQR's gyroscopic terms, and the yaw torque of a rotor's spin-up that every law's yaw loop is checked against.";
     MDL_TAU_M: Real32 = 0.03, [0.001, 0.5], "s", "model", "Motor time constant (assumed 0.03): the robust LQR's motor model.";
     RC_MAP_KILL: Int32 = 0.0, [0.0, 6.0], "", "rc", "RC channel of the kill switch (0: none). Upper position, above 75 % of the RC range: the vehicle disarms at once, in flight too, and arming is refused while it stays there.";
     RC_MAP_CTRL: Int32 = 0.0, [0.0, 6.0], "", "rc", "RC channel of the controller switch (0: none). Low third: pole placement; middle: LQR; high: robust LQR. Takes effect only while disarmed.";
@@ -315,6 +317,7 @@ params! {
     RAW_K34: Real32 = 0.0, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_yaw per pitch rate error (CTRL_TYPE 6; u = -K x over the thesis's state).";
     RAW_K35: Real32 = 3.184, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_yaw per yaw angle error (CTRL_TYPE 6; u = -K x over the thesis's state).";
     RAW_K36: Real32 = 0.5257, [-1000.0, 1000.0], "", "raw gains", "Raw gain: U_yaw per yaw rate error (CTRL_TYPE 6; u = -K x over the thesis's state).";
+    MDL_MASS: Real32 = 1.44123, [0.05, 50.0], "kg", "model", "Mass (thesis: 1.44123): the rotors' speed in hover, which sets how hard their spin-up kicks the yaw axis (MDL_JR).";
 }
 
 /// Whether a parameter is locked while armed: what decides how the vehicle
@@ -329,6 +332,13 @@ pub fn locked_while_armed(id: ParamId) -> bool {
 /// The largest pole magnitude per sample raw gains may give the closed loop
 /// on the model: its slowest mode decays within 2 s (e^(-0.01 / 2)).
 pub const RAW_POLE_MAX: f32 = 0.995;
+
+/// The largest pole magnitude per sample a designed law may give its loop
+/// on the model as flown (`fc::control::loop_check`): 1, the loop grows.
+/// A designed law's slow modes (the PID's integrator, near 1) are its
+/// designer's choice; its instability is not. The radius is read as
+/// `|M^1024|^(1/1024)`, so "grows" means larger after 10 s than at the start.
+pub const LOOP_POLE_MAX: f32 = 1.0;
 
 /// The range of MDL_KD / MDL_KT, the rotors' drag torque per thrust [m].
 pub const YAW_PER_THRUST_M: (f32, f32) = (0.001, 0.5);
@@ -430,6 +440,7 @@ impl ParamSet {
             (MDL_KD, af.drag_coeff_n_m_s2_rad2),
             (MDL_JR, af.rotor_inertia_kg_m2),
             (MDL_TAU_M, af.motor_time_constant_s),
+            (MDL_MASS, af.mass_kg),
         ] {
             self.set(id, v as f32)?;
         }
@@ -663,6 +674,7 @@ mod tests {
         "RAW_K34",
         "RAW_K35",
         "RAW_K36",
+        "MDL_MASS",
     ];
 
     #[test]

@@ -12,9 +12,9 @@
 use crate::control::pid::CascadedPid;
 use crate::control::scheduled::{self, ScheduledLqr, Switching};
 use crate::control::state_feedback::StateFeedback;
-use crate::control::{AttitudeSetpoint, AttitudeState, ControlInputs};
+use crate::control::{AttitudeSetpoint, AttitudeState, ControlInputs, axis_saturated};
 use crate::estimate::AttitudeEstimate;
-use crate::mixer::{OutputStage, Outputs, TiltOutputStage};
+use crate::mixer::{OutputStage, Outputs, SpinUpFilter, TiltOutputStage};
 use crate::params::{self, PlusLaw};
 use common::airframe::Airframe;
 use common::design::attitude::AttitudeParams;
@@ -109,6 +109,8 @@ pub struct PlusChain {
     last: Outputs,
     /// Its rotors and ESCs (the mixer is rebuilt when d/b changes).
     airframe: Airframe,
+    /// The yaw command shaped for the rotors' spin-up.
+    spin_up: SpinUpFilter,
 }
 
 /// What the "+" quad's chain takes from the model parameters.
@@ -121,6 +123,10 @@ struct PlusModel {
 }
 
 impl PlusModel {
+    fn spin_up_alpha(&self) -> f32 {
+        common::design::attitude::spin_up_alpha(self.attitude.yaw_reaction_s, self.attitude.sample_time_s)
+    }
+
     fn of(af: &Airframe, ps: &ParamSet) -> Self {
         let mut momentum = [0.0; 4];
         for (m, r) in momentum.iter_mut().zip(af.rotors()) {
@@ -148,6 +154,7 @@ impl PlusChain {
                 .unwrap_or_else(|| OutputStage::new(af)),
             last: Outputs::default(),
             airframe: *af,
+            spin_up: SpinUpFilter::new(model.spin_up_alpha()),
         }
     }
 }
@@ -165,6 +172,8 @@ impl ControlChain for PlusChain {
         let Some((law, model, output)) = self.pending.take() else { return };
         self.output = output;
         self.model = model;
+        // Its state carries over: the rotors are where they are.
+        self.spin_up.set_alpha(model.spin_up_alpha());
         match (law, &mut self.controller) {
             // New gains, same integrator: no bump when tuning in flight.
             (PlusLaw::StateFeedback(gains, integral), PlusController::StateFeedback(sf)) if same => {
@@ -183,6 +192,7 @@ impl ControlChain for PlusChain {
     }
 
     fn reset(&mut self) {
+        self.spin_up.reset();
         match &mut self.controller {
             PlusController::StateFeedback(c) => c.reset(),
             PlusController::Pid(c) => c.reset(),
@@ -212,10 +222,15 @@ impl ControlChain for PlusChain {
         if !u.iter().all(|v| v.is_finite()) {
             u = [0.0; 3];
         }
-        self.last = self.output.run(i.armed, i.setpoint.thrust, u);
+        let mut shaped = u;
+        shaped[2] = if i.armed { self.spin_up.shape(u[2], axis_saturated(&sat, 2)) } else { 0.0 };
+        self.last = self.output.run(i.armed, i.setpoint.thrust, shaped);
         // Only a law that models its motors pays for the unmixing.
         if i.armed && i.imu_ok && self.controller.models_motors() {
-            self.controller.applied(self.output.achieved(&self.last));
+            let mut achieved = self.output.achieved(&self.last);
+            // The law models the torque its command makes: the filter's input.
+            achieved[2] = self.spin_up.command_of(achieved[2]);
+            self.controller.applied(achieved);
         }
         ChainOutput { outputs: self.last, control: u, scheduled_set: None }
     }

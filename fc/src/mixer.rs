@@ -113,6 +113,56 @@ impl OutputStage {
     }
 }
 
+/// The yaw command shaped for the rotors' spin-up: a rotor sped up or
+/// slowed for yaw kicks the body the same way through its inertia before
+/// its drag torque follows, about twelve times the command at first on the
+/// thesis's quad, which drives a yaw loop tuned on the double integrator
+/// from one ESC limit to the other every sample. The first-order lag of
+/// time constant `MDL_JR / (2 MDL_KD Omega_hover)` cancels that lead
+/// ([`common::design::attitude::spin_up_alpha`]): the body then feels the
+/// yaw command through the motors' lag alone, as the designs model it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpinUpFilter {
+    alpha: f32,
+    /// The command allocated last sample, and the one before it.
+    last: f32,
+    before: f32,
+}
+
+impl SpinUpFilter {
+    /// `alpha` 1: no filter (a model without rotor inertia).
+    pub fn new(alpha: f32) -> Self {
+        Self { alpha, last: 0.0, before: 0.0 }
+    }
+
+    /// The yaw command to allocate for the law's `u`. `held`: the mixer
+    /// could not serve yaw last sample, so the filter does not wind up
+    /// with a command that never acted (it may still unwind).
+    pub fn shape(&mut self, u: f32, held: bool) -> f32 {
+        let y = self.last + self.alpha * (u - self.last);
+        self.before = self.last;
+        if !held || y.abs() < self.last.abs() {
+            self.last = y;
+        }
+        y
+    }
+
+    /// The law's command that the yaw `achieved` this sample (after the
+    /// mixer's limits) answers: the filter run backwards.
+    pub fn command_of(&self, achieved: f32) -> f32 {
+        self.before + (achieved - self.before) / self.alpha
+    }
+
+    /// A new model's filter, its state kept (the rotors are where they are).
+    pub fn set_alpha(&mut self, alpha: f32) {
+        self.alpha = alpha;
+    }
+
+    pub fn reset(&mut self) {
+        (self.last, self.before) = (0.0, 0.0);
+    }
+}
+
 /// The thrust-vectoring quad's ESCs and tilt servos.
 #[derive(Clone, Copy, Debug)]
 pub struct TiltOutputStage {
@@ -243,5 +293,30 @@ mod tests {
         for t in s.run(true, &hover, 1.0).rotor_thrust_n {
             assert!((t - quarter).abs() < 0.01 * quarter, "{t} N vs {quarter} N");
         }
+    }
+
+    #[test]
+    fn the_spin_up_filter_passes_a_held_command_whole_and_runs_backwards_exactly() {
+        let mut f = SpinUpFilter::new(0.03);
+        // A held command arrives whole; a step arrives at alpha of it first.
+        assert!((f.shape(0.1, false) - 0.003).abs() < 1e-7);
+        let mut y = 0.0;
+        for _ in 0..2000 {
+            y = f.shape(0.1, false);
+        }
+        assert!((y - 0.1).abs() < 1e-5, "{y}");
+        // What the mixer achieved maps back to the law's command.
+        let y = f.shape(-0.05, false);
+        assert!((f.command_of(y) + 0.05).abs() < 1e-5, "{}", f.command_of(y));
+        // Held by the mixer, it does not wind further; it may unwind.
+        let mut held = SpinUpFilter::new(0.03);
+        let first = held.shape(0.2, true);
+        assert_eq!(held.shape(0.2, true), first, "no wind-up while held");
+        assert!(held.shape(0.0, true).abs() <= first.abs());
+        // No rotor inertia in the model: no filter.
+        let mut none = SpinUpFilter::new(1.0);
+        assert_eq!(none.shape(0.07, false), 0.07);
+        held.reset();
+        assert_eq!(held.shape(0.0, false), 0.0);
     }
 }

@@ -7,17 +7,20 @@
 //! changes on the vehicle.
 
 use crate::commander::rc::RcCalibration;
+use crate::control::loop_check::{check_gains, check_pid};
 use crate::control::pid::{AxisPid, PidConfig};
 use crate::control::scheduled::Switching;
 use crate::control::state_feedback::{
     Gains, IntegralAction, lqr_gains, pole_placement_gains, raw_gains, robust_lqr_gains, tvlqr_gains,
 };
-use common::design::attitude::{AttitudeParams, LqrWeights, TvStart};
+use common::design::attitude::{AttitudeParams, LqrWeights, TvStart, yaw_reaction_s};
 use common::design::sylvester::SecondOrder;
 use common::matrix::Mat;
 use common::param::{self as p, ParamError, ParamId, ParamSet, controller};
 
 const DEG: f32 = core::f32::consts::PI / 180.0;
+/// Standard gravity, for the rotors' thrust in hover.
+const GRAVITY_M_S2: f32 = 9.80665;
 
 /// Limits and settings read from parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -98,6 +101,12 @@ pub fn model(ps: &ParamSet, sample_time_s: f32) -> AttitudeParams<f32> {
         rotor_inertia_kg_m2: ps.f32(p::MDL_JR),
         sample_time_s,
         motor_time_constant_s: ps.f32(p::MDL_TAU_M),
+        yaw_reaction_s: yaw_reaction_s(
+            ps.f32(p::MDL_JR),
+            ps.f32(p::MDL_KD),
+            ps.f32(p::MDL_KT),
+            ps.f32(p::MDL_MASS) * GRAVITY_M_S2 / 4.0,
+        ),
     }
 }
 
@@ -122,7 +131,9 @@ pub fn plus_law(ps: &ParamSet, ap: &AttitudeParams<f32>) -> Result<PlusLaw, Para
         return Err(ParamError::Locked("4 (scheduled LQR) is quad-tilt's"));
     }
     if ctrl_type == controller::PID {
-        return Ok(PlusLaw::Pid(pid_config(ps, ap)));
+        let cfg = pid_config(ps, ap);
+        check_pid(ap, &cfg)?;
+        return Ok(PlusLaw::Pid(cfg));
     }
     let w = LqrWeights {
         q_angle: ps.f32(p::LQR_Q_ANG),
@@ -145,6 +156,16 @@ pub fn plus_law(ps: &ParamSet, ap: &AttitudeParams<f32>) -> Result<PlusLaw, Para
         _ => pole_placement_gains(ap, poles),
     }
     .map_err(|_| ParamError::DesignFailed)?;
+    // The time-varying LQR is checked where it returns to at rest: its
+    // steady-state (DARE) gain.
+    let hover = match &gains {
+        Gains::TimeVarying(_) => match tvlqr_gains(ap, w, TvStart::Dare) {
+            Ok(Gains::TimeVarying(tv)) => Some(core::array::from_fn(|i| [tv.k()[(i, 2 * i)], tv.k()[(i, 2 * i + 1)]])),
+            _ => return Err(ParamError::DesignFailed),
+        },
+        _ => None,
+    };
+    check_gains(ap, &gains, hover)?;
     Ok(PlusLaw::StateFeedback(gains, integral(ps)))
 }
 

@@ -579,3 +579,94 @@ fn raw_gains_fly_and_an_unstable_upload_is_refused_with_the_old_gains_in_force()
     param_set(&mut b, "RAW_K12", 0.7);
     assert_eq!(b.sim.vehicle.params().f32(param::RAW_K12), 0.7);
 }
+
+/// The yaw pair's ESC pulses, (1 + 3) - (2 + 4) [us].
+fn yaw_pair_us(p: [f64; 4]) -> f64 {
+    p[0] + p[2] - p[1] - p[3]
+}
+
+#[test]
+fn a_fast_yaw_loop_bangs_the_escs_without_the_spin_up_filter_and_flies_smoothly_with_it() {
+    use sim::fly::fly;
+    use sim::scenario::Scenario;
+    // Poles at 13 rad/s on every axis, a 10 deg roll step, noise off.
+    let mut sc = Scenario::built_in("step-roll").unwrap();
+    sc.sensor_noise = false;
+    let fast = |jr: f32| {
+        let mut ps = ParamSet::default();
+        ps.set(param::PP_OMEGA_N, 13.0).unwrap();
+        ps.set(param::MDL_JR, jr).unwrap();
+        fly(Airframe::quad_plus(), &sc, ps).unwrap()
+    };
+    let at_a_limit = |f: &sim::fly::Flight| {
+        f.samples[100..].iter().filter(|s| s.esc_pulse_us.iter().any(|&p| p <= 1000.0 || p >= 2000.0)).count()
+    };
+    // The vehicle's model without the rotors' inertia (MDL_JR 0): no filter,
+    // and the check sees no spin-up to refuse. The plant's rotors have it:
+    // every other sample the ESCs go from one limit to the other in pairs.
+    let bare = fast(0.0);
+    assert!(at_a_limit(&bare) > 800, "{} of 900 samples at a limit", at_a_limit(&bare));
+    let flips = bare.samples[100..]
+        .windows(2)
+        .filter(|w| yaw_pair_us(w[0].esc_pulse_us) * yaw_pair_us(w[1].esc_pulse_us) < 0.0);
+    assert!(flips.count() > 800, "the yaw pair flips every sample");
+    // With its inertia in the model, the filter: the same poles fly the step.
+    let filtered = fast(1.0e-4);
+    assert_eq!(at_a_limit(&filtered), 0);
+    let swing = filtered.samples[100..]
+        .windows(2)
+        .map(|w| (yaw_pair_us(w[1].esc_pulse_us) - yaw_pair_us(w[0].esc_pulse_us)).abs());
+    assert!(swing.fold(0.0, f64::max) < 60.0, "no sample-rate swing of the yaw pair");
+    let roll = filtered.metrics[0];
+    assert!(roll.settling_time_s.is_some_and(|s| s < 0.6) && roll.overshoot_pct.unwrap() < 5.0, "{roll:?}");
+    let yaw_deg = filtered.samples.iter().map(|s| s.true_attitude_rad[2].to_degrees().abs()).fold(0.0, f64::max);
+    assert!(yaw_deg < 0.5, "the heading holds: {yaw_deg} deg");
+}
+
+#[test]
+fn a_law_the_motors_lag_makes_unstable_is_refused_in_flight_and_the_old_one_holds() {
+    let mut b = Bench::new(false);
+    b.run(150, heartbeats);
+    b.take_off();
+    let roll_right = |b: &mut Bench| {
+        b.send(&attitude_target(10.0, 0.0, HOVER));
+        heartbeats(b);
+    };
+    // Lightly damped poles, still stable at 10 rad/s on 30 ms motors.
+    param_set(&mut b, "PP_ZETA", 0.3);
+    assert_eq!(b.sim.vehicle.params().f32(param::PP_ZETA), 0.3, "{:?}", b.texts());
+    b.run(200, roll_right);
+    // At 40 rad/s they are past what the motors allow: refused, the axis named.
+    param_set(&mut b, "PP_OMEGA_N", 40.0);
+    assert_eq!(b.sim.vehicle.params().f32(param::PP_OMEGA_N), 10.0);
+    let why = b.texts().into_iter().find(|t| t.contains("unstable")).expect("a STATUSTEXT says why");
+    assert!(why.contains("PP_OMEGA_N") && why.contains("roll"), "{why}");
+    assert!(b.raw.iter().any(|(id, _)| *id == 345), "PARAM_ERROR");
+    // On the old law it holds the 10 deg.
+    let mut worst = 0.0f64;
+    b.run(200, |b| {
+        roll_right(b);
+        worst = worst.max((b.roll_true_deg() - 10.0).abs());
+    });
+    assert!(worst < 1.5, "held within {worst} deg");
+    // What the check stood between: told its motors are a third as slow as
+    // they are (MDL_TAU_M 10 ms), the vehicle takes the poles, and on the
+    // real motors the roll swings wider every tenth of a second until the
+    // ESCs reach their limits.
+    param_set(&mut b, "MDL_TAU_M", 0.01);
+    param_set(&mut b, "PP_OMEGA_N", 40.0);
+    assert_eq!(b.sim.vehicle.params().f32(param::PP_OMEGA_N), 40.0);
+    let mut swings = Vec::new();
+    let mut at_limit = false;
+    while swings.len() < 20 && !at_limit {
+        let mut peak = 0.0f64;
+        b.run(10, |b| {
+            roll_right(b);
+            peak = peak.max(b.sim.plant.state().rate_frd_rad_s[0].abs().to_degrees());
+            let p = b.sim.vehicle.core().telemetry().outputs.esc_pulse_us;
+            at_limit |= p.iter().any(|&p| p <= 1000 || p >= 2000);
+        });
+        swings.push(peak);
+    }
+    assert!(at_limit && swings.last().unwrap() > &(20.0 * swings[0].max(0.1)), "roll rate peaks {swings:?} deg/s");
+}

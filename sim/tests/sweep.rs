@@ -23,21 +23,27 @@ fn scenario() -> Scenario {
     s
 }
 
+/// Pole placement's failures under model error were its yaw loop driven
+/// between the ESC limits by the rotors' spin-up: a vehicle whose model says
+/// its rotors have no inertia (MDL_JR 0: no spin-up filter) loses draws that
+/// the same law with its filter keeps.
 #[test]
-fn the_overdamped_lqr_survives_draws_that_pole_placement_does_not() {
+fn the_spin_up_filter_keeps_the_draws_pole_placement_lost_to_its_yaw() {
     let af = Airframe::quad_plus();
     let (n, seed) = (60, 1);
+    let mut bare = params("pole-placement");
+    bare.set(param::MDL_JR, 0.0).unwrap();
+    let unfiltered = sweep(&af, &scenario(), &bare, &RANGES, (seed, n, 2), &|| {});
     let pp = sweep(&af, &scenario(), &params("pole-placement"), &RANGES, (seed, n, 2), &|| {});
-    let lqr = sweep(&af, &scenario(), &params("lqr"), &RANGES, (seed, n, 2), &|| {});
     let ok = |v: &[sim::sweep::Outcome]| v.iter().filter(|o| o.success).count();
-    assert_eq!((pp.len(), lqr.len()), (n, n));
+    assert_eq!((pp.len(), unfiltered.len()), (n, n));
     // The same draws for both (flight i's plant is the i-th of the seed's stream).
-    assert!(pp.iter().zip(&lqr).all(|(a, b)| a.draw == b.draw));
-    assert!(ok(&lqr) > ok(&pp), "LQR {} of {n}, pole placement {}", ok(&lqr), ok(&pp));
-    let rescued = pp.iter().zip(&lqr).filter(|(a, b)| !a.success && b.success).count();
+    assert!(pp.iter().zip(&unfiltered).all(|(a, b)| a.draw == b.draw));
+    assert!(ok(&pp) > ok(&unfiltered), "filtered {} of {n}, unfiltered {}", ok(&pp), ok(&unfiltered));
+    let rescued = pp.iter().zip(&unfiltered).filter(|(a, b)| a.success && !b.success).count();
     assert!(rescued > 0);
     // A failure is physical: the vehicle ends more than 1 deg from level on some axis.
-    for o in pp.iter().filter(|o| !o.success) {
+    for o in unfiltered.iter().filter(|o| !o.success) {
         assert!(o.final_error_rad > 1f64.to_radians(), "{o:?}");
     }
     // Threads do not change the outcome.

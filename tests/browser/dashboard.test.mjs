@@ -169,12 +169,11 @@ test('the step test is refused on the ground and shows its metrics in flight', a
 });
 
 test('the identify view fits three chirp records, shows the retune and applies the model', async () => {
-  // Back to the design the vehicle ships with (test 2 raised PP_OMEGA_N):
-  // at 11 rad/s the SITL vehicle's yaw can fall into a limit cycle under
-  // a 5 deg yaw chirp, which no identification fits.
-  const put = await fetch(base + '/api/v1/params/PP_OMEGA_N', { method: 'PUT', body: JSON.stringify({ value: 10 }),
-    headers: { Authorization: 'Bearer ' + TOKEN, 'Content-Type': 'application/json' } });
-  assert.equal(put.status, 200);
+  // At the poles test 2 left (PP_OMEGA_N 11), where an unshaped yaw
+  // command once fell into a limit cycle under the yaw chirp: the vehicle's
+  // spin-up filter keeps it off the ESC limits.
+  const pp = await (await fetch(base + '/api/v1/params/PP_OMEGA_N', { headers: { Authorization: 'Bearer ' + TOKEN } })).json();
+  assert.equal(pp.value, 11);
   // Still flying from the step test; one chirp record per axis.
   for (const axis of ['roll', 'pitch', 'yaw']) {
     await page.selectOption('[data-testid=excite-axis]', axis);

@@ -56,6 +56,21 @@ pub struct AttitudeParams<T> {
     pub sample_time_s: T,
     /// The motors' first-order lag (the robust LQR designs with it).
     pub motor_time_constant_s: T,
+    /// The yaw torque of the rotors' spin-up per unit of the drag torque
+    /// it changes, `Jr / (2 d Omega_hover)` [s] ([`yaw_reaction_s`]).
+    pub yaw_reaction_s: T,
+}
+
+/// How hard a rotor's spin-up kicks the yaw axis: a yaw command changes the
+/// rotors' drag torque `d Omega^2` by speeding two rotors and slowing two,
+/// and accelerating a rotor of inertia `Jr` pushes the body the same way,
+/// `Jr dOmega/dt`. Per unit of drag torque that is `Jr / (2 d Omega)` seconds
+/// times its rate of change: through the motors' lag `tau` the yaw torque
+/// answers a step of the command at once with `T_r / tau` of it (about 12 on
+/// the thesis's quad), where the double integrator expects nothing yet.
+pub fn yaw_reaction_s<T: Real>(rotor_inertia_kg_m2: T, drag_coeff: T, thrust_coeff: T, hover_thrust_n: T) -> T {
+    let speed = (hover_thrust_n / thrust_coeff).sqrt();
+    rotor_inertia_kg_m2 / (T::from_f64(2.0) * drag_coeff * speed)
 }
 
 impl<T: Real> AttitudeParams<T> {
@@ -66,7 +81,19 @@ impl<T: Real> AttitudeParams<T> {
             rotor_inertia_kg_m2: T::from_f64(af.rotor_inertia_kg_m2),
             sample_time_s: T::from_f64(af.sample_time_s),
             motor_time_constant_s: T::from_f64(af.motor_time_constant_s),
+            yaw_reaction_s: yaw_reaction_s(
+                T::from_f64(af.rotor_inertia_kg_m2),
+                T::from_f64(af.drag_coeff_n_m_s2_rad2),
+                T::from_f64(af.thrust_coeff_n_s2_rad2),
+                T::from_f64(af.mass_kg * af.gravity_m_s2 / 4.0),
+            ),
         }
+    }
+
+    /// The rotors' spin-up reaction on `axis` ([`yaw_reaction_s`]; none on
+    /// roll and pitch, where opposite rotors' reactions cancel).
+    pub fn reaction_s(&self, axis: Axis) -> T {
+        if axis == Axis::Yaw { self.yaw_reaction_s } else { T::ZERO }
     }
 
     /// Angular acceleration per unit control input on `axis`.
@@ -233,20 +260,38 @@ impl<T: Real> ActuatedAxis<T> {
     }
 }
 
+/// The gain of the vehicle's spin-up filter on the yaw command,
+/// `y+ = y + alpha (u - y)`: the first-order lag of time constant
+/// [`yaw_reaction_s`] (backward Euler) that cancels the lead the rotors'
+/// spin-up puts in front of the motors' lag, so the yaw axis answers its
+/// command as the designs model it. 1 (no filter) without rotor inertia.
+pub fn spin_up_alpha<T: Real>(yaw_reaction_s: T, sample_time_s: T) -> T {
+    sample_time_s / (sample_time_s + yaw_reaction_s)
+}
+
 /// One axis with its motors' lag `tau`, held over a sample `ts`: state
-/// `[angle, rate, applied]`, `applied' = (u - applied) / tau`,
-/// `rate' = g applied`. In closed form (`e = exp(-ts / tau)`), which the
-/// vehicle computes without a general matrix exponential.
-pub fn lagged_axis_zoh<T: Real>(g: T, tau: T, ts: T) -> (Mat<T, 3, 3>, Mat<T, 3, 1>) {
+/// `[angle, rate, applied]`, `applied' = (u - applied) / tau`, and the
+/// torque `applied + r applied'` (`r` the rotors' spin-up reaction,
+/// [`yaw_reaction_s`]; 0 on roll and pitch), so
+/// `rate' = g (1 - r / tau) applied + g (r / tau) u`. In closed form
+/// (`e = exp(-ts / tau)`), which the vehicle computes without a general
+/// matrix exponential.
+pub fn lagged_axis_zoh<T: Real>(g: T, tau: T, r: T, ts: T) -> (Mat<T, 3, 3>, Mat<T, 3, 1>) {
     let e = (-ts / tau).exp();
     let one_e = T::ONE - e;
     let half = T::from_f64(0.5);
+    // The lagged part, then the held command's direct push on the rate.
+    let (gl, gd) = (g * (T::ONE - r / tau), g * r / tau);
     let ad = Mat::from_rows([
-        [T::ONE, ts, g * tau * (ts - tau * one_e)],
-        [T::ZERO, T::ONE, g * tau * one_e],
+        [T::ONE, ts, gl * tau * (ts - tau * one_e)],
+        [T::ZERO, T::ONE, gl * tau * one_e],
         [T::ZERO, T::ZERO, e],
     ]);
-    let bd = Mat::from_rows([[g * (half * ts * ts - tau * ts + tau * tau * one_e)], [g * (ts - tau * one_e)], [one_e]]);
+    let bd = Mat::from_rows([
+        [gl * (half * ts * ts - tau * ts + tau * tau * one_e) + gd * half * ts * ts],
+        [gl * (ts - tau * one_e) + gd * ts],
+        [one_e],
+    ]);
     (ad, bd)
 }
 
@@ -280,7 +325,9 @@ pub fn robust_lqr_design<T: Real>(
     let inv_rho = (decay_rate_rad_s * params.sample_time_s).exp();
     let q = Mat::diag([w.q_angle, w.q_rate, T::ZERO]);
     let design = |axis: Axis| -> Result<ActuatedAxis<T>, DesignError> {
-        let (ad, bd) = lagged_axis_zoh(params.input_gain(axis), tau, params.sample_time_s);
+        // The vehicle shapes its yaw command for the rotors' spin-up
+        // ([`spin_up_alpha`]), so the design model is the lag alone.
+        let (ad, bd) = lagged_axis_zoh(params.input_gain(axis), tau, T::ZERO, params.sample_time_s);
         let r = Mat::from_rows([[w.r_axis(axis)]]);
         // The doubling solver: a few iterations, so a retune in flight
         // costs the vehicle a sample at most.
@@ -610,13 +657,16 @@ mod tests {
         // A faster prescribed decay is a faster loop: higher angle gain.
         let (slow, fast) = (robust_lqr_design(&p, w, 0.0).unwrap(), robust_lqr_design(&p, w, 4.0).unwrap());
         assert!(fast[0].k[0] > 2.0 * slow[0].k[0]);
-        // The closed form is the general ZOH of the lagged axis.
-        let (g, tau, ts) = (p.input_gain(Axis::Pitch), p.motor_time_constant_s, p.sample_time_s);
-        let a = Mat::from_rows([[0.0, 1.0, 0.0], [0.0, 0.0, g], [0.0, 0.0, -1.0 / tau]]);
-        let b = Mat::from_rows([[0.0], [0.0], [1.0 / tau]]);
-        let (ad, bd) = zoh(&a, &b, ts).unwrap();
-        let (ad_c, bd_c) = lagged_axis_zoh(g, tau, ts);
-        assert!((ad - ad_c).max_abs() < 1e-12 && (bd - bd_c).max_abs() < 1e-12, "{ad:?} {ad_c:?} {bd:?} {bd_c:?}");
+        // The closed form is the general ZOH of the lagged axis, with and
+        // without the rotors' spin-up reaction.
+        let (g, tau, ts) = (p.input_gain(Axis::Yaw), p.motor_time_constant_s, p.sample_time_s);
+        for r in [0.0, p.yaw_reaction_s] {
+            let a = Mat::from_rows([[0.0, 1.0, 0.0], [0.0, 0.0, g * (1.0 - r / tau)], [0.0, 0.0, -1.0 / tau]]);
+            let b = Mat::from_rows([[0.0], [g * r / tau], [1.0 / tau]]);
+            let (ad, bd) = zoh(&a, &b, ts).unwrap();
+            let (ad_c, bd_c) = lagged_axis_zoh(g, tau, r, ts);
+            assert!((ad - ad_c).max_abs() < 1e-12 && (bd - bd_c).max_abs() < 1e-12, "{ad:?} {ad_c:?} {bd:?} {bd_c:?}");
+        }
         let no_lag = AttitudeParams { motor_time_constant_s: 0.0, ..p };
         assert!(robust_lqr_design(&no_lag, w, 0.0).is_err());
         assert!(robust_lqr_design(&p, w, f64::NAN).is_err() && robust_lqr_design(&p, w, -1.0).is_err());
@@ -627,5 +677,29 @@ mod tests {
         let p = params();
         assert_eq!(p.input_gain(Axis::Yaw), 1.0 / p.inertia_kg_m2[2]);
         assert_eq!(p.input_gain(Axis::Pitch), 0.29 / p.inertia_kg_m2[1]);
+    }
+
+    #[test]
+    fn a_yaw_command_step_kicks_the_plant_at_once_by_the_rotors_spin_up() {
+        use crate::mixer::Mixer;
+        use crate::plant::rigid_body::{Inputs, RigidBodyState, derivative, rotor_wrench};
+        let af = Airframe::quad_plus();
+        let p = params();
+        // About 0.36 s on the thesis's quad: twelve times the motors' lag.
+        let ratio = p.yaw_reaction_s / p.motor_time_constant_s;
+        assert!((0.2..0.6).contains(&p.yaw_reaction_s) && ratio > 8.0, "{} s", p.yaw_reaction_s);
+        // At hover, a step of the yaw command through the mixer to rotor speeds.
+        let w0 = (af.mass_kg * af.gravity_m_s2 / 4.0 / af.thrust_coeff_n_s2_rad2).sqrt();
+        let s = RigidBodyState { rotor_speed_rad_s: [w0; 4], ..RigidBodyState::default() };
+        let mixer = Mixer::<f64>::new(af.rotors(), af.yaw_torque_per_thrust_m(), 0.0, 100.0);
+        let du = 0.01;
+        let thrust = mixer.mix_unlimited([af.mass_kg * af.gravity_m_s2, 0.0, 0.0, du]);
+        let target = thrust.map(|t| (t / af.thrust_coeff_n_s2_rad2).sqrt());
+        let kick = derivative(&af, &s, &Inputs { rotor_speed_target_rad_s: target, ..Inputs::default() });
+        // The drag torque has not moved yet; the spin-up pushes the same way as it will.
+        let r_dot = kick.rate_dot_frd_rad_s2[2];
+        let model = ratio * du / af.inertia_kg_m2[2];
+        assert!(r_dot * du > 0.0 && (r_dot - model).abs() < 0.02 * model, "{r_dot} vs {model}");
+        assert!(rotor_wrench(&af, &s.rotor_speed_rad_s).torque_frd_n_m[2].abs() < 1e-12);
     }
 }

@@ -35,7 +35,9 @@ pub struct AxisPlant {
 }
 
 /// The axis held over each sample: state `[angle, rate, applied input]`,
-/// the applied input following the command through the motors' lag.
+/// the applied input following the command through the motors' lag (on
+/// yaw the vehicle's spin-up filter cancels the rotors' reaction, so its
+/// yaw is this model too: `fc::mixer::SpinUpFilter`).
 pub fn axis_zoh(plant: AxisPlant) -> Result<(Mat<f64, 3, 3>, Mat<f64, 3, 1>), DesignError> {
     let g = plant.input_gain;
     let dt = plant.sample_time_s;

@@ -10,6 +10,7 @@
 //! - [`scheduled`]: document 001's gain-scheduled LQR of the thrust-vectoring
 //!   quad, whose outputs are rotor speeds and tilts instead.
 
+pub mod loop_check;
 pub mod pid;
 pub mod scheduled;
 pub mod state_feedback;

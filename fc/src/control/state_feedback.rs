@@ -13,8 +13,7 @@
 use super::{AttitudeSetpoint, AttitudeState, ControlInputs, angle_error, axis_saturated};
 use common::design::DesignError;
 use common::design::attitude::{
-    AttitudeParams, Axis, LqrWeights, TvLqr, TvStart, lagged_axis_zoh, lqr_design, pole_placement, robust_lqr_design,
-    spectral_radius,
+    AttitudeParams, Axis, LqrWeights, TvLqr, TvStart, lqr_design, pole_placement, robust_lqr_design, spectral_radius,
 };
 use common::design::sylvester::SecondOrder;
 use common::matrix::Mat;
@@ -79,51 +78,55 @@ fn full_feedback(k: &Mat<f32, 3, 6>, e_angle: &[f32; 3], e_rate: &[f32; 3]) -> [
 }
 
 /// The states of the raw-gain check, in its matrix's order.
-const RAW_STATES: [&str; 9] = [
+const RAW_STATES: [&str; 12] = [
     "roll angle",
     "roll rate",
     "roll input",
+    "roll command",
     "pitch angle",
     "pitch rate",
     "pitch input",
+    "pitch command",
     "yaw angle",
     "yaw rate",
     "yaw input",
+    "yaw command",
 ];
 
 /// Raw gains `k` (3x6 on `[roll p pitch q yaw r]`), accepted only if the
-/// closed loop on the model (each axis's double integrator behind the
-/// motors' lag, held over the sample) has every pole within
-/// [`RAW_POLE_MAX`] per sample; else the slowest pole's magnitude and the
-/// state it moves most (the dominant direction of its powers) say why.
+/// closed loop on the model as it flies ([`super::loop_check::open_axis`]:
+/// each axis held behind the motors' lag, the yaw with the rotors' spin-up
+/// and its filter) has every pole within [`RAW_POLE_MAX`] per sample; else
+/// the slowest pole's magnitude and the state it moves most (the dominant
+/// direction of its powers) say why.
 pub fn raw_gains(params: &AttitudeParams<f32>, k: Mat<f32, 3, 6>) -> Result<Gains, ParamError> {
-    let mut a = Mat::<f32, 9, 9>::zeros();
-    let mut b = Mat::<f32, 9, 3>::zeros();
+    let mut a = Mat::<f32, 12, 12>::zeros();
+    let mut b = Mat::<f32, 12, 3>::zeros();
     for axis in Axis::ALL {
         let i = axis.index();
-        let (ad, bd) = lagged_axis_zoh(params.input_gain(axis), params.motor_time_constant_s, params.sample_time_s);
-        for r in 0..3 {
-            for c in 0..3 {
-                a[(3 * i + r, 3 * i + c)] = ad[(r, c)];
+        let (ad, bd) = super::loop_check::open_axis(params, axis);
+        for r in 0..4 {
+            for c in 0..4 {
+                a[(4 * i + r, 4 * i + c)] = ad[(r, c)];
             }
-            b[(3 * i + r, i)] = bd[(r, 0)];
+            b[(4 * i + r, i)] = bd[r];
         }
     }
     // u = -K over the angle and rate of each axis (not the applied input).
-    let mut k9 = Mat::<f32, 3, 9>::zeros();
+    let mut k12 = Mat::<f32, 3, 12>::zeros();
     for row in 0..3 {
         for axis in 0..3 {
-            k9[(row, 3 * axis)] = k[(row, 2 * axis)];
-            k9[(row, 3 * axis + 1)] = k[(row, 2 * axis + 1)];
+            k12[(row, 4 * axis)] = k[(row, 2 * axis)];
+            k12[(row, 4 * axis + 1)] = k[(row, 2 * axis + 1)];
         }
     }
-    let closed = a - b * k9;
+    let closed = a - b * k12;
     let rho = spectral_radius(&closed);
     if rho <= RAW_POLE_MAX {
         return Ok(Gains::Full(k));
     }
     // The slowest mode: where repeated steps of the closed loop end up.
-    let mut x = Mat::<f32, 9, 1>::from_rows(core::array::from_fn(|i| [1.0 + 0.1 * i as f32]));
+    let mut x = Mat::<f32, 12, 1>::from_rows(core::array::from_fn(|i| [1.0 + 0.1 * i as f32]));
     for _ in 0..200 {
         x = closed * x;
         let s = x.max_abs();
@@ -132,8 +135,8 @@ pub fn raw_gains(params: &AttitudeParams<f32>, k: Mat<f32, 3, 6>) -> Result<Gain
         }
         x = x.scale(1.0 / s);
     }
-    let state = (0..9).max_by(|&i, &j| x[(i, 0)].abs().total_cmp(&x[(j, 0)].abs())).unwrap_or(0);
-    Err(ParamError::Unstable { magnitude: rho, state: RAW_STATES[state] })
+    let state = (0..12).max_by(|&i, &j| x[(i, 0)].abs().total_cmp(&x[(j, 0)].abs())).unwrap_or(0);
+    Err(ParamError::Unstable { magnitude: rho, limit: RAW_POLE_MAX, state: RAW_STATES[state] })
 }
 
 /// Pole-placement gains on the ZOH pair (discrete, as the vehicle runs it).
@@ -387,7 +390,7 @@ mod tests {
         let mut bad = k;
         bad[(1, 2)] = -5.0;
         match raw_gains(&ap, bad) {
-            Err(ParamError::Unstable { magnitude, state }) => {
+            Err(ParamError::Unstable { magnitude, state, .. }) => {
                 assert!(magnitude > 1.0 && state.starts_with("pitch"), "{magnitude} {state}")
             }
             other => panic!("{other:?}"),
