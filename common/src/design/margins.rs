@@ -350,13 +350,7 @@ mod tests {
     #[test]
     fn the_cascaded_pid_oscillates_past_either_gain_margin_and_settles_between() {
         let (plant, _) = roll();
-        let law = Law::CascadedPid {
-            angle_p: 6.5,
-            rate_p: 25.0,
-            rate_i: 20.0,
-            rate_d: 0.3,
-            input_per_accel: 1.0 / plant.input_gain,
-        };
+        let law = crate::design::predict::px4_like_pid(&plant);
         let m = margins(plant, law).unwrap();
         let up = 10f64.powf(m.gain_margin_db.unwrap() / 20.0);
         let down = 10f64.powf(m.gain_reduction_margin_db.unwrap() / 20.0);

@@ -133,6 +133,13 @@ pub fn step_metrics(angle_rad: &[f64], dt: f64, step_rad: f64) -> StepMetrics {
     }
 }
 
+/// A cascade with PX4's angle P and the vehicle's default rate gains on
+/// `plant` (for tests).
+#[cfg(test)]
+pub(crate) fn px4_like_pid(plant: &AxisPlant) -> Law {
+    Law::CascadedPid { angle_p: 6.5, rate_p: 25.0, rate_i: 20.0, rate_d: 0.3, input_per_accel: 1.0 / plant.input_gain }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -238,13 +245,7 @@ mod tests {
     #[test]
     fn the_cascade_reaches_its_reference() {
         let (_, plant) = roll();
-        let law = Law::CascadedPid {
-            angle_p: 6.5,
-            rate_p: 25.0,
-            rate_i: 20.0,
-            rate_d: 0.3,
-            input_per_accel: 1.0 / plant.input_gain,
-        };
+        let law = px4_like_pid(&plant);
         let y = step_response(plant, law, 0.1, 500).unwrap();
         assert!((y[499] - 0.1).abs() < 1e-3, "{}", y[499]);
         assert!(y[5] > 0.0, "a positive step moves the angle positive");
