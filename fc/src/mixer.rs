@@ -115,7 +115,7 @@ impl OutputStage {
 
 /// The yaw command shaped for the rotors' spin-up: a rotor sped up or
 /// slowed for yaw kicks the body the same way through its inertia before
-/// its drag torque follows, about twelve times the command at first on the
+/// its drag torque follows, about ten times the command at first on the
 /// thesis's quad, which drives a yaw loop tuned on the double integrator
 /// from one ESC limit to the other every sample. The first-order lag of
 /// time constant `MDL_JR / (2 MDL_KD Omega_hover)` cancels that lead

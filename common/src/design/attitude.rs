@@ -66,7 +66,7 @@ pub struct AttitudeParams<T> {
 /// and accelerating a rotor of inertia `Jr` pushes the body the same way,
 /// `Jr dOmega/dt`. Per unit of drag torque that is `Jr / (2 d Omega)` seconds
 /// times its rate of change: through the motors' lag `tau` the yaw torque
-/// answers a step of the command at once with `T_r / tau` of it (about 12 on
+/// answers a step of the command at once with `T_r / tau` of it (about 10 on
 /// the thesis's quad), where the double integrator expects nothing yet.
 pub fn yaw_reaction_s<T: Real>(rotor_inertia_kg_m2: T, drag_coeff: T, thrust_coeff: T, hover_thrust_n: T) -> T {
     let speed = (hover_thrust_n / thrust_coeff).sqrt();
@@ -685,7 +685,7 @@ mod tests {
         use crate::plant::rigid_body::{Inputs, RigidBodyState, derivative, rotor_wrench};
         let af = Airframe::quad_plus();
         let p = params();
-        // About 0.36 s on the thesis's quad: twelve times the motors' lag.
+        // About 0.31 s on the thesis's quad: ten times the motors' lag.
         let ratio = p.yaw_reaction_s / p.motor_time_constant_s;
         assert!((0.2..0.6).contains(&p.yaw_reaction_s) && ratio > 8.0, "{} s", p.yaw_reaction_s);
         // At hover, a step of the yaw command through the mixer to rotor speeds.
